@@ -1,0 +1,158 @@
+"""The one transport interface the roles talk through, and its in-memory implementation.
+
+Keys are relative to the run (``transitions/actor-0``, ``weights/actor``, ``planner/select``);
+an implementation maps them onto its own namespace (Zenoh: ``lesc/<run>/<key>``). Payloads are
+always ``bytes`` (safetensors or JSON, see :mod:`lesc_core.wire`), so the in-memory transport
+exercises exactly the encoding the network carries.
+
+Receivers never block the sender: every subscription owns a bounded queue and counts what it
+had to drop (``Subscription.dropped``).
+"""
+
+from __future__ import annotations
+
+import collections
+import fnmatch
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+QueryHandler = Callable[[bytes], bytes | None]
+"""A queryable: request bytes -> reply bytes (``None`` means "no reply")."""
+
+
+@dataclass
+class Message:
+    """One received payload and the concrete key it was published on."""
+
+    key: str
+    payload: bytes
+
+
+@dataclass
+class Subscription:
+    """A bounded receive queue. ``newest_only`` keeps only the latest message (ring of 1)."""
+
+    pattern: str
+    maxsize: int = 1024
+    newest_only: bool = False
+    dropped: int = 0
+    _queue: collections.deque[Message] = field(default_factory=collections.deque)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _closed: bool = False
+
+    def offer(self, message: Message) -> None:
+        """Enqueue without blocking; on overflow drop (oldest for newest_only, else the new one)."""
+        with self._lock:
+            if self._closed:
+                return
+            if self.newest_only:
+                self._queue.clear()
+                self._queue.append(message)
+            elif len(self._queue) >= self.maxsize:
+                self.dropped += 1
+            else:
+                self._queue.append(message)
+
+    def poll(self, limit: int | None = None) -> list[Message]:
+        """Return (and remove) up to ``limit`` queued messages, oldest first; never blocks."""
+        with self._lock:
+            n = len(self._queue) if limit is None else min(limit, len(self._queue))
+            return [self._queue.popleft() for _ in range(n)]
+
+    def latest(self) -> Message | None:
+        """Return the newest queued message (discarding older ones), or None."""
+        with self._lock:
+            if not self._queue:
+                return None
+            msg = self._queue[-1]
+            self._queue.clear()
+            return msg
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._queue.clear()
+
+
+def key_matches(pattern: str, key: str) -> bool:
+    """Zenoh-style matching for the subset we use: ``*`` is one chunk, ``**`` any number."""
+    if pattern == key:
+        return True
+    p_chunks, k_chunks = pattern.split("/"), key.split("/")
+    if "**" in p_chunks:
+        return fnmatch.fnmatchcase(key, pattern.replace("**", "*"))
+    if len(p_chunks) != len(k_chunks):
+        return False
+    return all(p == "*" or p == k for p, k in zip(p_chunks, k_chunks, strict=True))
+
+
+class Transport(ABC):
+    """Publish/subscribe plus request/reply, the whole surface the roles need."""
+
+    @abstractmethod
+    def publish(self, key: str, payload: bytes) -> None:
+        """Send ``payload`` to every current subscriber of ``key`` (no history)."""
+
+    @abstractmethod
+    def subscribe(self, pattern: str, maxsize: int = 1024, newest_only: bool = False) -> Subscription:
+        """Start receiving messages whose key matches ``pattern`` into a bounded queue."""
+
+    @abstractmethod
+    def serve(self, key: str, handler: QueryHandler) -> None:
+        """Answer queries on ``key`` with ``handler`` (the in-memory form runs it inline)."""
+
+    @abstractmethod
+    def query(self, key: str, payload: bytes = b"", timeout: float = 0.25) -> bytes | None:
+        """Ask the queryable on ``key``; ``None`` when nobody answers within ``timeout``."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release resources."""
+
+
+class InMemoryTransport(Transport):
+    """Single-process transport: publish delivers synchronously into the subscribers' queues.
+
+    Several roles can share one instance (the serial trainer); queries call the handler inline,
+    so the serial mode is deterministic.
+    """
+
+    def __init__(self) -> None:
+        self._subs: list[Subscription] = []
+        self._servers: dict[str, QueryHandler] = {}
+        self._lock = threading.Lock()
+        self.published: collections.Counter[str] = collections.Counter()
+
+    def publish(self, key: str, payload: bytes) -> None:
+        self.published[key] += 1
+        with self._lock:
+            subs = list(self._subs)
+        for sub in subs:
+            if key_matches(sub.pattern, key):
+                sub.offer(Message(key, payload))
+
+    def subscribe(self, pattern: str, maxsize: int = 1024, newest_only: bool = False) -> Subscription:
+        sub = Subscription(pattern, maxsize=maxsize, newest_only=newest_only)
+        with self._lock:
+            self._subs.append(sub)
+        return sub
+
+    def serve(self, key: str, handler: QueryHandler) -> None:
+        self._servers[key] = handler
+
+    def query(self, key: str, payload: bytes = b"", timeout: float = 0.25) -> bytes | None:
+        handler = self._servers.get(key)
+        if handler is None:
+            return None
+        return handler(payload)
+
+    def close(self) -> None:
+        with self._lock:
+            for sub in self._subs:
+                sub.close()
+            self._subs.clear()
+        self._servers.clear()
