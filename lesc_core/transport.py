@@ -147,6 +147,8 @@ class InMemoryTransport(Transport):
     def query(self, key: str, payload: bytes = b"", timeout: float = 0.25) -> bytes | None:
         handler = self._servers.get(key)
         if handler is None:
+            handler = next((h for k, h in self._servers.items() if key_matches(k, key)), None)
+        if handler is None:
             return None
         return handler(payload)
 

@@ -1,0 +1,136 @@
+"""SAC learner throughput: gradient updates per second for the three SAC instances of the system.
+
+    .venv/bin/python bench/learner_speed.py [--updates 300] [--threads 1] [--batch 128]
+
+| level | input                           | action         | entropy             | target clamp |
+|-------|---------------------------------|----------------|---------------------|--------------|
+| low   | obs ⊕ φ ⊕ g (29 + 4)            | 8, ±16 (Ant)   | auto (−8, α₀ = 1)   | ≤ 0          |
+| high  | obs ⊕ g (29 + 2)                | 2, ±20         | fixed α = 0.2       | [−500, 0]    |
+| flat  | obs ⊕ g (29 + 2), `flat-sac`    | 8, ±16         | auto                | none         |
+
+Also times `Policy.act` on one observation (the actor-process inference path). Writes
+bench/results/learner_speed.json with the machine info.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lesc_core.sac import SAC, Policy, SACConfig
+
+RESULTS = Path(__file__).resolve().parent / "results" / "learner_speed.json"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def cases(batch: int) -> dict[str, tuple[int, float, SACConfig]]:
+    """name → (obs_dim, action bound, config) for the SPEC §3.3/§3.4/§3.13 learners."""
+    low = SACConfig(batch_size=batch, target_clamp=(None, 0.0))
+    high = SACConfig(batch_size=batch, auto_entropy=False, fixed_alpha=0.2, target_clamp=(-500.0, 0.0))
+    flat = SACConfig(batch_size=batch)
+    return {"low": (29 + 4, 16.0, low), "high": (29 + 2, 20.0, high), "flat": (29 + 2, 16.0, flat)}
+
+
+def time_case(obs_dim: int, act_dim: int, bound: float, cfg: SACConfig, updates: int, repeats: int) -> dict[str, float]:
+    sac = SAC(obs_dim, -bound * np.ones(act_dim), bound * np.ones(act_dim), cfg, seed=0)
+    rng = np.random.default_rng(0)
+    n = cfg.batch_size
+    pool = [
+        {
+            "obs": torch.as_tensor(rng.normal(size=(n, obs_dim)), dtype=torch.float32),
+            "action": torch.as_tensor(rng.uniform(-bound, bound, (n, act_dim)), dtype=torch.float32),
+            "reward": torch.as_tensor(-rng.uniform(0, 5, n), dtype=torch.float32),
+            "next_obs": torch.as_tensor(rng.normal(size=(n, obs_dim)), dtype=torch.float32),
+            "mask": torch.ones(n),
+        }
+        for _ in range(8)
+    ]
+    for i in range(30):  # warm-up (allocator, Adam state)
+        sac.update(pool[i % len(pool)])
+    per_update = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for i in range(updates):
+            sac.update(pool[i % len(pool)])
+        per_update.append((time.perf_counter() - t0) / updates)
+    policy = Policy(sac.actor_state_dict())
+    obs = rng.normal(size=obs_dim).astype(np.float32)
+    for _ in range(50):
+        policy.act(obs)
+    t0 = time.perf_counter()
+    for _ in range(500):
+        policy.act(obs)
+    act_us = (time.perf_counter() - t0) / 500 * 1e6
+    best = min(per_update)
+    return {
+        "obs_dim": obs_dim,
+        "act_dim": act_dim,
+        "batch": n,
+        "ms_per_update_best": best * 1e3,
+        "ms_per_update_median": statistics.median(per_update) * 1e3,
+        "updates_per_s": 1.0 / best,
+        "policy_act_us": act_us,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--updates", type=int, default=300, help="updates per timed repeat")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--batch", type=int, default=128)
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    act_dims = {"low": 8, "high": 2, "flat": 8}
+    results = {
+        name: time_case(obs_dim, act_dims[name], bound, cfg, args.updates, args.repeats)
+        for name, (obs_dim, bound, cfg) in cases(args.batch).items()
+    }
+    print(f"{'level':<6} {'obs':>4} {'act':>4} {'batch':>6} {'ms/update':>10} {'median':>8} {'upd/s':>8} {'act µs':>8}")
+    for name, r in results.items():
+        print(
+            f"{name:<6} {r['obs_dim']:>4} {r['act_dim']:>4} {r['batch']:>6} {r['ms_per_update_best']:>10.2f} "
+            f"{r['ms_per_update_median']:>8.2f} {r['updates_per_s']:>8.0f} {r['policy_act_us']:>8.0f}"
+        )
+    machine = {
+        "cpu": cpu_model(),
+        "cores_visible": torch.multiprocessing.cpu_count(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "threads": torch.get_num_threads(),
+        "platform": platform.platform(),
+    }
+    print(f"machine: {machine['cpu']}, torch {machine['torch']}, {machine['threads']} thread(s)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "benchmark": "learner_speed",
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "settings": {"updates": args.updates, "repeats": args.repeats, "hidden": [256, 256]},
+        "machine": machine,
+        "results": results,
+    }
+    args.out.write_text(json.dumps(payload, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

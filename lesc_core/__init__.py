@@ -1,0 +1,21 @@
+"""lesc_core — the pure LESC algorithm: environments, networks, learners, planner and schemas.
+
+No sockets and no files live here; ``services`` wires these roles to Zenoh, MCAP and the CLI.
+The paper's pure functions are re-exported at the top level.
+"""
+
+from lesc_core.landmarks import LandmarkChoice, farthest_point_sampling, select_landmark
+from lesc_core.measures import balance_coefficient, discounted_novelty, normalize_unit, prospect, select_subgoal
+from lesc_core.representation import triplet_loss
+
+__all__ = [
+    "LandmarkChoice",
+    "balance_coefficient",
+    "discounted_novelty",
+    "farthest_point_sampling",
+    "normalize_unit",
+    "prospect",
+    "select_landmark",
+    "select_subgoal",
+    "triplet_loss",
+]

@@ -1,0 +1,380 @@
+"""The actor role: one environment, the high-level decisions of Algorithm 2, and transition batches.
+
+Per training episode (SPEC §3.10)::
+
+    read latest p, actor weights, phase
+    for t in 0 .. T-1:
+        if t % c == 0:
+            if u < p:                   ask the planner            -> source = explore
+                                        (no reply / warming / ...)  -> source = fallback, below
+            elif episodes_train < 300:  a ~ U([-20, 20]^2)         -> source = random
+            else:                       a ~ π_h(· | obs ⊕ g)       -> source = policy
+            subgoal = φ(obs) + a
+        action ~ π_l(· | obs ⊕ φ(obs) ⊕ subgoal); step; append to the outgoing batch
+
+The actor talks only through a :class:`~lesc_core.transport.Transport`; an optional
+:class:`ActorObserver` (MCAP recording in ``services``) sees every step, decision and episode.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections import Counter
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from lesc_core import wire
+from lesc_core.bundles import load_into
+from lesc_core.config import RunConfig
+from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.networks import mlp
+from lesc_core.sac import SquashedGaussianActor
+
+
+class ActorObserver(Protocol):
+    """Receives what an actor does (recording, UI). All methods must be cheap."""
+
+    def on_step(self, record: dict[str, Any]) -> None: ...
+    def on_decision(self, request: dict[str, Any], reply: dict[str, Any] | None) -> None: ...
+    def on_episode(self, summary: wire.EpisodeSummary) -> None: ...
+
+
+class GaussianPolicy:
+    """Inference wrapper: a :class:`SquashedGaussianActor` (``.net``) plus numpy in / out."""
+
+    def __init__(self, in_dim: int, low: np.ndarray, high: np.ndarray, hidden: tuple[int, ...]) -> None:
+        self.net = SquashedGaussianActor(in_dim, low, high, hidden).requires_grad_(False).eval()
+
+    @torch.inference_mode()
+    def act(self, x: np.ndarray, deterministic: bool, generator: torch.Generator | None = None) -> np.ndarray:
+        """(in_dim,) → (A,) float32 in env units; deterministic = centre + half·tanh(μ)."""
+        xt = torch.as_tensor(x, dtype=torch.float32).unsqueeze(0)
+        a = self.net.deterministic(xt) if deterministic else self.net.to_env(self.net.sample(xt, generator)[0])
+        return a[0].numpy().astype(np.float32)
+
+
+def actor_seed(seed: int, actor_index: int) -> int:
+    """Actor k's env seed: seed + 1000·(k+1) (SPEC §4 pitfall 28)."""
+    return seed + 1000 * (actor_index + 1)
+
+
+class Actor:
+    """Runs episodes and publishes them as TransitionBatches on ``transitions/<actor_id>``."""
+
+    def __init__(
+        self,
+        config: RunConfig,
+        transport: Any,
+        actor_id: str = "actor-0",
+        actor_index: int = 0,
+        boot: str | None = None,
+        observer: ActorObserver | None = None,
+        rate_limit: bool = False,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.cfg = config
+        self.tx = transport
+        self.id = actor_id
+        self.boot = boot or uuid.uuid4().hex[:8]
+        self.observer = observer
+        self.rate_limit = rate_limit
+        self.sleep = sleep
+        self.spec = ENV_SPECS[config.env]
+        self.env = make_env(config.env, **config.env_kwargs)
+        self.seed = actor_seed(config.seed, actor_index)
+        self.rng = np.random.default_rng(self.seed)
+        self.torch_gen = torch.Generator().manual_seed(self.seed)
+        self.T, self.c = self.spec.T, config.task.c
+        self.obs_dim, self.act_dim = self.spec.obs_dim, self.spec.act_dim
+        self.act_low = self.env.action_space.low.astype(np.float32)
+        self.act_high = self.env.action_space.high.astype(np.float32)
+        self.flat = config.algo == "flat"
+        self.hl_scale = config.high.action_scale
+        self._weights_sub = transport.subscribe("weights/actor", newest_only=True)
+        self._status_sub = transport.subscribe("status/learner/*", newest_only=True)
+        self.status: wire.LearnerStatus | None = None
+        self.weights_version = -1
+        self.phi_version = -1
+        self.seq = 0
+        self.episodes_run = 0
+        self.env_steps = 0
+        self.counters: Counter[str] = Counter()
+        self._first_reset = True
+        self._planner_ms: list[float] = []
+        self._build_networks()
+
+    # ------------------------------------------------------------------ weights and status
+    def _build_networks(self) -> None:
+        D, A = self.obs_dim, self.act_dim
+        box = np.full(2, self.hl_scale, np.float32)
+        if self.flat:
+            self.flat_pi = GaussianPolicy(D + 2, self.act_low, self.act_high, self.cfg.flat.hidden)
+        else:
+            self.hi_pi = GaussianPolicy(D + 2, -box, box, self.cfg.high.hidden)
+            self.lo_pi = GaussianPolicy(D + 4, self.act_low, self.act_high, self.cfg.low.hidden)
+            self.phi = mlp([D, *self.cfg.phi.hidden, 2]).eval()
+
+    def load_weights(self, payload: bytes) -> bool:
+        """Install an actor bundle; returns False (and counts it) when it is malformed or old."""
+        try:
+            header, tensors = wire.decode_weights(payload)
+            if header.bundle != "actor" or header.obs_dim != self.obs_dim:
+                raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
+            if header.version <= self.weights_version:
+                return False
+            if self.flat:
+                load_into(self.flat_pi.net, tensors, "flat_actor")
+            else:
+                load_into(self.hi_pi.net, tensors, "hi_actor")
+                load_into(self.lo_pi.net, tensors, "lo_actor")
+                load_into(self.phi, tensors, "phi")
+        except (wire.WireError, KeyError, RuntimeError) as exc:
+            self.counters["malformed_weights"] += 1
+            self._last_error = str(exc)
+            return False
+        self.weights_version, self.phi_version = header.version, header.phi_version
+        return True
+
+    def refresh(self) -> None:
+        """Take the newest weights and learner status that arrived (non-blocking)."""
+        msg = self._weights_sub.latest()
+        if msg is not None:
+            self.load_weights(msg.payload)
+        if self.weights_version < 0:
+            reply = self.tx.query("weights/actor/latest", b"", timeout=1.0)
+            if reply:
+                self.load_weights(reply)
+        st = self._status_sub.latest()
+        if st is not None:
+            try:
+                self.status = wire.decode_json(st.payload, wire.LearnerStatus)
+            except wire.WireError:
+                self.counters["malformed_status"] += 1
+
+    @property
+    def phase(self) -> str:
+        return self.status.phase if self.status else "collect"
+
+    # ------------------------------------------------------------------ small helpers
+    @torch.inference_mode()
+    def phi_of(self, obs: np.ndarray) -> np.ndarray:
+        """φ(obs) with the actor's current weights; (D,) → (2,)."""
+        return self.phi(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float32)
+
+    def _decide(self, obs: np.ndarray, xy: np.ndarray, goal: np.ndarray, episode: str, t: int,
+                sources: Counter[str], fallbacks: Counter[str], explore_log: list[tuple[float, bool]]
+                ) -> tuple[np.ndarray, str]:
+        """One high-level decision (the ``t % c == 0`` branch of Algorithm 2)."""
+        st = self.status
+        p = st.p if st else 0.0
+        source = None
+        if self.cfg.explore.p_mode != "off" and self.rng.random() < p:
+            action, reason = self._ask_planner(obs, xy, goal, episode, t, explore_log)
+            if action is not None:
+                return action, "explore"
+            fallbacks[reason] += 1
+            source = "fallback"
+        episodes_train = st.episodes_train if st else 0
+        if episodes_train < self.cfg.explore.hl_warmup_episodes:
+            action = self.rng.uniform(-self.hl_scale, self.hl_scale, 2).astype(np.float32)
+            return action, source or "random"
+        x = np.concatenate([obs, goal]).astype(np.float32)
+        return self.hi_pi.act(x, deterministic=False, generator=self.torch_gen), source or "policy"
+
+    def _ask_planner(self, obs: np.ndarray, xy: np.ndarray, goal: np.ndarray, episode: str, t: int,
+                     explore_log: list[tuple[float, bool]]) -> tuple[np.ndarray | None, str]:
+        req = wire.SelectRequest(
+            request_id=f"{self.id}-{self.boot}-{self.seq}-{t}", actor=self.id, episode=episode, t=t,
+            obs=obs.tolist(), xy=xy.tolist(), goal=goal.tolist(), phi_version=self.phi_version,
+        )
+        t0 = time.perf_counter()
+        raw = self.tx.query("planner/select", wire.encode_json(req), timeout=self.cfg.system.planner_timeout_s)
+        self._planner_ms.append((time.perf_counter() - t0) * 1e3)
+        if raw is None:
+            reason = getattr(self.tx, "last_query_error", None) or "no_reply"
+            if self.observer:
+                self.observer.on_decision(req.model_dump(by_alias=True, exclude={"obs"}), None)
+            return None, reason
+        try:
+            reply = wire.decode_json(raw, wire.SelectReply)
+        except wire.WireError:
+            return None, "malformed"
+        if self.observer:
+            self.observer.on_decision(req.model_dump(by_alias=True, exclude={"obs"}),
+                                      reply.model_dump(by_alias=True))
+        if reply.status != "ok" or reply.action is None:
+            return None, reply.status
+        if reply.versions.get("phi", self.phi_version) != self.phi_version:
+            self.counters["phi_version_mismatch"] += 1
+        explore_log.append((float(reply.alpha or 0.0), reply.path_found))
+        return np.asarray(reply.action, np.float32), "explore"
+
+    # ------------------------------------------------------------------ the episode
+    def _reset(self, random_start: bool) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        seed = self.seed if self._first_reset else None
+        self._first_reset = False
+        return self.env.reset(seed=seed, options={"random_start": random_start})
+
+    def run_episode(self) -> wire.EpisodeSummary | None:
+        """Run one episode in the learner's current phase; None while the learner is fitting."""
+        self.refresh()
+        phase = self.phase
+        if phase in ("fit", "done") or (phase == "train" and self.weights_version < 0):
+            return None
+        kind = "pretrain" if phase == "collect" and not self.flat else "train"
+        obs_d, info = self._reset(random_start=kind == "pretrain")
+        episode = f"{self.id}-{self.boot}-{self.episodes_run}"
+        goal = obs_d["desired_goal"].astype(np.float32)
+        T, c, D, A = self.T, self.c, self.obs_dim, self.act_dim
+        buf = {
+            "obs": np.zeros((T, D), np.float32), "xy": np.zeros((T, 2), np.float32),
+            "action": np.zeros((T, A), np.float32), "reward": np.zeros(T, np.float32),
+            "success": np.zeros(T, np.uint8), "hl_action": np.zeros((T, 2), np.float32),
+            "hl_t0": np.zeros(T, np.int32), "hl_source": np.full(T, wire.SOURCE_CODES["none"], np.uint8),
+        }
+        sources: Counter[str] = Counter()
+        fallbacks: Counter[str] = Counter()
+        explore_log: list[tuple[float, bool]] = []
+        self._planner_ms = []
+        obs = obs_d["observation"].astype(np.float32)
+        xy = np.asarray(info["xy"], np.float32)
+        subgoal = np.zeros(2, np.float32)
+        hl_action = np.zeros(2, np.float32)
+        source = "none"
+        ret, first_success, sent_upto = 0.0, None, 0
+        t_start = time.perf_counter()
+        for t in range(T):
+            if kind == "pretrain":
+                action = self.rng.uniform(self.act_low, self.act_high).astype(np.float32)
+            elif self.flat:
+                action = self.flat_pi.act(np.concatenate([obs, goal]), False, self.torch_gen)
+            else:
+                phi_s = self.phi_of(obs)
+                if t % c == 0:
+                    raw, source = self._decide(obs, xy, goal, episode, t, sources, fallbacks, explore_log)
+                    hl_action = np.clip(raw, -self.hl_scale, self.hl_scale).astype(np.float32)
+                    subgoal = phi_s + raw
+                    sources[source] += 1
+                    buf_t0 = t
+                x = np.concatenate([obs, phi_s, subgoal]).astype(np.float32)
+                action = self.lo_pi.act(x, False, self.torch_gen)
+            next_d, reward, _term, _trunc, info = self.env.step(action)
+            buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
+            buf["reward"][t], buf["success"][t] = reward, bool(info["is_success"])
+            if kind == "train" and not self.flat:
+                buf["hl_action"][t], buf["hl_t0"][t] = hl_action, buf_t0
+                buf["hl_source"][t] = wire.SOURCE_CODES[source]
+            else:
+                buf["hl_t0"][t] = t - t % c
+            ret += float(reward)
+            if info["is_success"] and first_success is None:
+                first_success = t
+            if self.observer:
+                self.observer.on_step(self._step_record(episode, t, kind, obs, xy, action, float(reward),
+                                                        bool(info["is_success"]), subgoal, hl_action,
+                                                        source, goal))
+            obs = next_d["observation"].astype(np.float32)
+            xy = np.asarray(info["xy"], np.float32)
+            self.env_steps += 1
+            if t + 1 - sent_upto == self.cfg.system.batch_steps or t == T - 1:
+                self._send(buf, sent_upto, t + 1, episode, kind, goal, obs, xy, final=t == T - 1)
+                sent_upto = t + 1
+        self.episodes_run += 1
+        elapsed = time.perf_counter() - t_start
+        pm = np.array(self._planner_ms) if self._planner_ms else None
+        summary = wire.EpisodeSummary(
+            run=self.cfg.run, actor=self.id, episode=episode, kind=kind, length=T, ret=ret,
+            success=first_success is not None, first_success_t=first_success,
+            final_dist=float(np.linalg.norm(xy - goal)), sources=dict(sources), fallbacks=dict(fallbacks),
+            planner_ms_p50=float(np.percentile(pm, 50)) if pm is not None else None,
+            planner_ms_p99=float(np.percentile(pm, 99)) if pm is not None else None,
+            env_steps_per_s=T / max(elapsed, 1e-9), weights_version=self.weights_version,
+            alpha_mean=float(np.mean([a for a, _ in explore_log])) if explore_log else None,
+            landmark_reachable=float(np.mean([r for _, r in explore_log])) if explore_log else None,
+        )
+        self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
+        if self.observer:
+            self.observer.on_episode(summary)
+        return summary
+
+    def _send(self, buf: dict[str, np.ndarray], lo: int, hi: int, episode: str, kind: str,
+              goal: np.ndarray, final_obs: np.ndarray, final_xy: np.ndarray, final: bool) -> None:
+        if self.rate_limit:
+            self._wait_for_allowance()
+        header = wire.BatchHeader(
+            run=self.cfg.run, actor=self.id, boot=self.boot, seq=self.seq, episode=episode, kind=kind,
+            t0=lo, n=hi - lo, final=final, weights_version=self.weights_version,
+            phi_version=self.phi_version, env_id=self.cfg.env, sent_ns=time.time_ns(),
+        )
+        arrays = {k: v[lo:hi] for k, v in buf.items()}
+        arrays["goal"] = goal
+        if final:
+            arrays["final_obs"], arrays["final_xy"] = final_obs, final_xy
+        self.tx.publish(f"transitions/{self.id}", wire.encode_batch(header, arrays))
+        self.seq += 1
+
+    def _wait_for_allowance(self) -> None:
+        """Rate limit (SPEC §5.5): wait while the learner's env_steps ≥ env_steps_allowed."""
+        waited = 0.0
+        while True:
+            self.refresh()
+            st = self.status
+            if st is None or st.stop or st.env_steps < st.env_steps_allowed:
+                break
+            self.sleep(0.05)
+            waited += 0.05
+        self.counters["rate_limited_ms"] += int(waited * 1000)
+
+    def _step_record(self, episode: str, t: int, kind: str, obs: np.ndarray, xy: np.ndarray,
+                     action: np.ndarray, reward: float, success: bool, subgoal: np.ndarray,
+                     hl_action: np.ndarray, source: str, goal: np.ndarray) -> dict[str, Any]:
+        return {
+            "run": self.cfg.run, "actor": self.id, "episode": episode, "t": t, "kind": kind,
+            "env_step": self.env_steps, "xy": xy.tolist(), "obs": obs.tolist(), "action": action.tolist(),
+            "reward": reward, "success": success, "subgoal": subgoal.tolist(),
+            "hl_action": hl_action.tolist(), "hl_source": source, "goal": goal.tolist(),
+            "weights_version": self.weights_version,
+        }
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, episodes: int, env_steps: int) -> wire.EvalResult:
+        """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12)."""
+        self.refresh()
+        env = make_env(self.cfg.env, terminate_on_success=True, **self.cfg.env_kwargs)
+        successes, steps, dists = 0, [], []
+        for j in range(episodes):
+            obs_d, info = env.reset(seed=self.cfg.seed + 100_000 + j)
+            goal = obs_d["desired_goal"].astype(np.float32)
+            obs = obs_d["observation"].astype(np.float32)
+            subgoal = np.zeros(2, np.float32)
+            done, t, success = False, 0, False
+            while not done:
+                if self.flat:
+                    action = self.flat_pi.act(np.concatenate([obs, goal]), True)
+                else:
+                    phi_s = self.phi_of(obs)
+                    if t % self.c == 0:
+                        subgoal = phi_s + self.hi_pi.act(np.concatenate([obs, goal]), True)
+                    action = self.lo_pi.act(np.concatenate([obs, phi_s, subgoal]), True)
+                obs_d, _r, term, trunc, info = env.step(action)
+                obs = obs_d["observation"].astype(np.float32)
+                t += 1
+                success = success or bool(info["is_success"])
+                done = term or trunc
+            successes += int(success)
+            steps.append(t)
+            dists.append(float(np.linalg.norm(np.asarray(info["xy"]) - goal)))
+        env.close()
+        result = wire.EvalResult(
+            run=self.cfg.run, evaluator=self.id, env_steps=env_steps, weights_version=self.weights_version,
+            episodes=episodes, success_rate=successes / episodes, steps=steps, final_dist=dists,
+        )
+        self.tx.publish(f"eval/{self.id}", wire.encode_json(result))
+        return result
+
+    def close(self) -> None:
+        self.env.close()

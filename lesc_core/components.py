@@ -1,0 +1,432 @@
+"""The three auxiliary learners: representation φ (SPEC §3.5), RND novelty (§3.6) and the goal-conditioned
+value V (§3.7).
+
+Each learner owns its torch networks and Adam optimiser, trains from an :class:`EpisodeReplay`, and exports a
+flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, SPEC §5.6/§5.15).
+Network initialisation is seeded without touching the global torch RNG.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Sequence
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from lesc_core.measures import discounted_novelty
+from lesc_core.networks import mlp, polyak_update
+from lesc_core.replay import EpisodeReplay
+from lesc_core.representation import stability_regulariser, triplet_loss
+
+__all__ = ["PhiLearner", "RNDLearner", "ValueLearner"]
+
+Tensors = dict[str, torch.Tensor]
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def _seeded_mlp(sizes: Sequence[int], seed: int) -> nn.Sequential:
+    """``mlp(sizes)`` with PyTorch default init drawn from ``seed`` (global RNG left untouched)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return mlp(list(sizes))
+
+
+def _module_tensors(prefix: str, module: nn.Module) -> Tensors:
+    return {f"{prefix}.{k}": v.detach().clone().contiguous() for k, v in module.state_dict().items()}
+
+
+def _optim_tensors(prefix: str, opt: torch.optim.Optimizer) -> Tensors:
+    """Adam state as ``<prefix>.<param index>.<step|exp_avg|exp_avg_sq>`` tensors (hyper-parameters come
+    from the constructor, not the checkpoint)."""
+    out: Tensors = {}
+    for idx, st in opt.state_dict()["state"].items():
+        for k, v in st.items():
+            out[f"{prefix}.{idx}.{k}"] = torch.as_tensor(v).detach().clone().contiguous()
+    return out
+
+
+def _load_module(prefix: str, module: nn.Module, sd: Tensors) -> None:
+    keys = module.state_dict().keys()
+    module.load_state_dict({k: sd[f"{prefix}.{k}"] for k in keys})
+
+
+def _load_optim(prefix: str, opt: torch.optim.Optimizer, sd: Tensors) -> None:
+    """Restore the Adam state written by :func:`_optim_tensors`; a dict without it leaves ``opt`` as is."""
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, v in sd.items():
+        if key.startswith(prefix + "."):
+            idx, name = key[len(prefix) + 1 :].split(".", 1)
+            state.setdefault(int(idx), {})[name] = v.clone()
+    if state:
+        full = opt.state_dict()
+        opt.load_state_dict({"state": state, "param_groups": full["param_groups"]})
+
+
+def _to_tensor(x: np.ndarray, device: torch.device) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
+
+
+@torch.no_grad()
+def _batched_numpy(net: nn.Module, x: np.ndarray, device: torch.device, chunk: int = 4096) -> np.ndarray:
+    """Run ``net`` on (N, ·) numpy in chunks; returns (N, out) float32 numpy."""
+    outs = [net(_to_tensor(x[i : i + chunk], device)).cpu().numpy() for i in range(0, len(x), chunk)]
+    return np.concatenate(outs) if outs else np.zeros((0, net[-1].out_features), np.float32)
+
+
+# ---------------------------------------------------------------------------------------------- φ
+class PhiLearner:
+    """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (SPEC §3.5, paper Eq. 9).
+
+    A round is ``begin_round`` → ``train_steps`` (any number of slices) → ``end_round``. Anchors are
+    (slot, t) with t ∈ [0, T − c]; each keeps its last triplet loss (initially 1). At round start the
+    anchors are sorted by loss (ties broken at random); every step draws ``batch_size`` anchors from the
+    highest-loss ``anchor_frac`` and ``reg_batch_size`` regulariser states from the lowest-loss ``reg_frac``
+    (``reg_pool="hess_code"``: the highest-loss ``reg_frac``) and minimises
+    L = L_tri + λ·mean_b ½‖φ(s_b) − φ_old(s_b)‖², φ_old frozen at round start (no regulariser in round 0).
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        c: int,
+        lr: float = 1e-4,
+        hidden: Sequence[int] = (100, 100),
+        form: Literal["hess", "paper"] = "hess",
+        margin: float | None = None,
+        batch_size: int = 100,
+        reg_batch_size: int = 100,
+        anchor_frac: float = 0.5,
+        reg_frac: float = 0.7,
+        reg_pool: Literal["lowest", "hess_code"] = "lowest",
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ):
+        self.obs_dim, self.c, self.form = obs_dim, int(c), form
+        self.margin = margin if margin is not None else (1.0 if form == "hess" else math.sqrt(2.0))
+        self.batch_size, self.reg_batch_size = batch_size, reg_batch_size
+        self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
+        self.device = torch.device(device)
+        self.net = _seeded_mlp([obs_dim, *hidden, 2], seed).to(self.device)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.phi_old: nn.Module | None = None
+        self.rng = np.random.default_rng(seed + 17)
+        self.prio = np.ones((0, 0), np.float32)  # (n_slots, T − c + 1) last triplet loss per anchor
+        self.prio_seq = np.zeros(0, np.int64)  # insert_seq each slot's priorities belong to
+        self.round_index = 0  # completed rounds
+        self.in_round = False
+        self.round_steps = 0
+        self.lam = 0.0
+        self._anchors: tuple[np.ndarray, np.ndarray] | None = None
+        self._reg: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _loss_terms(self, phi_t: torch.Tensor, phi_1: torch.Tensor, phi_c: torch.Tensor) -> torch.Tensor:
+        if self.form == "hess":
+            return triplet_loss(phi_t, phi_1, phi_c, margin=self.margin, form="hess", reduction="none")
+        return triplet_loss(phi_t, phi_1, phi_c, form="paper", reduction="none", zeta=self.margin)
+
+    def _sync_priorities(self, replay: EpisodeReplay) -> None:
+        """(Re)allocate priorities for the buffer's shape; slots refilled since last sync restart at 1."""
+        shape = (replay.n_slots, replay.T - self.c + 1)
+        if self.prio.shape != shape:
+            self.prio = np.ones(shape, np.float32)
+            self.prio_seq = np.full(replay.n_slots, -1, np.int64)
+        stale = replay.insert_seq != self.prio_seq
+        self.prio[stale] = 1.0
+        self.prio_seq = replay.insert_seq.copy()
+
+    def begin_round(self, replay: EpisodeReplay, lam: float) -> None:
+        """Freeze φ_old (none in round 0), snapshot and sort the anchor priorities, fix λ for the round."""
+        if replay.n_episodes == 0:
+            raise ValueError("φ round needs at least one stored episode")
+        self._sync_priorities(replay)
+        slots = replay.all_slots()
+        n_t = self.prio.shape[1]
+        loss = self.prio[slots].reshape(-1)
+        perm = self.rng.permutation(loss.size)
+        order = perm[np.argsort(-loss[perm], kind="stable")]  # highest loss first, random ties
+        n_top = max(1, math.ceil(self.anchor_frac * loss.size))
+        n_reg = max(1, math.ceil(self.reg_frac * loss.size))
+        top = order[:n_top]
+        reg = order[:n_reg] if self.reg_pool == "hess_code" else order[-n_reg:]
+        self._anchors = (slots[top // n_t], top % n_t)
+        self._reg = (slots[reg // n_t], reg % n_t)
+        if self.round_index > 0:
+            self.phi_old = copy.deepcopy(self.net).requires_grad_(False)
+        else:
+            self.phi_old = None
+        self.lam = float(lam)
+        self.in_round, self.round_steps = True, 0
+
+    def train_steps(self, n: int, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
+        """Run ``n`` gradient steps of the current round; per-anchor losses are written back to the
+        priorities (used for sorting at the next round start). Returns mean metrics over the ``n`` steps."""
+        if not self.in_round or self._anchors is None or self._reg is None:
+            raise RuntimeError("call begin_round before train_steps")
+        a_s, a_t = self._anchors
+        r_s, r_t = self._reg
+        c, B, R = self.c, self.batch_size, self.reg_batch_size
+        use_reg = self.phi_old is not None and self.lam > 0.0
+        tot = np.zeros(3)
+        for _ in range(n):
+            i = rng.integers(0, a_s.size, B)
+            s, t = a_s[i], a_t[i]
+            parts = [replay.obs[s, t], replay.obs[s, t + 1], replay.obs[s, t + c]]
+            if use_reg:
+                j = rng.integers(0, r_s.size, R)
+                parts.append(replay.obs[r_s[j], r_t[j]])
+            x = _to_tensor(np.concatenate(parts), self.device)
+            out = self.net(x)
+            per = self._loss_terms(out[:B], out[B : 2 * B], out[2 * B : 3 * B])
+            l_tri = per.mean()
+            loss = l_tri
+            l_reg = torch.zeros(())
+            if use_reg:
+                assert self.phi_old is not None
+                with torch.no_grad():
+                    old = self.phi_old(x[3 * B :])
+                l_reg = stability_regulariser(out[3 * B :], old)
+                loss = l_tri + self.lam * l_reg
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.opt.step()
+            keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
+            self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
+            tot += (loss.item(), l_tri.item(), l_reg.item())
+        self.round_steps += n
+        tot /= max(n, 1)
+        return {
+            "phi_loss": float(tot[0]),
+            "phi_triplet": float(tot[1]),
+            "phi_reg": float(tot[2]),
+            "phi_round_steps": float(self.round_steps),
+        }
+
+    def end_round(self) -> dict[str, float]:
+        """Close the round (the caller then runs the V catch-up and commits via ``replay.set_phi``)."""
+        if not self.in_round:
+            raise RuntimeError("no φ round in progress")
+        filled = self.prio_seq >= 0
+        metrics = {
+            "phi_round": float(self.round_index),
+            "phi_round_steps": float(self.round_steps),
+            "phi_prio_mean": float(self.prio[filled].mean()) if filled.any() else 1.0,
+        }
+        self.round_index += 1
+        self.in_round, self._anchors, self._reg = False, None, None
+        return metrics
+
+    @torch.no_grad()
+    def triplet_eval(self, replay: EpisodeReplay, batch: int, rng: np.random.Generator) -> dict[str, float]:
+        """Diagnostics on ``batch`` uniform anchors: mean triplet loss, mean ‖Δφ‖ over 1 and c steps."""
+        s, t = replay.sample_triplet_indices(batch, self.c, rng)
+        p = [torch.as_tensor(self.phi_numpy(o)) for o in replay.triplet_obs(s, t, self.c)]
+        return {
+            "phi_triplet": float(self._loss_terms(*p).mean()),
+            "phi_dist_1": float((p[0] - p[1]).norm(dim=1).mean()),
+            "phi_dist_c": float((p[0] - p[2]).norm(dim=1).mean()),
+        }
+
+    def phi_numpy(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """φ(obs): (N, D) → (N, 2) float32, batched, no grad. Pass it to ``EpisodeReplay.set_phi``."""
+        return _batched_numpy(self.net, obs, self.device, chunk)
+
+    def weights_state_dict(self) -> Tensors:
+        """Network tensors only, ``phi.<key>`` (the φ entry of both bundles, SPEC §5.6)."""
+        return _module_tensors("phi", self.net)
+
+    def state_dict(self) -> Tensors:
+        """``phi.*``, ``phi_opt.*``, ``phi_old.*`` (if frozen), ``phi_prio.values/seq``, ``phi_meta.round``.
+        The in-round anchor pools are not saved: after a restore, start a new round."""
+        sd = {**_module_tensors("phi", self.net), **_optim_tensors("phi_opt", self.opt)}
+        if self.phi_old is not None:
+            sd.update(_module_tensors("phi_old", self.phi_old))
+        sd["phi_prio.values"] = torch.from_numpy(self.prio.copy())
+        sd["phi_prio.seq"] = torch.from_numpy(self.prio_seq.copy())
+        sd["phi_meta.round"] = torch.tensor(self.round_index, dtype=torch.int64)
+        return sd
+
+    def load_state_dict(self, sd: Tensors) -> None:
+        """Inverse of :meth:`state_dict`; a ``weights_state_dict`` (bundle) restores the network only."""
+        _load_module("phi", self.net, sd)
+        _load_optim("phi_opt", self.opt, sd)
+        if any(k.startswith("phi_old.") for k in sd):
+            self.phi_old = copy.deepcopy(self.net).requires_grad_(False)
+            _load_module("phi_old", self.phi_old, sd)
+        if "phi_prio.values" in sd:
+            self.prio = sd["phi_prio.values"].numpy().astype(np.float32).copy()
+            self.prio_seq = sd["phi_prio.seq"].numpy().astype(np.int64).copy()
+        if "phi_meta.round" in sd:
+            self.round_index = int(sd["phi_meta.round"])
+        self.in_round = False
+
+
+# ---------------------------------------------------------------------------------------------- RND
+class RNDLearner:
+    """Random network distillation (SPEC §3.6, paper Eq. 5/6): fixed random target f̄ and trained
+    predictor f̂, both obs → 128 → 128 → 128 (ReLU, linear output, PyTorch default init, seeded).
+
+    ``hidden`` lists the widths after the input; the last one is the output. Loss = MSE (paper text; Eq. 5
+    prints a norm); error e(s) = ‖f̄(s) − f̂(s)‖₂ (the norm)."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        hidden: Sequence[int] = (128, 128, 128),
+        lr: float = 1e-3,
+        batch_size: int = 128,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ):
+        self.device = torch.device(device)
+        self.batch_size = batch_size
+        self.target = _seeded_mlp([obs_dim, *hidden], seed).to(self.device).requires_grad_(False)
+        self.predictor = _seeded_mlp([obs_dim, *hidden], seed + 1).to(self.device)
+        self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr)
+        self.updates = 0
+
+    def update(self, obs: np.ndarray) -> dict[str, float]:
+        """One Adam step on MSE(f̂(obs), f̄(obs)) (Eq. 5) for a batch obs (B, D)."""
+        x = _to_tensor(obs, self.device)
+        with torch.no_grad():
+            y = self.target(x)
+        loss = torch.nn.functional.mse_loss(self.predictor(x), y)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        self.updates += 1
+        return {"rnd_loss": loss.item()}
+
+    def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
+        """One update on ``batch_size`` states uniform over B (all kinds)."""
+        return self.update(replay.sample_states(self.batch_size, rng))
+
+    @torch.no_grad()
+    def errors(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """e(s) = ‖f̄(s) − f̂(s)‖₂ for obs (N, D) → (N,) float32."""
+        out = []
+        for i in range(0, len(obs), chunk):
+            x = _to_tensor(obs[i : i + chunk], self.device)
+            out.append(torch.linalg.vector_norm(self.target(x) - self.predictor(x), dim=1).cpu().numpy())
+        return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+    def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float) -> np.ndarray:
+        """Eq. 6 along each stored episode: N(s_i) = Σ_j γ^j e(s_{i+jc}), never past s_T.
+
+        slots (n,) → (n, T+1) float64 (row k belongs to ``slots[k]``; use ``replay.pool_slots()`` for the
+        planner pool)."""
+        slots = np.asarray(slots)
+        e = self.errors(replay.obs[slots].reshape(-1, replay.obs_dim)).reshape(slots.size, replay.T + 1)
+        return np.stack([discounted_novelty(row, c, gamma) for row in e]) if slots.size else e.astype(float)
+
+    def weights_state_dict(self) -> Tensors:
+        """``rnd_predictor.*`` and ``rnd_target.*`` (planner bundle, SPEC §5.6)."""
+        return {
+            **_module_tensors("rnd_predictor", self.predictor),
+            **_module_tensors("rnd_target", self.target),
+        }
+
+    def state_dict(self) -> Tensors:
+        return {**self.weights_state_dict(), **_optim_tensors("rnd_opt", self.opt)}
+
+    def load_state_dict(self, sd: Tensors) -> None:
+        _load_module("rnd_predictor", self.predictor, sd)
+        _load_module("rnd_target", self.target, sd)
+        _load_optim("rnd_opt", self.opt, sd)
+
+
+# ---------------------------------------------------------------------------------------------- V
+class ValueLearner:
+    """Goal-conditioned value V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1 (SPEC §3.7, paper Eq. 3).
+
+    Reward R(s′, g) = 0 if ‖φ(s′) − g‖₂ < δ else −1; reaching is terminal; TD(0) target
+    y = R + γ(1 − reached)V′(s′, g) clamped to [−1/(1−γ), 0], V′ a polyak target network; MSE loss. So −V is a
+    discounted step count, V(k) = −(1 − γ^k)/(1 − γ). Every output of V is clamped to the same range."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        hidden: Sequence[int] = (256, 256),
+        lr: float = 3e-4,
+        batch_size: int = 256,
+        polyak: float = 0.005,
+        delta: float = 1.0,
+        gamma: float = 0.99,
+        future_prob: float = 0.8,
+        window: int = 200,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ):
+        self.device = torch.device(device)
+        self.batch_size, self.polyak, self.delta, self.gamma = batch_size, polyak, delta, gamma
+        self.future_prob, self.window = future_prob, window
+        self.v_min = -1.0 / (1.0 - gamma)
+        self.net = _seeded_mlp([obs_dim + 4, *hidden, 1], seed).to(self.device)
+        self.target = copy.deepcopy(self.net).requires_grad_(False)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.updates = 0
+
+    def _v(self, net: nn.Module, obs: torch.Tensor, phi: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return net(torch.cat([obs, phi, goal], dim=1)).squeeze(1)
+
+    def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
+        """One TD(0) step on a ``sample_value`` batch (keys obs, phi, next_obs, next_phi, goal)."""
+        obs, phi, nobs, nphi, goal = (
+            _to_tensor(batch[k], self.device) for k in ("obs", "phi", "next_obs", "next_phi", "goal")
+        )
+        with torch.no_grad():
+            reached = (torch.linalg.vector_norm(nphi - goal, dim=1) < self.delta).float()
+            v_next = self._v(self.target, nobs, nphi, goal).clamp(self.v_min, 0.0)
+            y = ((reached - 1.0) + self.gamma * (1.0 - reached) * v_next).clamp(self.v_min, 0.0)
+        v = self._v(self.net, obs, phi, goal)
+        loss = torch.nn.functional.mse_loss(v, y)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        polyak_update(self.target, self.net, self.polyak)
+        self.updates += 1
+        return {"v_loss": loss.item(), "v_mean": v.mean().item(), "v_reached": reached.mean().item()}
+
+    def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
+        """One update on ``batch_size`` transitions from ``replay.sample_value`` (current φ cache)."""
+        return self.update(replay.sample_value(self.batch_size, rng, self.future_prob, self.window))
+
+    @torch.no_grad()
+    def value(self, obs: np.ndarray, phi: np.ndarray, goal: np.ndarray, chunk: int = 8192) -> np.ndarray:
+        """V(s, g) for obs (B, D), φ(obs) (B, 2), goal (B, 2) in φ-space → (B,) float32 in [−1/(1−γ), 0]."""
+        x = np.concatenate([obs, phi, goal], axis=1).astype(np.float32)
+        return _batched_numpy(self.net, x, self.device, chunk)[:, 0].clip(self.v_min, 0.0)
+
+    def value_fn_for(
+        self, phi_fn: Callable[[np.ndarray], np.ndarray]
+    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """A planner-facing V: ``fn(obs (B, D), goal (B, 2)) -> (B,)`` with φ(obs) from ``phi_fn``."""
+
+        def fn(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+            obs = np.asarray(obs, np.float32)
+            return self.value(obs, phi_fn(obs), np.asarray(goal, np.float32))
+
+        return fn
+
+    def weights_state_dict(self) -> Tensors:
+        """``v.*`` (planner bundle, SPEC §5.6)."""
+        return _module_tensors("v", self.net)
+
+    def state_dict(self) -> Tensors:
+        return {
+            **_module_tensors("v", self.net),
+            **_module_tensors("v_target", self.target),
+            **_optim_tensors("v_opt", self.opt),
+        }
+
+    def load_state_dict(self, sd: Tensors) -> None:
+        """Inverse of :meth:`state_dict`; from a bundle (no ``v_target.*``) the target copies the network."""
+        _load_module("v", self.net, sd)
+        if any(k.startswith("v_target.") for k in sd):
+            _load_module("v_target", self.target, sd)
+        else:
+            self.target.load_state_dict(self.net.state_dict())
+        _load_optim("v_opt", self.opt, sd)

@@ -1,0 +1,243 @@
+"""The run configuration: one pydantic model with every hyper-parameter (SPEC §3.14).
+
+Precedence, lowest first: field defaults → per-task defaults (c, n_cov, T, budget) → preset →
+config file (JSON / YAML / TOML) → ``--set a.b=value`` overrides. Validation errors are turned
+into one readable :class:`ConfigError` at start-up.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PresetName = Literal["lesc", "fixed-alpha-0.5", "novelty-only", "prospect-only", "no-explore", "flat-sac"]
+PRESETS: dict[str, dict[str, Any]] = {
+    "lesc": {},
+    "fixed-alpha-0.5": {"explore": {"alpha_mode": "fixed", "fixed_alpha": 0.5}},
+    "novelty-only": {"explore": {"alpha_mode": "fixed", "fixed_alpha": 1.0}},
+    "prospect-only": {"explore": {"alpha_mode": "fixed", "fixed_alpha": 0.0}},
+    "no-explore": {"explore": {"p_mode": "off"}},
+    "flat-sac": {"algo": "flat", "explore": {"p_mode": "off"}},
+}
+"""Paper ablations (SPEC §3.13) as config overrides."""
+
+TASK_DEFAULTS: dict[str, dict[str, Any]] = {
+    "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
+    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
+    "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
+    "lesc/AntMazeImages-v0": {
+        "task": {"c": 20, "n_cov": 20},
+        "max_env_steps": 1_000_000,
+        "phi": {"lam_switch_episodes": 1000},
+    },
+    "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, "max_env_steps": 3_000_000},
+    "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, "max_env_steps": 3_000_000},
+}
+"""Per-task values that belong to the task config, not the env (SPEC §2.1, §3.14)."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class TaskConfig(_Section):
+    c: int = Field(20, ge=1, description="low-level horizon = high-level period")
+    n_cov: int = Field(20, ge=1, description="number of FPS landmarks")
+    r_g: float = Field(20.0, gt=0, description="candidate radius in φ-space")
+
+
+class SACSection(_Section):
+    hidden: tuple[int, ...] = (256, 256)
+    lr: float = Field(3e-4, gt=0)
+    batch_size: int = Field(128, ge=1)
+    polyak: float = Field(0.005, gt=0, le=1)
+    auto_entropy: bool = True
+    alpha_init: float = Field(1.0, gt=0)
+    fixed_alpha: float = Field(0.2, ge=0)
+
+
+class HighConfig(SACSection):
+    auto_entropy: bool = False
+    action_scale: float = Field(20.0, gt=0, description="subgoal action box ±scale in φ-space")
+    min_transitions: int = Field(128, ge=1)
+
+
+class PhiConfig(_Section):
+    lr: float = Field(1e-4, gt=0)
+    hidden: tuple[int, ...] = (100, 100)
+    form: Literal["hess", "paper"] = "hess"
+    round0_steps: int = Field(50_000, ge=0)
+    steps_per_round: int = Field(50_000, ge=0)
+    round_interval: int = Field(100, ge=1, description="I: training episodes between φ rounds")
+    slice_steps: int = Field(500, ge=1)
+    lam_early: float = 0.001
+    lam_late: float = 0.1
+    lam_switch_episodes: int = 500
+    reg_pool: Literal["lowest", "hess_code"] = "lowest"
+    batch_size: int = 100
+
+
+class RNDConfig(_Section):
+    hidden: tuple[int, ...] = (128, 128, 128)
+    lr: float = Field(1e-3, gt=0)
+    batch_size: int = 128
+    utd: float = Field(1.0, ge=0)
+
+
+class ValueConfig(_Section):
+    hidden: tuple[int, ...] = (256, 256)
+    lr: float = Field(3e-4, gt=0)
+    batch_size: int = 256
+    polyak: float = 0.005
+    delta: float = Field(1.0, gt=0)
+    pretrain_steps: int = Field(20_000, ge=0)
+    utd: float = Field(0.5, ge=0)
+    catchup_steps: int = Field(5_000, ge=0)
+
+
+class PlanConfig(_Section):
+    tau: float = Field(38.0, gt=0)
+    n_draw: int = Field(1000, ge=2)
+    n_candidates: int = Field(1000, ge=1)
+    pool_episodes: int = Field(400, ge=1)
+    min_pool_episodes: int = Field(10, ge=1)
+
+
+class ExploreConfig(_Section):
+    p_mode: Literal["adaptive", "fixed", "off"] = "adaptive"
+    p_fixed: float = Field(0.7, ge=0, le=1)
+    p_window: int = Field(50, ge=1)
+    alpha_mode: Literal["state", "fixed"] = "state"
+    fixed_alpha: float = Field(0.5, ge=0, le=1)
+    hl_warmup_episodes: int = Field(300, ge=0)
+
+
+class PretrainConfig(_Section):
+    episodes: int = Field(200, ge=0)
+
+
+class UTDConfig(_Section):
+    profile: Literal["default", "paper"] = "default"
+    low: float = Field(0.4, ge=0)
+    rate_limit: bool = True
+    rate_slack: int = Field(5000, ge=0)
+
+
+class EvalConfig(_Section):
+    every: int = Field(25_000, ge=1)
+    episodes: int = Field(10, ge=1)
+
+
+class SystemConfig(_Section):
+    batch_steps: int = Field(100, ge=1, le=100)
+    planner_timeout_s: float = Field(0.25, gt=0)
+    actor_weights_every_s: float = 2.0
+    planner_weights_every_s: float = 10.0
+    serial_planner_sync_steps: int = Field(2000, ge=1, description="serial mode: planner refresh period")
+    checkpoint_every_s: float = 600.0
+
+
+class RunConfig(_Section):
+    """Everything a run needs. ``config_hash`` identifies the resolved configuration."""
+
+    env: str = "lesc/PointMaze-v0"
+    preset: PresetName = "lesc"
+    algo: Literal["lesc", "flat"] = "lesc"
+    seed: int = 0
+    run: str = "run"
+    max_env_steps: int = Field(1_000_000, ge=1)
+    buffer_transitions: int = Field(1_000_000, ge=1000)
+    gamma: float = Field(0.99, gt=0, lt=1)
+    device: str = "cpu"
+    torch_threads: int = Field(1, ge=1)
+    env_kwargs: dict[str, Any] = Field(default_factory=dict)
+    task: TaskConfig = Field(default_factory=TaskConfig)
+    high: HighConfig = Field(default_factory=HighConfig)
+    low: SACSection = Field(default_factory=SACSection)
+    flat: SACSection = Field(default_factory=lambda: SACSection(batch_size=256))
+    phi: PhiConfig = Field(default_factory=PhiConfig)
+    rnd: RNDConfig = Field(default_factory=RNDConfig)
+    value: ValueConfig = Field(default_factory=ValueConfig)
+    plan: PlanConfig = Field(default_factory=PlanConfig)
+    explore: ExploreConfig = Field(default_factory=ExploreConfig)
+    pretrain: PretrainConfig = Field(default_factory=PretrainConfig)
+    utd: UTDConfig = Field(default_factory=UTDConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    system: SystemConfig = Field(default_factory=SystemConfig)
+
+    @model_validator(mode="after")
+    def _check(self) -> RunConfig:
+        if self.run and not all(ch.isalnum() or ch in "_-" for ch in self.run):
+            raise ValueError(f"run id {self.run!r} must match [A-Za-z0-9_-]+")
+        return self
+
+    def config_hash(self) -> str:
+        """First 12 hex digits of sha256 over the canonical resolved JSON (SPEC §5.15)."""
+        canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canon.encode()).hexdigest()[:12]
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot run, with a message meant for a person."""
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def parse_override(item: str) -> dict[str, Any]:
+    """``"a.b=3"`` → ``{"a": {"b": 3}}``; the value is parsed as JSON/YAML when possible."""
+    import yaml
+
+    if "=" not in item:
+        raise ConfigError(f"--set expects key=value, got {item!r}")
+    key, raw = item.split("=", 1)
+    try:
+        value = yaml.safe_load(raw) if raw != "" else ""
+    except yaml.YAMLError:
+        value = raw
+    out: dict[str, Any] = {}
+    cur = out
+    parts = key.strip().split(".")
+    for p in parts[:-1]:
+        cur = cur.setdefault(p, {})
+    cur[parts[-1]] = value
+    return out
+
+
+def resolve_config(
+    base: dict[str, Any] | None = None, overrides: list[str] | None = None, **top: Any
+) -> RunConfig:
+    """Build a :class:`RunConfig` from a file's dict, ``--set`` items and top-level keywords.
+
+    ``top`` keys that are ``None`` are ignored, so CLI options can be passed straight through.
+    """
+    user: dict[str, Any] = dict(base or {})
+    for k, v in top.items():
+        if v is not None:
+            user[k] = v
+    for item in overrides or []:
+        user = _merge(user, parse_override(item))
+    env = user.get("env", RunConfig.model_fields["env"].default)
+    preset = user.get("preset", "lesc")
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    if env not in TASK_DEFAULTS:
+        raise ConfigError(f"unknown env {env!r}; choose one of {', '.join(TASK_DEFAULTS)}")
+    merged = _merge(_merge(TASK_DEFAULTS[env], PRESETS[preset]), user)
+    if merged.get("utd", {}).get("profile") == "paper" and "low" not in user.get("utd", {}):
+        merged = _merge(merged, {"utd": {"low": 1.0}})
+    try:
+        return RunConfig.model_validate(merged)
+    except ValidationError as exc:
+        lines = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err["loc"]) or "<config>"
+            lines.append(f"  {loc}: {err['msg']} (got {err.get('input')!r})")
+        raise ConfigError("invalid configuration:\n" + "\n".join(lines)) from None

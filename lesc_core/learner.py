@@ -1,0 +1,494 @@
+"""The learner role: replay B, every network and optimiser, the phases, p, and update-to-data ratios.
+
+It ingests TransitionBatches from ``transitions/*``, assembles complete episodes (a ``seq`` gap
+drops the episode in progress), stores them, and runs the updates each component is owed
+(SPEC §3.11): ``owed = utd · env_steps − updates``, never ahead of its ratio. Phases (§3.1)::
+
+    collect  (random-start pretrain episodes)  ->  fit (φ round 0, V pre-train, RND catch-up)
+             ->  train (Algorithm 2)  ->  done (max_env_steps reached)
+
+It serves ``weights/<bundle>/latest`` and ``pool/*`` and publishes weights, pool episodes and its
+status. Long jobs (φ rounds, pre-training) run in slices so a distributed learner stays live.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from lesc_core import wire
+from lesc_core.bundles import pack
+from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
+from lesc_core.config import RunConfig
+from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.replay import Episode, EpisodeReplay
+from lesc_core.sac import SAC, SACConfig
+from lesc_core.transport import Message, Transport
+
+MetricsSink = Callable[[dict[str, Any]], None]
+
+
+def exploration_probability(successes: list[bool] | deque[bool], window: int) -> float:
+    """p = σ(1 − 20·f), f = success fraction of the last ``window`` training episodes (SPEC §3.10)."""
+    recent = list(successes)[-window:]
+    f = float(np.mean(recent)) if recent else 0.0
+    return 1.0 / (1.0 + math.exp(-(1.0 - 20.0 * f)))
+
+
+@dataclass
+class _Partial:
+    """An episode being assembled from its batches."""
+
+    actor: str
+    boot: str
+    kind: str
+    next_t: int = 0
+    parts: list[dict[str, np.ndarray]] = field(default_factory=list)
+    last_seen: float = 0.0
+    weights_version: int = 0
+
+
+class Learner:
+    """Holds B and all learners; ``pump()`` does one round of ingestion and owed work."""
+
+    def __init__(
+        self,
+        config: RunConfig,
+        transport: Transport,
+        metrics: MetricsSink | None = None,
+        serial: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg, self.tx, self.serial, self.clock = config, transport, serial, clock
+        self.emit = metrics or (lambda record: None)
+        spec = ENV_SPECS[config.env]
+        env = make_env(config.env, **config.env_kwargs)
+        self.act_low = env.action_space.low.astype(np.float32)
+        self.act_high = env.action_space.high.astype(np.float32)
+        env.close()
+        self.T, self.D, self.A, self.c = spec.T, spec.obs_dim, spec.act_dim, config.task.c
+        self.flat = config.algo == "flat"
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed)
+        self._build_learners()
+        self.phase = "train" if self.flat or config.pretrain.episodes == 0 else "collect"
+        self.env_steps = 0
+        self.env_steps_pretrain = 0
+        self.episodes_train = 0
+        self.train_start = 0
+        self.updates: Counter[str] = Counter()
+        self.base_steps = 0  # ratio bases, moved on resume without a buffer
+        self.base_updates: Counter[str] = Counter()
+        self.counters: Counter[str] = Counter()
+        self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
+        self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
+        self.pool_ids: deque[str] = deque(maxlen=config.plan.pool_episodes)
+        self._pool_blobs: dict[str, bytes] = {}
+        self._latest: dict[str, bytes] = {}
+        self._partials: dict[str, _Partial] = {}
+        self._last_seq: dict[tuple[str, str], int] = {}
+        self._job: Iterator[None] | None = None
+        self._phi_round_due = False
+        self._last_publish = {"actor": -1e9, "planner": -1e9}
+        self._dirty = {"actor": True, "planner": True}
+        self._sub_tx = transport.subscribe("transitions/*", maxsize=1024)
+        self._sub_ep = transport.subscribe("episode/*", maxsize=1024)
+        self._sub_eval = transport.subscribe("eval/*", maxsize=64)
+        transport.serve("weights/actor/latest", lambda _q: self._latest.get("actor"))
+        transport.serve("weights/planner/latest", lambda _q: self._latest.get("planner"))
+        transport.serve("pool/manifest", lambda _q: wire.json.dumps(list(self.pool_ids)).encode())
+        transport.serve("pool/get/*", self._serve_pool)
+        if self.phase == "train":
+            self._publish_weights(force=True)
+
+    # ------------------------------------------------------------------ construction
+    def _build_learners(self) -> None:
+        cfg, D = self.cfg, self.D
+
+        def sac_cfg(section: Any, clamp: tuple[float | None, float | None]) -> SACConfig:
+            return SACConfig(hidden=tuple(section.hidden), lr=section.lr, batch_size=section.batch_size,
+                             gamma=cfg.gamma, polyak=section.polyak, alpha_init=section.alpha_init,
+                             auto_entropy=section.auto_entropy, fixed_alpha=section.fixed_alpha,
+                             target_clamp=clamp)
+
+        if self.flat:
+            self.flat_sac = SAC(D + 2, self.act_low, self.act_high, sac_cfg(cfg.flat, (-1.0 / (1 - cfg.gamma), 0.0)))
+            return
+        box = np.full(2, cfg.high.action_scale, np.float32)
+        self.high = SAC(D + 2, -box, box, sac_cfg(cfg.high, (-float(self.T), 0.0)))
+        self.low = SAC(D + 4, self.act_low, self.act_high, sac_cfg(cfg.low, (None, 0.0)))
+        self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
+                              batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed)
+        self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
+                              seed=cfg.seed + 1)
+        self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
+                                  batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
+                                  delta=cfg.value.delta, gamma=cfg.gamma)
+        self.replay.set_phi(self.phi.phi_numpy)
+
+    # ------------------------------------------------------------------ ingestion
+    def _ingest_batch(self, msg: Message) -> None:
+        try:
+            h, arrays = wire.decode_batch(msg.payload, self.D, self.A)
+        except wire.WireError as exc:
+            self._malformed(msg.key, str(exc))
+            return
+        stream = (h.actor, h.boot)
+        last = self._last_seq.get(stream)
+        self._last_seq[stream] = h.seq
+        part = self._partials.get(h.episode)
+        if last is not None and h.seq != last + 1:
+            self.counters["seq_gaps"] += 1
+            for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
+                del self._partials[eid]
+                self.counters["episodes_dropped_gap"] += 1
+            part = None
+            if h.t0 != 0:
+                return
+        if part is None:
+            if h.t0 != 0:
+                self.counters["batches_orphaned"] += 1
+                return
+            part = _Partial(h.actor, h.boot, h.kind, weights_version=h.weights_version)
+            self._partials[h.episode] = part
+        if h.t0 != part.next_t:
+            self.counters["batches_out_of_order"] += 1
+            del self._partials[h.episode]
+            return
+        part.parts.append(arrays)
+        part.next_t += h.n
+        part.last_seen = self.clock()
+        if h.final:
+            del self._partials[h.episode]
+            if part.next_t != self.T:
+                self.counters["episodes_wrong_length"] += 1
+                return
+            self._insert(h.episode, part, arrays)
+
+    def _insert(self, episode_id: str, part: _Partial, final: dict[str, np.ndarray]) -> None:
+        cat = {k: np.concatenate([p[k] for p in part.parts]) for k in wire.TRANSITION_FIELDS if k != "goal"}
+        ep = Episode(
+            obs=np.concatenate([cat["obs"], final["final_obs"]]), xy=np.concatenate([cat["xy"], final["final_xy"]]),
+            action=cat["action"], reward=cat["reward"], success=cat["success"].astype(bool),
+            hl_action=cat["hl_action"], hl_t0=cat["hl_t0"], hl_source=cat["hl_source"], kind=part.kind,
+            goal=final["goal"], actor=part.actor, weights_version=part.weights_version,
+        )
+        self.replay.add(ep)
+        self.env_steps += self.T
+        if part.kind == "pretrain":
+            self.env_steps_pretrain += self.T
+        else:
+            self.episodes_train += 1
+            self.successes.append(bool(ep.success.any()))
+            if not self.flat and self.episodes_train % self.cfg.phi.round_interval == 0:
+                self._phi_round_due = True
+        if not self.flat:
+            self._add_to_pool(episode_id, ep)
+
+    def _add_to_pool(self, episode_id: str, ep: Episode) -> None:
+        header = wire.PoolHeader(run=self.cfg.run, episode=episode_id, kind=ep.kind,
+                                 insert_seq=self.replay.insert_count - 1)
+        blob = wire.encode_arrays({"obs": ep.obs, "xy": ep.xy}, header)
+        if len(self.pool_ids) == self.pool_ids.maxlen:
+            self._pool_blobs.pop(self.pool_ids[0], None)
+        self.pool_ids.append(episode_id)
+        self._pool_blobs[episode_id] = blob
+        self.tx.publish("pool/new", blob)
+
+    def _serve_pool(self, payload: bytes) -> bytes | None:
+        """``pool/get/<id>``: the query payload carries the episode id."""
+        return self._pool_blobs.get(payload.decode(errors="replace"))
+
+    def _malformed(self, key: str, reason: str) -> None:
+        kind = key.split("/", 1)[0]
+        self.counters[f"malformed_{kind}"] += 1
+        if self.counters[f"malformed_{kind}"] == 1:
+            self.emit({"role": "learner", "event": "malformed", "key": key, "reason": reason})
+
+    def _drain(self) -> int:
+        n = 0
+        for msg in self._sub_tx.poll():
+            self._ingest_batch(msg)
+            n += 1
+        for msg in self._sub_ep.poll():
+            try:
+                s = wire.decode_json(msg.payload, wire.EpisodeSummary)
+            except wire.WireError as exc:
+                self._malformed(msg.key, str(exc))
+                continue
+            self._log_episode(s)
+        for msg in self._sub_eval.poll():
+            try:
+                r = wire.decode_json(msg.payload, wire.EvalResult)
+            except wire.WireError as exc:
+                self._malformed(msg.key, str(exc))
+                continue
+            self.emit({"role": "evaluator", "id": r.evaluator, "env_steps": r.env_steps,
+                       "updates": sum(self.updates.values()), "eval_success_rate": r.success_rate,
+                       "eval_steps_mean": float(np.mean(r.steps)), "eval_final_dist": float(np.mean(r.final_dist)),
+                       "weights_version": r.weights_version})
+        now = self.clock()
+        for eid in [e for e, p in self._partials.items() if now - p.last_seen > 120.0]:
+            del self._partials[eid]
+            self.counters["episodes_dropped_stale"] += 1
+        self.counters["tx_dropped"] = self._sub_tx.dropped
+        return n
+
+    def _log_episode(self, s: wire.EpisodeSummary) -> None:
+        rec: dict[str, Any] = {"role": "actor", "id": s.actor, "env_steps": self.env_steps,
+                               "updates": sum(self.updates.values()), "kind": s.kind, "return": s.ret,
+                               "success": s.success, "p": self.p, "episodes_train": self.episodes_train,
+                               "fallbacks": sum(s.fallbacks.values()), "explore": s.sources.get("explore", 0),
+                               "env_steps_per_s": s.env_steps_per_s}
+        if s.alpha_mean is not None:
+            rec["alpha"] = s.alpha_mean
+            rec["landmark_reachable"] = s.landmark_reachable
+        self.emit(rec)
+
+    # ------------------------------------------------------------------ p, allowance, status
+    @property
+    def p(self) -> float:
+        mode = self.cfg.explore.p_mode
+        if mode == "off" or self.flat:
+            return 0.0
+        if mode == "fixed":
+            return self.cfg.explore.p_fixed
+        return exploration_probability(self.successes, self.cfg.explore.p_window)
+
+    def env_steps_allowed(self) -> int:
+        """Rate limit (SPEC §5.5): actors wait while env_steps ≥ this."""
+        if self.phase == "collect":
+            return self.cfg.pretrain.episodes * self.T
+        if self.phase == "fit":
+            return self.env_steps
+        utd = max(self.cfg.utd.low, 1e-9)
+        key = "flat" if self.flat else "low"
+        done = self.updates[key] - self.base_updates[key]
+        return max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
+
+    def status(self) -> wire.LearnerStatus:
+        return wire.LearnerStatus(
+            run=self.cfg.run, phase=self.phase, env_steps=self.env_steps, env_steps_pretrain=self.env_steps_pretrain,
+            env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
+            p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
+            buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
+        )
+
+    def publish_status(self) -> None:
+        self.tx.publish("status/learner/0", wire.encode_json(self.status()))
+
+    # ------------------------------------------------------------------ weights
+    def actor_bundle(self) -> dict[str, np.ndarray]:
+        if self.flat:
+            return pack({"flat_actor": self.flat_sac.actor})
+        return pack({"hi_actor": self.high.actor, "lo_actor": self.low.actor, "phi": self.phi.net})
+
+    def planner_bundle(self) -> dict[str, np.ndarray]:
+        return pack({"phi": self.phi.net, "v": self.value.net, "rnd_predictor": self.rnd.predictor,
+                     "rnd_target": self.rnd.target})
+
+    def _publish_weights(self, force: bool = False, bundles: tuple[str, ...] = ("actor", "planner")) -> None:
+        now = self.clock()
+        for bundle in bundles:
+            if bundle == "planner" and self.flat:
+                continue
+            every = (self.cfg.system.actor_weights_every_s if bundle == "actor"
+                     else self.cfg.system.planner_weights_every_s)
+            if not force and (not self._dirty[bundle] or now - self._last_publish[bundle] < every):
+                continue
+            self.versions[bundle] += 1
+            tensors = self.actor_bundle() if bundle == "actor" else self.planner_bundle()
+            header = wire.WeightsHeader(
+                run=self.cfg.run, bundle=bundle, version=self.versions[bundle], phi_version=self.versions["phi"],
+                rnd_version=self.updates["rnd"], v_version=self.updates["v"], env_steps=self.env_steps,
+                updates=sum(self.updates.values()), created_ns=time.time_ns(), config_hash=self.cfg.config_hash(),
+                obs_dim=self.D, act_dim=self.A,
+            )
+            blob = wire.encode_weights(header, tensors)
+            self._latest[bundle] = blob
+            self.tx.publish(f"weights/{bundle}", blob)
+            self._last_publish[bundle] = now
+            self._dirty[bundle] = False
+
+    # ------------------------------------------------------------------ work
+    def _owed(self, key: str, utd: float, since: int) -> int:
+        steps = self.env_steps - max(since, self.base_steps)
+        return max(0, int(utd * steps) - (self.updates[key] - self.base_updates[key]))
+
+    def _update(self, key: str, n: int, count_as: str | None = None) -> dict[str, float]:
+        """Run ``n`` gradient steps of component ``key``, counted under ``count_as`` (default ``key``)."""
+        info: dict[str, float] = {}
+        cfg = self.cfg
+        for _ in range(n):
+            if key == "low":
+                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng))
+            elif key == "high":
+                info = self.high.update(self.replay.sample_high(cfg.high.batch_size, self.c, self.rng))
+            elif key == "flat":
+                info = self.flat_sac.update(self.replay.sample_flat(cfg.flat.batch_size, self.rng))
+            elif key == "rnd":
+                info = self.rnd.step(self.replay, self.rng)
+            elif key == "v":
+                info = self.value.step(self.replay, self.rng)
+            self.updates[count_as or key] += 1
+        if n:
+            self._dirty["actor" if key in ("low", "high", "flat") else "planner"] = True
+        return info
+
+    def _fit_job(self) -> Iterator[None]:
+        """Phase ``fit``: φ round 0 → V pre-training → RND catch-up, in slices; then publish."""
+        cfg = self.cfg
+        yield from self._phi_round(cfg.phi.round0_steps, lam=0.0, catchup=0)
+        left = cfg.value.pretrain_steps
+        while left > 0:
+            n = min(left, cfg.phi.slice_steps)
+            self._update("v", n, count_as="v_offline")
+            left -= n
+            yield
+        while (owed := self._owed("rnd", cfg.rnd.utd, 0)) > 0:
+            self._update("rnd", min(owed, cfg.phi.slice_steps))
+            yield
+        self.phase = "train"
+        self.train_start = self.env_steps
+        self.emit({"role": "learner", "event": "fit_done", "env_steps": self.env_steps,
+                   "updates": sum(self.updates.values())})
+        self._publish_weights(force=True)
+
+    def _phi_round(self, steps: int, lam: float, catchup: int) -> Iterator[None]:
+        """One φ round in slices (SPEC §3.5), then V catch-up on the new φ and the commit."""
+        cfg = self.cfg
+        self.phi.begin_round(self.replay, lam)
+        left, info = steps, {}
+        while left > 0:
+            n = min(left, cfg.phi.slice_steps)
+            info = self.phi.train_steps(n, self.replay, self.rng)
+            self.updates["phi"] += n
+            left -= n
+            yield
+        self.phi.end_round()
+        # V and the φ cache move together: the buffer's cache switches to the new φ first.
+        self.replay.set_phi(self.phi.phi_numpy)
+        left = catchup
+        while left > 0:
+            n = min(left, cfg.phi.slice_steps)
+            self._update("v", n, count_as="v_offline")
+            left -= n
+            yield
+        self.versions["phi"] += 1
+        self._dirty["actor"] = self._dirty["planner"] = True
+        self.emit({"role": "learner", "event": "phi_commit", "phi_version": self.versions["phi"],
+                   "env_steps": self.env_steps, "updates": sum(self.updates.values()),
+                   **info})
+        if self.phase == "train":
+            self._publish_weights(force=True)
+
+    def _advance_job(self, slices: int) -> None:
+        for _ in range(slices):
+            if self._job is None:
+                return
+            try:
+                next(self._job)
+            except StopIteration:
+                self._job = None
+
+    def pump(self, max_slices: int | None = None) -> None:
+        """Ingest what arrived, advance phases, run owed updates, publish status and weights.
+
+        ``max_slices`` bounds long jobs per call (None: run them to completion, the serial mode).
+        """
+        self._drain()
+        cfg = self.cfg
+        if self.phase == "collect" and self.replay.n_episodes >= cfg.pretrain.episodes:
+            self.phase = "fit"
+            self._job = self._fit_job()
+        budget = max_slices if max_slices is not None else 1_000_000_000
+        if self.phase == "fit":
+            self._advance_job(budget)
+        elif self.phase == "train":
+            self._train_work(budget)
+        if self.env_steps >= cfg.max_env_steps and self.phase == "train":
+            self.phase = "done"
+            self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
+                       "updates": sum(self.updates.values())})
+        self._publish_weights(force=self.serial and self.phase in ("train", "done"), bundles=("actor",))
+        self._publish_weights(force=False, bundles=("planner",))
+        self.publish_status()
+
+    def _train_work(self, budget: int) -> None:
+        cfg = self.cfg
+        if self._job is not None:
+            self._advance_job(budget if self.serial else 1)
+        elif self._phi_round_due:
+            self._phi_round_due = False
+            lam = cfg.phi.lam_early if self.episodes_train < cfg.phi.lam_switch_episodes else cfg.phi.lam_late
+            self._job = self._phi_round(cfg.phi.steps_per_round, lam, cfg.value.catchup_steps)
+            self._advance_job(budget if self.serial else 1)
+        if self.replay.n_train_episodes == 0:
+            return
+        low_info: dict[str, float] = {}
+        if self.flat:
+            low_info = self._update("flat", self._owed("flat", cfg.utd.low, self.train_start))
+        else:
+            low_info = self._update("low", self._owed("low", cfg.utd.low, self.train_start))
+            if self.replay.n_high_transitions(self.c) >= cfg.high.min_transitions:
+                self._update("high", self._owed("high", 1.0 / self.c, self.train_start))
+            self._update("rnd", self._owed("rnd", cfg.rnd.utd, 0))
+            self._update("v", self._owed("v", cfg.value.utd, self.train_start))
+        if low_info and self.updates["low" if not self.flat else "flat"] % 1000 < max(1, int(cfg.utd.low * self.T)):
+            self.emit({"role": "learner", "env_steps": self.env_steps, "updates": sum(self.updates.values()),
+                       **{f"{'flat' if self.flat else 'low'}_{k}": v for k, v in low_info.items()}})
+
+    @property
+    def done(self) -> bool:
+        return self.phase == "done"
+
+    # ------------------------------------------------------------------ checkpoints
+    def _components(self) -> dict[str, Any]:
+        if self.flat:
+            return {"flat": self.flat_sac}
+        return {"high": self.high, "low": self.low, "phi": self.phi, "rnd": self.rnd, "value": self.value}
+
+    def state_dict(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """(tensors for safetensors, JSON-able counters) — everything but the replay buffer."""
+        tensors: dict[str, torch.Tensor] = {"torch_rng": torch.get_rng_state()}
+        for name, comp in self._components().items():
+            tensors.update({f"{name}/{k}": v.detach().cpu().contiguous() for k, v in comp.state_dict().items()})
+        state = {
+            "phase": self.phase, "env_steps": self.env_steps, "env_steps_pretrain": self.env_steps_pretrain,
+            "episodes_train": self.episodes_train, "train_start": self.train_start, "updates": dict(self.updates),
+            "counters": dict(self.counters), "successes": list(self.successes), "versions": dict(self.versions),
+            "phi_round_due": self._phi_round_due, "numpy_rng": self.rng.bit_generator.state,
+            "config_hash": self.cfg.config_hash(), "buffer_episodes": self.replay.n_episodes,
+        }
+        return tensors, state
+
+    def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any], with_buffer: bool) -> None:
+        """Restore from :meth:`state_dict`. Without the buffer the UTD bases move to now, so the
+        learner does not try to catch up on updates for data it no longer holds."""
+        for name, comp in self._components().items():
+            p = name + "/"
+            comp.load_state_dict({k[len(p):]: v for k, v in tensors.items() if k.startswith(p)})
+        torch.set_rng_state(tensors["torch_rng"])
+        self.phase = {"fit": "collect", "done": "train"}.get(state["phase"], state["phase"])
+        self.env_steps, self.env_steps_pretrain = state["env_steps"], state["env_steps_pretrain"]
+        self.episodes_train, self.train_start = state["episodes_train"], state["train_start"]
+        self.updates = Counter(state["updates"])
+        self.counters = Counter(state["counters"])
+        self.successes.extend(bool(s) for s in state["successes"])
+        self.versions.update(state["versions"])
+        self._phi_round_due = bool(state.get("phi_round_due", False))
+        self.rng.bit_generator.state = state["numpy_rng"]
+        if not self.flat:
+            self.replay.set_phi(self.phi.phi_numpy)
+        if not with_buffer:
+            self.base_steps, self.base_updates = self.env_steps, Counter(self.updates)
+        if self.phase in ("train", "done"):
+            self._publish_weights(force=True)

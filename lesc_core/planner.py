@@ -1,0 +1,215 @@
+"""The planner role: answers ``planner/select`` with Algorithm 1 + Eqs. 4–8 over a pool mirror.
+
+It keeps copies of φ, V and the RND pair (``weights/planner`` bundles) and the most recent
+``pool_episodes`` episodes (``pool/new``), with φ of every pool state (per φ version) and the
+discounted novelty N (Eq. 6, per RND version). A request is answered ``warming`` until it holds a
+bundle and ``min_pool_episodes`` episodes. The computation itself is
+:func:`lesc_core.planner_core.plan_subgoal`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from collections import Counter, OrderedDict
+from typing import Any
+
+import numpy as np
+
+from lesc_core import wire
+from lesc_core.bundles import load_into
+from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
+from lesc_core.config import RunConfig
+from lesc_core.envs import ENV_SPECS
+from lesc_core.measures import discounted_novelty
+from lesc_core.planner_core import SubgoalDecision, plan_subgoal
+from lesc_core.transport import Transport
+
+
+class Planner:
+    """Landmark planner over a pool mirror; ``serve()`` installs the query handler."""
+
+    def __init__(self, config: RunConfig, transport: Transport, seed_offset: int = 7) -> None:
+        self.cfg, self.tx = config, transport
+        spec = ENV_SPECS[config.env]
+        self.D, self.T, self.c = spec.obs_dim, spec.T, config.task.c
+        self.xy_goal_space = not spec.top_down_view  # Images zeroes obs[0:2]: use the nearest pool state
+        self.rng = np.random.default_rng(config.seed + seed_offset)
+        self.phi = PhiLearner(self.D, c=self.c, hidden=tuple(config.phi.hidden))
+        self.rnd = RNDLearner(self.D, hidden=tuple(config.rnd.hidden))
+        self.value = ValueLearner(self.D, hidden=tuple(config.value.hidden), delta=config.value.delta,
+                                  gamma=config.gamma)
+        self.value_fn = self.value.value_fn_for(self.phi.phi_numpy)
+        self.versions = {"phi": -1, "v": -1, "rnd": -1, "bundle": -1, "pool_episodes": 0}
+        # episode id -> {"obs", "xy", and per bundle version "phi", "nov", "ver"}
+        self.pool: OrderedDict[str, dict[str, Any]] = OrderedDict()
+        self.counters: Counter[str] = Counter()
+        self._dirty = True
+        self._pool_obs = np.zeros((0, self.D), np.float32)
+        self._pool_xy = np.zeros((0, 2), np.float32)
+        self._pool_phi = np.zeros((0, 2), np.float32)
+        self._pool_nov = np.zeros(0, np.float32)
+        self._weights_sub = transport.subscribe("weights/planner", newest_only=True)
+        self._pool_sub = transport.subscribe("pool/new", maxsize=4096)
+        self.latencies_ms: list[float] = []
+
+    def serve(self) -> None:
+        self.tx.serve("planner/select", self.handle)
+
+    # ------------------------------------------------------------------ inputs
+    def load_weights(self, payload: bytes) -> bool:
+        try:
+            header, tensors = wire.decode_weights(payload)
+            if header.bundle != "planner" or header.obs_dim != self.D:
+                raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
+            if header.version <= self.versions["bundle"]:
+                return False
+            load_into(self.phi.net, tensors, "phi")
+            load_into(self.value.net, tensors, "v")
+            load_into(self.rnd.predictor, tensors, "rnd_predictor")
+            load_into(self.rnd.target, tensors, "rnd_target")
+        except (wire.WireError, KeyError, RuntimeError):
+            self.counters["malformed_weights"] += 1
+            return False
+        self.versions.update(bundle=header.version, phi=header.phi_version, v=header.v_version,
+                             rnd=header.rnd_version)
+        self._dirty = True
+        return True
+
+    def add_pool_episode(self, payload: bytes) -> bool:
+        try:
+            header, arrays = wire.decode_pool(payload, self.D)
+        except wire.WireError:
+            self.counters["malformed_pool"] += 1
+            return False
+        self.pool[header.episode] = {"obs": arrays["obs"].astype(np.float32), "xy": arrays["xy"], "ver": -1}
+        while len(self.pool) > self.cfg.plan.pool_episodes:
+            self.pool.popitem(last=False)
+        self._dirty = True
+        return True
+
+    def catch_up(self) -> None:
+        """A (re)started planner: fetch the newest bundle and every pool episode (SPEC §5.8)."""
+        if self.versions["bundle"] < 0:
+            blob = self.tx.query("weights/planner/latest", b"", timeout=1.0)
+            if blob:
+                self.load_weights(blob)
+        raw = self.tx.query("pool/manifest", b"", timeout=1.0)
+        if not raw:
+            return
+        try:
+            ids = [str(i) for i in json.loads(raw)]
+        except (json.JSONDecodeError, TypeError):
+            self.counters["malformed_manifest"] += 1
+            return
+        for eid in ids[-self.cfg.plan.pool_episodes:]:
+            if eid not in self.pool:
+                blob = self.tx.query(f"pool/get/{eid}", eid.encode(), timeout=1.0)
+                if blob:
+                    self.add_pool_episode(blob)
+
+    def refresh(self) -> None:
+        """Take new weights and pool episodes, then rebuild the caches if anything changed."""
+        msg = self._weights_sub.latest()
+        if msg is not None:
+            self.load_weights(msg.payload)
+        for m in self._pool_sub.poll():
+            self.add_pool_episode(m.payload)
+        self._rebuild_caches()
+
+    def _rebuild_caches(self) -> None:
+        """φ and N for every pool state; only episodes not yet seen by this bundle are computed."""
+        if not self._dirty or self.versions["bundle"] < 0 or not self.pool:
+            return
+        ver = self.versions["bundle"]
+        for ep in self.pool.values():
+            if ep["ver"] != ver:
+                ep["phi"] = self.phi.phi_numpy(ep["obs"])
+                # Eq. 6 along the state's own episode, never past s_T
+                ep["nov"] = discounted_novelty(self.rnd.errors(ep["obs"]), self.c, self.cfg.gamma)
+                ep["ver"] = ver
+        eps = list(self.pool.values())
+        self._pool_obs = np.concatenate([e["obs"] for e in eps])
+        self._pool_xy = np.concatenate([e["xy"] for e in eps]).astype(np.float32)
+        self._pool_phi = np.concatenate([e["phi"] for e in eps]).astype(np.float32)
+        self._pool_nov = np.concatenate([e["nov"] for e in eps]).astype(np.float32)
+        self.versions["pool_episodes"] = len(self.pool)
+        self._dirty = False
+
+    @property
+    def ready(self) -> bool:
+        return self.versions["bundle"] >= 0 and len(self.pool) >= self.cfg.plan.min_pool_episodes
+
+    # ------------------------------------------------------------------ the query
+    def goal_phi(self, obs: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
+        """φ(g) (SPEC §3.8 step 3): s_t with obs[0:2] = g, or (Images) the pool state nearest g."""
+        if self.xy_goal_space:
+            x = obs.copy()
+            x[0:2] = goal_xy
+            return self.phi.phi_numpy(x[None])[0]
+        j = int(np.argmin(np.linalg.norm(self._pool_xy - goal_xy, axis=1)))
+        return self._pool_phi[j]
+
+    def decide(self, obs: np.ndarray, goal_xy: np.ndarray, want_candidates: bool = False) -> SubgoalDecision:
+        cfg = self.cfg
+        fixed = cfg.explore.alpha_mode == "fixed"
+        return plan_subgoal(
+            self.rng, obs, self.goal_phi(obs, goal_xy), self._pool_obs, self._pool_phi, self._pool_nov,
+            self.phi.phi_numpy(obs[None])[0], self.value_fn, cfg.plan.tau, n_draw=cfg.plan.n_draw,
+            n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g,
+            alpha_mode=cfg.explore.alpha_mode, fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
+            want_candidates=want_candidates,
+        )
+
+    def handle(self, payload: bytes) -> bytes:
+        """SelectRequest bytes → SelectReply bytes; never raises."""
+        t0 = time.perf_counter()
+        try:
+            req = wire.decode_json(payload, wire.SelectRequest)
+        except wire.WireError as exc:
+            self.counters["malformed_select"] += 1
+            return wire.encode_json(wire.SelectReply(request_id="", status="error", message=str(exc)))
+        try:
+            reply = self._answer(req)
+        except Exception as exc:  # a bug must not take the planner down; count and report it
+            self.counters["errors"] += 1
+            reply = wire.SelectReply(request_id=req.request_id, status="error",
+                                     message=f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}")
+        self.latencies_ms.append((time.perf_counter() - t0) * 1e3)
+        if len(self.latencies_ms) > 10_000:
+            del self.latencies_ms[:5000]
+        return wire.encode_json(reply)
+
+    def _answer(self, req: wire.SelectRequest) -> wire.SelectReply:
+        self.refresh()
+        versions = {k: int(v) for k, v in self.versions.items()}
+        if not self.ready:
+            self.counters["warming"] += 1
+            return wire.SelectReply(request_id=req.request_id, status="warming", versions=versions)
+        obs = np.asarray(req.obs, np.float32)
+        if obs.shape != (self.D,):
+            raise ValueError(f"obs has {obs.shape}, expected ({self.D},)")
+        d = self.decide(obs, np.asarray(req.goal, np.float32), req.want_candidates)
+        self.counters[d.status] += 1
+        path = [{"kind": n.kind, "phi": np.asarray(n.phi).tolist(),
+                 "xy": (self._pool_xy[n.index].tolist() if n.index >= 0 else list(req.goal)),
+                 "v_from_s": float(n.v_from_s)} for n in d.path]
+        chosen: dict[str, float] = {}
+        if d.chosen is not None:
+            ch = d.chosen
+            chosen = {"P": ch.P, "N": ch.N, "P_norm": ch.P_norm, "N_norm": ch.N_norm, "score": ch.score,
+                      "x": float(self._pool_xy[ch.index][0]), "y": float(self._pool_xy[ch.index][1])}
+        candidates: dict[str, list[Any]] | None = None
+        if d.candidates is not None:
+            cs = d.candidates
+            candidates = {"phi": np.asarray(cs.phi).tolist(), "xy": self._pool_xy[cs.index].tolist(),
+                          "P": np.asarray(cs.P).tolist(), "N": np.asarray(cs.N).tolist()}
+        return wire.SelectReply(
+            request_id=req.request_id, status=d.status, path_found=d.path_found, l_sel=d.l_sel.tolist(),
+            alpha=d.alpha, v_sel=d.v_sel, path=path,
+            subgoal=None if d.subgoal is None else d.subgoal.tolist(),
+            action=None if d.action is None else d.action.tolist(), chosen=chosen,
+            n_candidates=d.n_candidates, n_landmarks=d.n_landmarks, versions=versions,
+            timings_ms=d.timings_ms, candidates=candidates,
+        )

@@ -1,0 +1,104 @@
+"""Losses of the subgoal representation φ (paper Eq. 9, SPEC §3.5).
+
+Pure torch functions on batches of 2-D embeddings; the φ network and its training rounds live in
+the learner.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import torch
+
+__all__ = ["stability_regulariser", "triplet_loss"]
+
+
+def _half_sq(diff: torch.Tensor) -> torch.Tensor:
+    """HESS's ½‖Δ‖²: the mean over the embedding dimensions of Δ², shape (B, k) -> (B,)."""
+    return diff.pow(2).mean(dim=-1)
+
+
+def _reduce(per_sample: torch.Tensor, reduction: Literal["mean", "none"]) -> torch.Tensor:
+    if reduction == "mean":
+        return per_sample.mean()
+    if reduction == "none":
+        return per_sample
+    raise ValueError(f"reduction must be 'mean' or 'none', got {reduction!r}")
+
+
+def triplet_loss(
+    phi_t: torch.Tensor,
+    phi_next: torch.Tensor,
+    phi_c: torch.Tensor,
+    margin: float = 1.0,
+    form: Literal["hess", "paper"] = "hess",
+    reduction: Literal["mean", "none"] = "mean",
+    *,
+    zeta: float = math.sqrt(2.0),
+) -> torch.Tensor:
+    """Slowness triplet loss of φ (paper Eq. 9).
+
+    Paper form (``form="paper"``, margin ζ, default √2):
+
+    .. math::
+        L_φ = E[‖φ(s_t) - φ(s_{t+1})‖₂ + max(0, ζ - ‖φ(s_t) - φ(s_{t+c})‖₂)]
+
+    HESS form (``form="hess"``, the default, SPEC §3.5), with ½‖Δ‖² the mean over the two
+    dimensions of Δ²:
+
+    .. math::
+        L_tri = mean_b [½‖φ(s_t) - φ(s_{t+1})‖² + max(0, margin - ½‖φ(s_t) - φ(s_{t+c})‖²)]
+
+    With margin 1 the HESS form pushes c-step-apart states to ‖Δφ‖ ≥ √2.
+
+    Parameters
+    ----------
+    phi_t, phi_next, phi_c : torch.Tensor, shape (B, 2)
+        φ(s_t), φ(s_{t+1}), φ(s_{t+c}).
+    margin : float
+        Margin of the HESS form (on ½‖Δ‖²).
+    form : {"hess", "paper"}
+    reduction : {"mean", "none"}
+        ``"none"`` returns the per-triplet losses (for prioritised sampling).
+    zeta : float
+        Margin ζ of the paper form (on the plain norm).
+
+    Returns
+    -------
+    torch.Tensor
+        Scalar, or shape (B,) with ``reduction="none"``.
+    """
+    if form == "hess":
+        pull = _half_sq(phi_t - phi_next)
+        push = torch.relu(margin - _half_sq(phi_t - phi_c))
+    elif form == "paper":
+        pull = torch.linalg.vector_norm(phi_t - phi_next, dim=-1)
+        push = torch.relu(zeta - torch.linalg.vector_norm(phi_t - phi_c, dim=-1))
+    else:
+        raise ValueError(f"form must be 'hess' or 'paper', got {form!r}")
+    return _reduce(pull + push, reduction)
+
+
+def stability_regulariser(
+    phi_new: torch.Tensor, phi_old: torch.Tensor, reduction: Literal["mean", "none"] = "mean"
+) -> torch.Tensor:
+    """HESS's stability regulariser (not in the paper; SPEC §3.5): mean_b ½‖φ(s_b) - φ_old(s_b)‖².
+
+    ½‖Δ‖² is the mean over the embedding dimensions of Δ²; ``phi_old`` (φ frozen at round
+    start) gets no gradient.
+
+    Parameters
+    ----------
+    phi_new : torch.Tensor, shape (B, 2)
+        Current φ(s_b).
+    phi_old : torch.Tensor, shape (B, 2)
+        φ_old(s_b).
+    reduction : {"mean", "none"}
+
+    Returns
+    -------
+    torch.Tensor
+        Scalar, or shape (B,) with ``reduction="none"``.
+    """
+    return _reduce(_half_sq(phi_new - phi_old.detach()), reduction)

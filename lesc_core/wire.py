@@ -1,0 +1,340 @@
+"""Messages that cross role boundaries and their byte encodings (SPEC §5.4, docs/protocol.md).
+
+Bulk payloads (transition batches, weight bundles, pool episodes) are safetensors buffers whose
+``__metadata__`` carries a pydantic-validated header; control-plane messages are pydantic JSON.
+Nothing is pickled. Every ``decode_*`` raises :class:`WireError` on any malformed input, so a
+receiver can count and drop it.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from typing import Any, Literal, TypeVar
+
+import numpy as np
+import safetensors.numpy
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+SCHEMA_VERSION = "1"
+MAX_BATCH_BYTES = 65_000
+SOURCE_CODES = {"policy": 0, "random": 1, "explore": 2, "fallback": 3, "none": 4}
+"""``hl_source`` codes stored per step (SPEC §5.4)."""
+
+
+class WireError(ValueError):
+    """A payload that cannot be decoded or fails validation."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# --------------------------------------------------------------------------- safetensors helpers
+def _read_header(buf: bytes) -> dict[str, Any]:
+    if len(buf) < 8:
+        raise WireError("truncated safetensors buffer (no header length)")
+    (n,) = struct.unpack("<Q", buf[:8])
+    if n > len(buf) - 8 or n > 10_000_000:
+        raise WireError(f"truncated safetensors buffer (header length {n} > {len(buf) - 8})")
+    try:
+        header = json.loads(buf[8 : 8 + n])
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise WireError(f"bad safetensors header: {exc}") from None
+    if not isinstance(header, dict):
+        raise WireError("bad safetensors header: not an object")
+    return header
+
+
+def read_metadata(buf: bytes) -> dict[str, str]:
+    """The ``__metadata__`` of a safetensors buffer, without decoding tensors."""
+    meta = _read_header(buf).get("__metadata__") or {}
+    if not isinstance(meta, dict):
+        raise WireError("bad __metadata__")
+    return meta
+
+
+def encode_arrays(arrays: dict[str, np.ndarray], meta: BaseModel) -> bytes:
+    """safetensors bytes of ``arrays`` with ``meta`` flattened to string metadata."""
+    md = {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in meta.model_dump(mode="json").items()}
+    return safetensors.numpy.save({k: np.ascontiguousarray(v) for k, v in arrays.items()}, metadata=md)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def _parse_meta(model: type[M], raw: dict[str, str]) -> M:
+    by_wire = {(f.alias or name): f for name, f in model.model_fields.items()}
+    values: dict[str, Any] = {}
+    for k, v in raw.items():
+        field = by_wire.get(k)
+        keep_str = field is not None and (
+            field.annotation is str or getattr(field.annotation, "__origin__", None) is Literal
+        )
+        values[k] = v if keep_str else _j(v)
+    try:
+        return model.model_validate(values)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        raise WireError(f"bad {model.__name__} header: {'.'.join(map(str, e['loc']))} {e['msg']}") from None
+
+
+def _j(v: str) -> Any:
+    try:
+        return json.loads(v)
+    except json.JSONDecodeError:
+        return v
+
+
+def decode_arrays(buf: bytes, model: type[M]) -> tuple[M, dict[str, np.ndarray]]:
+    """Validate the header with ``model``, then decode the tensors."""
+    meta = _parse_meta(model, read_metadata(buf))
+    try:
+        arrays = safetensors.numpy.load(bytes(buf))
+    except Exception as exc:  # safetensors raises its own error types
+        raise WireError(f"bad safetensors body: {exc}") from None
+    return meta, arrays
+
+
+# --------------------------------------------------------------------------- transition batches
+class BatchHeader(_Model):
+    schema_: Literal["TransitionBatch/1"] = Field("TransitionBatch/1", alias="schema")
+    run: str
+    actor: str
+    boot: str
+    seq: int = Field(ge=0)
+    episode: str
+    kind: Literal["pretrain", "train"]
+    t0: int = Field(ge=0)
+    n: int = Field(ge=1, le=100)
+    final: bool
+    weights_version: int
+    phi_version: int
+    env_id: str
+    sent_ns: int
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    def model_dump(self, **kw: Any) -> dict[str, Any]:  # keep the wire name "schema"
+        kw.setdefault("by_alias", True)
+        return super().model_dump(**kw)
+
+
+TRANSITION_FIELDS: dict[str, tuple[str, ...]] = {
+    "obs": ("n", "D"),
+    "xy": ("n", "2"),
+    "action": ("n", "A"),
+    "reward": ("n",),
+    "success": ("n",),
+    "hl_action": ("n", "2"),
+    "hl_t0": ("n",),
+    "hl_source": ("n",),
+    "goal": ("2",),
+}
+_DTYPES = {"success": np.uint8, "hl_source": np.uint8, "hl_t0": np.int32}
+
+
+def encode_batch(header: BatchHeader, arrays: dict[str, np.ndarray]) -> bytes:
+    """Encode one TransitionBatch; ``final`` batches also carry ``final_obs``/``final_xy``."""
+    out = {k: np.asarray(arrays[k], dtype=_DTYPES.get(k, np.float32)) for k in TRANSITION_FIELDS}
+    if header.final:
+        out["final_obs"] = np.asarray(arrays["final_obs"], np.float32).reshape(1, -1)
+        out["final_xy"] = np.asarray(arrays["final_xy"], np.float32).reshape(1, 2)
+    buf = encode_arrays(out, header)
+    if len(buf) > MAX_BATCH_BYTES:
+        raise WireError(f"batch of {len(buf)} B exceeds {MAX_BATCH_BYTES} B; lower system.batch_steps")
+    return buf
+
+
+def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, dict[str, np.ndarray]]:
+    """Decode and shape-check a TransitionBatch."""
+    if len(buf) > MAX_BATCH_BYTES:
+        raise WireError(f"oversized batch: {len(buf)} B")
+    header, arrays = decode_arrays(buf, BatchHeader)
+    dims = {"n": header.n, "D": obs_dim, "A": act_dim, "2": 2}
+    for name, shape in TRANSITION_FIELDS.items():
+        want = tuple(dims[s] for s in shape)
+        if name not in arrays or arrays[name].shape != want:
+            got = arrays[name].shape if name in arrays else None
+            raise WireError(f"TransitionBatch field {name}: shape {got}, expected {want}")
+    if header.final:
+        if arrays.get("final_obs", np.zeros(0)).shape != (1, obs_dim):
+            raise WireError("final batch without final_obs [1, D]")
+        if arrays.get("final_xy", np.zeros(0)).shape != (1, 2):
+            raise WireError("final batch without final_xy [1, 2]")
+    if not all(np.isfinite(arrays[k]).all() for k in ("obs", "action", "reward")):
+        raise WireError("non-finite values in TransitionBatch")
+    return header, arrays
+
+
+# --------------------------------------------------------------------------- weights and pool
+class WeightsHeader(_Model):
+    schema_: Literal["WeightsBundle/1"] = Field("WeightsBundle/1", alias="schema")
+    run: str
+    bundle: Literal["actor", "planner"]
+    version: int = Field(ge=0)
+    phi_version: int
+    rnd_version: int = 0
+    v_version: int = 0
+    env_steps: int
+    updates: int
+    created_ns: int
+    config_hash: str
+    obs_dim: int
+    act_dim: int
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    def model_dump(self, **kw: Any) -> dict[str, Any]:
+        kw.setdefault("by_alias", True)
+        return super().model_dump(**kw)
+
+
+def encode_weights(header: WeightsHeader, tensors: dict[str, np.ndarray]) -> bytes:
+    return encode_arrays(tensors, header)
+
+
+def decode_weights(buf: bytes) -> tuple[WeightsHeader, dict[str, np.ndarray]]:
+    return decode_arrays(buf, WeightsHeader)
+
+
+class PoolHeader(_Model):
+    schema_: Literal["PoolEpisode/1"] = Field("PoolEpisode/1", alias="schema")
+    run: str
+    episode: str
+    kind: Literal["pretrain", "train"]
+    insert_seq: int = Field(ge=0)
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    def model_dump(self, **kw: Any) -> dict[str, Any]:
+        kw.setdefault("by_alias", True)
+        return super().model_dump(**kw)
+
+
+def decode_pool(buf: bytes, obs_dim: int) -> tuple[PoolHeader, dict[str, np.ndarray]]:
+    header, arrays = decode_arrays(buf, PoolHeader)
+    obs, xy = arrays.get("obs"), arrays.get("xy")
+    if obs is None or xy is None or obs.ndim != 2 or obs.shape[1] != obs_dim or xy.shape != (len(obs), 2):
+        raise WireError("PoolEpisode needs obs [T+1, D] and xy [T+1, 2]")
+    return header, arrays
+
+
+# --------------------------------------------------------------------------- JSON messages
+class EpisodeSummary(_Model):
+    schema_: Literal["EpisodeSummary/1"] = Field("EpisodeSummary/1", alias="schema")
+    run: str
+    actor: str
+    episode: str
+    kind: Literal["pretrain", "train"]
+    length: int
+    ret: float
+    success: bool
+    first_success_t: int | None = None
+    final_dist: float
+    sources: dict[str, int] = Field(default_factory=dict)
+    fallbacks: dict[str, int] = Field(default_factory=dict)
+    planner_ms_p50: float | None = None
+    planner_ms_p99: float | None = None
+    env_steps_per_s: float = 0.0
+    weights_version: int = 0
+    alpha_mean: float | None = None
+    landmark_reachable: float | None = None
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class EvalResult(_Model):
+    schema_: Literal["EvalResult/1"] = Field("EvalResult/1", alias="schema")
+    run: str
+    evaluator: str
+    env_steps: int
+    weights_version: int
+    episodes: int
+    success_rate: float
+    steps: list[int]
+    final_dist: list[float]
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class SelectRequest(_Model):
+    schema_: Literal["SelectRequest/1"] = Field("SelectRequest/1", alias="schema")
+    request_id: str
+    actor: str
+    episode: str
+    t: int
+    obs: list[float]
+    xy: list[float] = Field(min_length=2, max_length=2)
+    goal: list[float] = Field(min_length=2, max_length=2)
+    phi_version: int
+    want_candidates: bool = False
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class SelectReply(_Model):
+    schema_: Literal["SelectReply/1"] = Field("SelectReply/1", alias="schema")
+    request_id: str
+    status: Literal["ok", "warming", "no_candidates", "error"]
+    path_found: bool = False
+    l_sel: list[float] | None = None
+    alpha: float | None = None
+    v_sel: float | None = None
+    path: list[dict[str, Any]] = Field(default_factory=list)
+    subgoal: list[float] | None = None
+    action: list[float] | None = None
+    chosen: dict[str, float] = Field(default_factory=dict)
+    n_candidates: int = 0
+    n_landmarks: int = 0
+    versions: dict[str, int] = Field(default_factory=dict)
+    timings_ms: dict[str, float] = Field(default_factory=dict)
+    candidates: dict[str, list[Any]] | None = None
+    message: str = ""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class LearnerStatus(_Model):
+    """Published by the learner (1 Hz distributed; after every ingest in serial mode)."""
+
+    schema_: Literal["LearnerStatus/1"] = Field("LearnerStatus/1", alias="schema")
+    run: str
+    phase: Literal["collect", "fit", "train", "done"]
+    env_steps: int
+    env_steps_pretrain: int = 0
+    env_steps_allowed: int
+    episodes_train: int
+    p: float
+    p_mode: str
+    updates: dict[str, int] = Field(default_factory=dict)
+    versions: dict[str, int] = Field(default_factory=dict)
+    buffer_transitions: int = 0
+    counters: dict[str, int] = Field(default_factory=dict)
+    stop: bool = False
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class Control(_Model):
+    schema_: Literal["Control/1"] = Field("Control/1", alias="schema")
+    cmd: Literal["stop"]
+    reason: str = ""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+J = TypeVar("J", bound=_Model)
+
+
+def encode_json(msg: BaseModel) -> bytes:
+    return msg.model_dump_json(by_alias=True).encode()
+
+
+def decode_json(buf: bytes, model: type[J]) -> J:
+    """Validate a JSON control-plane payload; :class:`WireError` on any problem."""
+    try:
+        return model.model_validate_json(buf)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        raise WireError(f"bad {model.__name__}: {'.'.join(map(str, e['loc']))} {e['msg']}") from None

@@ -1,0 +1,125 @@
+"""The ``lesc`` command line (typer). Each command is a thin wrapper over ``services`` functions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from lesc_core.config import ConfigError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="LESC: landmark-guided active exploration for HRL.")
+console = Console()
+
+ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="JSON / YAML / TOML config file.")]
+SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a config key: a.b=value (repeatable).")]
+EnvOpt = Annotated[str | None, typer.Option("--env", help="Environment id, e.g. lesc/PointMaze-v0.")]
+PresetOpt = Annotated[str | None, typer.Option("--preset", help="lesc | fixed-alpha-0.5 | novelty-only | "
+                                                               "prospect-only | no-explore | flat-sac")]
+StepsOpt = Annotated[int | None, typer.Option("--max-env-steps", help="Env-step budget.")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", help="Random seed.")]
+RunDirOpt = Annotated[Path | None, typer.Option("--run-dir", help="Run directory (default runs/<run>).")]
+
+
+def _config(config: Path | None, overrides: list[str] | None, **top: object):
+    from services.runio import build_config
+
+    try:
+        return build_config(config, overrides, **top)
+    except ConfigError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+
+
+@app.command()
+def train(
+    env: EnvOpt = None,
+    preset: PresetOpt = None,
+    max_env_steps: StepsOpt = None,
+    seed: SeedOpt = None,
+    run_dir: RunDirOpt = None,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    serial: Annotated[bool, typer.Option("--serial", help="Run every role in this one process.")] = False,
+    actors: Annotated[int, typer.Option("--actors", min=1, help="Number of actor processes.")] = 2,
+    router: Annotated[str | None, typer.Option("--router", help="Router endpoint tcp/127.0.0.1:PORT "
+                                                                "(default: a free port).")] = None,
+    resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
+    save_buffer: Annotated[bool, typer.Option("--save-buffer", help="Also checkpoint the replay (.npz).")] = False,
+    eval_episodes: Annotated[int | None, typer.Option("--eval-episodes", min=1)] = None,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+) -> None:
+    """Train an agent: a local cluster on loopback, or every role in one process with --serial."""
+    overrides = list(set_ or [])
+    if eval_episodes is not None:
+        overrides.append(f"eval.episodes={eval_episodes}")
+    run = run_dir.name if run_dir is not None else None
+    cfg = _config(config, overrides, env=env, preset=preset, max_env_steps=max_env_steps, seed=seed,
+                  run=_run_id(run))
+    run_dir = run_dir or Path("runs") / cfg.run
+    if serial:
+        from services.serial import run_serial
+
+        out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress)
+    else:
+        from services.cluster import run_cluster
+
+        out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress)
+    console.print_json(json.dumps(out, default=str))
+
+
+def _run_id(name: str | None) -> str | None:
+    if name is None:
+        return None
+    return "".join(ch if ch.isalnum() or ch in "_-" else "-" for ch in name) or "run"
+
+
+@app.command()
+def envs(
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write one PNG per layout into DIR.")] = None,
+) -> None:
+    """List the registered maze environments and their key numbers."""
+    from services.envtools import env_table, plot_layouts
+
+    console.print(env_table())
+    if plot is not None:
+        for path in plot_layouts(plot):
+            console.print(f"wrote {path}")
+
+
+@app.command()
+def plot(
+    run_dirs: Annotated[list[Path], typer.Argument(help="Run directories.")],
+    output: Annotated[Path, typer.Option("-o", "--output")] = Path("curves.png"),
+    csv: Annotated[Path | None, typer.Option("--csv", help="Also write the curve table as CSV.")] = None,
+) -> None:
+    """Eval success vs env steps: mean and 95 % interval over runs of the same preset."""
+    from services.plots import plot_curves
+
+    plot_curves(run_dirs, output, csv)
+    console.print(f"wrote {output}")
+
+
+@app.command()
+def measures(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory with a checkpoint.")],
+    output: Annotated[Path, typer.Option("-o", "--output")] = Path("measures.png"),
+    checkpoint: Annotated[str, typer.Option("--checkpoint")] = "latest",
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+) -> None:
+    """The paper's measure figure: prospect, novelty and combined score over the maze."""
+    from services.plots import plot_measures
+
+    plot_measures(run_dir, output, checkpoint=checkpoint, seed=seed)
+    console.print(f"wrote {output}")
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,143 @@
+"""plan_subgoal on a synthetic 2-D pool with an analytic V (φ = identity, V = -distance, clamped)."""
+
+import numpy as np
+import pytest
+
+from lesc_core.planner_core import SubgoalDecision, plan_subgoal
+
+TAU = 38.0
+
+
+class AnalyticV:
+    """V(s, g) = -clip(‖s - g‖, 0, 100): one step per φ-unit; records the batch shapes it sees."""
+
+    def __init__(self):
+        self.calls: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+
+    def __call__(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        self.calls.append((states.shape, goals.shape))
+        return -np.clip(np.linalg.norm(states[:, :2] - goals, axis=1), 0.0, 100.0)
+
+
+def corridor_pool(x_max: float, n: int = 400, seed: int = 0):
+    """Pool states along y ∈ [-1, 1], x ∈ [0, x_max]; obs = (x, y, 1), φ = (x, y)."""
+    rng = np.random.default_rng(seed)
+    xy = np.stack([rng.uniform(0.0, x_max, n), rng.uniform(-1.0, 1.0, n)], axis=1)
+    obs = np.concatenate([xy, np.ones((n, 1))], axis=1)
+    novelty = rng.random(n)
+    return obs, xy, novelty
+
+
+def plan(pool, *, goal=(100.0, 0.0), state=(0.5, 0.0), seed=0, value_fn=None, **kw):
+    obs, phi, novelty = pool
+    s = np.array([*state, 1.0])
+    kw.setdefault("n_cov", 20)
+    return plan_subgoal(
+        np.random.default_rng(seed),
+        s,
+        np.array(goal),
+        obs,
+        phi,
+        novelty,
+        np.array(state),
+        value_fn or AnalyticV(),
+        TAU,
+        n_draw=200,
+        n_candidates=200,
+        **kw,
+    )
+
+
+def test_path_found_when_landmarks_chain_to_goal():
+    v = AnalyticV()
+    d = plan(corridor_pool(100.0), value_fn=v, want_candidates=True)
+    assert isinstance(d, SubgoalDecision) and d.status == "ok"
+    assert d.path_found and d.path and d.path[-1].kind == "goal" and d.path[-1].index == -1
+    assert all(p.kind == "landmark" and p.index >= 0 for p in d.path[:-1])
+    assert d.n_landmarks == 20
+    # l_sel is the path node with the largest V(s_t, ·), and with a path V(s_t, l_sel) >= -τ
+    best = max(d.path, key=lambda p: p.v_from_s)
+    np.testing.assert_allclose(d.l_sel, best.phi)
+    assert d.v_sel == pytest.approx(best.v_from_s) and d.v_sel >= -TAU
+    assert 0.0 <= d.alpha <= 1.0 and d.alpha == pytest.approx(-d.v_sel / TAU)
+    # subgoal: a pool φ within r_g, action relative to φ(s_t)
+    assert 0.0 < np.linalg.norm(d.subgoal - np.array([0.5, 0.0])) < 20.0
+    np.testing.assert_allclose(d.action, d.subgoal - np.array([0.5, 0.0]))
+    assert d.chosen is not None and d.candidates is not None
+    np.testing.assert_allclose(d.subgoal, corridor_pool(100.0)[1][d.chosen.index])
+    assert d.n_candidates == len(d.candidates.index) > 0
+    assert 0.0 <= d.chosen.P_norm <= 1.0 and 0.0 <= d.chosen.N_norm <= 1.0
+    assert d.chosen.score == pytest.approx(d.candidates.score.max())
+    assert set(d.timings_ms) == {"fps", "graph", "path", "candidates", "total"}
+    # exactly two batched V calls: (L+1) from s_t, L·(L+1) between landmarks
+    assert v.calls == [((21, 3), (21, 2)), ((20 * 21, 3), (20 * 21, 2))]
+
+
+def test_no_path_gives_goal_and_alpha_one():
+    d = plan(corridor_pool(10.0), want_candidates=True)  # the pool never gets near x = 100
+    assert d.status == "ok" and not d.path_found and d.path == []
+    np.testing.assert_allclose(d.l_sel, [100.0, 0.0])
+    assert d.v_sel == pytest.approx(-99.5) and d.alpha == 1.0
+    # α = 1: pure novelty
+    assert d.chosen.index == d.candidates.index[int(np.argmax(d.candidates.N))]
+    assert d.chosen.N_norm == pytest.approx(1.0)
+
+
+def test_goal_directly_reachable():
+    d = plan(corridor_pool(30.0), goal=(20.0, 0.0))
+    # the direct edge s_t -> g (w = 19.5 ≤ τ) beats any detour through a landmark (triangle inequality)
+    assert d.path_found and [p.kind for p in d.path] == ["goal"]
+    np.testing.assert_allclose(d.l_sel, [20.0, 0.0])
+    assert d.alpha == pytest.approx(19.5 / TAU)
+
+
+def test_fixed_alpha_zero_picks_candidate_closest_to_l_sel():
+    d = plan(corridor_pool(100.0), alpha_mode="fixed", fixed_alpha=0.0, want_candidates=True)
+    dist = np.linalg.norm(d.candidates.phi - d.l_sel, axis=1)
+    assert d.alpha == 0.0
+    assert d.chosen.index == d.candidates.index[int(np.argmin(dist))]
+    assert d.chosen.P_norm == pytest.approx(1.0)
+
+
+def test_fixed_alpha_one_picks_most_novel_candidate():
+    d = plan(corridor_pool(100.0), alpha_mode="fixed", fixed_alpha=1.0, want_candidates=True)
+    assert d.chosen.index == d.candidates.index[int(np.argmax(d.candidates.N))]
+
+
+def test_candidates_lie_strictly_inside_r_g_and_exclude_s_t():
+    obs, phi, novelty = corridor_pool(100.0)
+    phi[0] = [0.5, 0.0]  # a pool copy of s_t: distance 0, excluded
+    d = plan((obs, phi, novelty), want_candidates=True, r_g=5.0)
+    dist = np.linalg.norm(d.candidates.phi - np.array([0.5, 0.0]), axis=1)
+    assert np.all((dist > 0.0) & (dist < 5.0))
+    assert 0 not in d.candidates.index
+
+
+def test_no_candidates_when_pool_is_far():
+    obs, phi, novelty = corridor_pool(10.0)
+    phi = phi + np.array([50.0, 0.0])
+    obs = np.concatenate([phi, np.ones((len(phi), 1))], axis=1)
+    d = plan((obs, phi, novelty))
+    assert d.status == "no_candidates" and d.n_candidates == 0
+    assert d.subgoal is None and d.action is None and d.chosen is None
+    assert 0.0 <= d.alpha <= 1.0
+
+
+def test_empty_pool():
+    d = plan((np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0)))
+    assert d.status == "no_candidates" and d.n_landmarks == 0 and not d.path_found
+    assert d.alpha == 1.0
+
+
+def test_same_seed_same_decision():
+    pool = corridor_pool(100.0)
+    a, b = plan(pool, seed=5), plan(pool, seed=5)
+    np.testing.assert_array_equal(a.landmark_index, b.landmark_index)
+    np.testing.assert_array_equal(a.subgoal, b.subgoal)
+
+
+def test_fixed_mode_needs_alpha():
+    with pytest.raises(ValueError):
+        plan(corridor_pool(10.0), alpha_mode="fixed")
+    with pytest.raises(ValueError):
+        plan(corridor_pool(10.0), alpha_mode="fixed", fixed_alpha=1.5)

@@ -1,0 +1,182 @@
+"""EpisodeReplay: FIFO, φ cache (no stale φ), samplers, pool, export (SPEC §3.2–§3.4, §3.7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lesc_core.replay import Episode, EpisodeReplay
+
+D, A = 5, 2
+
+
+def make_episode(ep_id: int, T: int, c: int, rng: np.random.Generator, kind: str = "train") -> Episode:
+    """obs[:, 0] = episode id, obs[:, 1] = t, so every sampled state says where it came from."""
+    obs = rng.normal(size=(T + 1, D)).astype(np.float32)
+    obs[:, 0], obs[:, 1] = ep_id, np.arange(T + 1)
+    t0 = (np.arange(T) // c * c).astype(np.int32)
+    return Episode(
+        obs=obs,
+        xy=obs[:, :2].copy(),
+        action=rng.uniform(-1, 1, (T, A)).astype(np.float32),
+        reward=-np.ones(T, np.float32),
+        success=np.zeros(T, bool),
+        hl_action=np.repeat(rng.uniform(-20, 20, (T // c + 1, 2)), c, axis=0)[:T].astype(np.float32),
+        hl_t0=t0,
+        hl_source=np.ones(T, np.uint8),
+        kind=kind,
+        goal=np.array([ep_id, -ep_id], np.float32),
+        actor=f"actor-{ep_id % 2}",
+        weights_version=ep_id,
+    )
+
+
+def id_phi(obs: np.ndarray) -> np.ndarray:
+    return obs[:, :2].copy()
+
+
+def test_fifo_wraparound_keeps_newest() -> None:
+    rng = np.random.default_rng(0)
+    T = 10
+    rb = EpisodeReplay(3 * T + 5, T, D, A)
+    assert rb.n_slots == 3 and len(rb) == 0
+    for i in range(5):
+        rb.add(make_episode(i, T, 5, rng, kind="pretrain" if i == 3 else "train"))
+    assert rb.insert_count == 5 and rb.n_episodes == 3 and len(rb) == 3 * T
+    ids = [int(rb.obs[s, 0, 0]) for s in rb.all_slots()]
+    assert ids == [2, 3, 4]  # oldest first
+    assert [int(rb.obs[s, 0, 0]) for s in rb.train_slots()] == [2, 4]
+    ep = rb.episode(int(rb.all_slots()[-1]))
+    assert ep.kind == "train" and ep.actor == "actor-0" and ep.weights_version == 4
+    states = rb.sample_states(500, rng)
+    assert set(np.unique(states[:, 0]).astype(int)) == {2, 3, 4}
+    with pytest.raises(ValueError):
+        rb.add(make_episode(9, T + 1, 5, rng))
+
+
+def test_value_goals_future_of_same_episode() -> None:
+    rng = np.random.default_rng(1)
+    T = 30
+    rb = EpisodeReplay(6 * T, T, D, A)
+    rb.set_phi(id_phi)
+    for i in range(6):
+        rb.add(make_episode(i, T, 5, rng, kind="pretrain" if i % 2 else "train"))  # all kinds
+    b = rb.sample_value(2000, rng, future_prob=1.0, window=7)
+    assert b["future"].all()
+    t, goal_t = b["obs"][:, 1], b["goal"][:, 1]
+    np.testing.assert_array_equal(b["goal"][:, 0], b["obs"][:, 0])  # same episode
+    k = goal_t - t
+    assert k.min() == 1 and k.max() == 7 and (goal_t <= T).all()
+    np.testing.assert_array_equal(b["next_obs"][:, 1], t + 1)
+    np.testing.assert_array_equal(b["phi"], b["obs"][:, :2])
+    np.testing.assert_array_equal(b["next_phi"], b["next_obs"][:, :2])
+    # Near the end the window shrinks to T − t: t = T−1 only ever gets k = 1.
+    assert (k[t == T - 1] == 1).all()
+    b = rb.sample_value(2000, rng, future_prob=0.0)
+    assert not b["future"].any() and (b["goal"][:, 0] != b["obs"][:, 0]).any()
+    assert set(np.unique(b["obs"][:, 0]).astype(int)) == set(range(6))
+
+
+def test_low_level_subgoal_rebuilt_from_current_phi() -> None:
+    rng = np.random.default_rng(2)
+    T, c = 20, 5
+    rb = EpisodeReplay(4 * T, T, D, A)
+    rb.set_phi(id_phi)
+    eps = [make_episode(i, T, c, rng) for i in range(3)]
+    for e in eps:
+        rb.add(e)
+    rb.add(make_episode(7, T, c, rng, kind="pretrain"))
+    W = rng.normal(size=(D, 2)).astype(np.float32)
+
+    def new_phi(o: np.ndarray) -> np.ndarray:
+        return o @ W
+
+    rb.set_phi(new_phi)  # a φ commit: the whole cache is recomputed
+    np.testing.assert_allclose(rb.phi[rb.all_slots()], rb.obs[rb.all_slots()] @ W, rtol=1e-5, atol=1e-5)
+    b = rb.sample_low(1000, rng)
+    ep_id, t = b["obs"][:, 0].astype(int), b["obs"][:, 1].astype(int)
+    assert 7 not in ep_id  # pretrain episodes are not SAC data
+    obs_t = np.stack([eps[i].obs[j] for i, j in zip(ep_id, t, strict=True)])
+    obs_t0 = np.stack([eps[i].obs[(j // c) * c] for i, j in zip(ep_id, t, strict=True)])
+    obs_next = np.stack([eps[i].obs[j + 1] for i, j in zip(ep_id, t, strict=True)])
+    hl = np.stack([eps[i].hl_action[j] for i, j in zip(ep_id, t, strict=True)])
+    g = obs_t0 @ W + hl  # g_t = φ_current(s_{hl_t0}) + hl_action
+    np.testing.assert_allclose(b["obs"][:, :D], obs_t)
+    np.testing.assert_allclose(b["obs"][:, D : D + 2], obs_t @ W, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(b["obs"][:, D + 2 :], g, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(b["next_obs"][:, D : D + 2], obs_next @ W, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(b["next_obs"][:, D + 2 :], g, rtol=1e-5, atol=1e-4)  # same subgoal
+    np.testing.assert_allclose(b["reward"], -np.linalg.norm(obs_next @ W - g, axis=1), rtol=1e-4, atol=1e-3)
+    assert (b["mask"] == 1).all() and b["action"].shape == (1000, A)
+    # An insert after the commit is cached with the current φ too.
+    slot = rb.add(make_episode(8, T, c, rng))
+    np.testing.assert_allclose(rb.phi[slot], rb.obs[slot] @ W, rtol=1e-5, atol=1e-5)
+
+
+def test_high_level_return_and_mask_hand_checked() -> None:
+    rng = np.random.default_rng(3)
+    T, c = 10, 4
+    rb = EpisodeReplay(2 * T, T, D, A)
+    ep = make_episode(0, T, c, rng)
+    ep.reward = np.arange(T, dtype=np.float32)
+    ep.success = np.zeros(T, bool)
+    ep.success[5] = True
+    rb.add(ep)
+    rb.add(make_episode(1, T, c, rng, kind="pretrain"))
+    assert rb.n_high_transitions(c) == 3  # segments at 0, 4, 8 of the one training episode
+    b = rb.sample_high(300, c, rng)
+    t0 = b["obs"][:, 1].astype(int)
+    assert set(t0) == {0, 4, 8} and (b["obs"][:, 0] == 0).all()
+    expect = {0: (6.0, 4, 1.0), 4: (22.0, 8, 0.0), 8: (17.0, 10, 1.0)}  # (R, next t, mask)
+    for i, s in enumerate(t0):
+        R, t_next, m = expect[int(s)]
+        assert b["reward"][i] == R and b["next_obs"][i, 1] == t_next and b["mask"][i] == m
+        np.testing.assert_array_equal(b["action"][i], ep.hl_action[s])
+        np.testing.assert_array_equal(b["obs"][i, D:], ep.goal)
+        np.testing.assert_array_equal(b["next_obs"][i, D:], ep.goal)
+    f = rb.sample_flat(50, rng)
+    np.testing.assert_array_equal(f["reward"], f["obs"][:, 1])  # reward[t] = t in this episode
+    assert f["obs"].shape == (50, D + 2) and (f["mask"] == 1).all()
+    np.testing.assert_array_equal(f["next_obs"][:, 1], f["obs"][:, 1] + 1)
+
+
+def test_pool_and_triplets() -> None:
+    rng = np.random.default_rng(4)
+    T, c = 12, 4
+    rb = EpisodeReplay(5 * T, T, D, A)
+    rb.set_phi(id_phi)
+    for i in range(7):
+        rb.add(make_episode(i, T, c, rng, kind="pretrain" if i == 6 else "train"))
+    obs, xy, phi = rb.pool_arrays(3)
+    assert obs.shape == (3 * (T + 1), D) and xy.shape == phi.shape == (3 * (T + 1), 2)
+    np.testing.assert_array_equal(np.unique(obs[:, 0]), [4, 5, 6])
+    slot, t = rb.pool_index(3)
+    np.testing.assert_array_equal(obs, rb.obs[slot, t])
+    np.testing.assert_array_equal(obs[:, 1], t)
+    s, t = rb.sample_triplet_indices(500, c, rng)
+    assert t.min() == 0 and t.max() == T - c
+    o_t, o_1, o_c = rb.triplet_obs(s, t, c)
+    np.testing.assert_array_equal(o_c[:, 0], o_t[:, 0])
+    np.testing.assert_array_equal(o_c[:, 1] - o_t[:, 1], c)
+    np.testing.assert_array_equal(o_1[:, 1] - o_t[:, 1], 1)
+
+
+def test_state_dict_npz_roundtrip(tmp_path) -> None:
+    rng = np.random.default_rng(5)
+    T = 8
+    rb = EpisodeReplay(4 * T, T, D, A)
+    rb.set_phi(id_phi)
+    for i in range(6):
+        rb.add(make_episode(i, T, 4, rng, kind="pretrain" if i == 4 else "train"))
+    path = tmp_path / "buf.npz"
+    rb.save_npz(str(path))
+    small = EpisodeReplay(3 * T, T, D, A)
+    small.load_npz(str(path))
+    assert small.n_episodes == 3 and small.insert_count == 6
+    assert [int(small.obs[s, 0, 0]) for s in small.all_slots()] == [3, 4, 5]
+    assert [int(small.obs[s, 0, 0]) for s in small.train_slots()] == [3, 5]
+    s = small.all_slots()[-1]
+    np.testing.assert_array_equal(small.phi[s], rb.phi[rb.all_slots()[-1]])
+    assert small.actor[s] == "actor-1" and small.weights_version[s] == 5
+    small.add(make_episode(6, T, 4, rng))  # FIFO continues: the oldest (3) goes
+    assert [int(small.obs[s, 0, 0]) for s in small.all_slots()] == [4, 5, 6]
