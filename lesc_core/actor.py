@@ -75,6 +75,7 @@ class Actor:
         observer: ActorObserver | None = None,
         rate_limit: bool = False,
         sleep: Callable[[float], None] = time.sleep,
+        should_stop: Callable[[], bool] | None = None,
     ) -> None:
         self.cfg = config
         self.tx = transport
@@ -83,6 +84,8 @@ class Actor:
         self.observer = observer
         self.rate_limit = rate_limit
         self.sleep = sleep
+        self.should_stop = should_stop or (lambda: False)
+        self.fallbacks_total: Counter[str] = Counter()
         self.spec = ENV_SPECS[config.env]
         self.env = make_env(config.env, **config.env_kwargs)
         self.seed = actor_seed(config.seed, actor_index)
@@ -222,6 +225,8 @@ class Actor:
     def run_episode(self) -> wire.EpisodeSummary | None:
         """Run one episode in the learner's current phase; None while the learner is fitting."""
         self.refresh()
+        if self.status is None and self.rate_limit:
+            return None  # a rate-limited actor waits until it has heard from the learner
         phase = self.phase
         if phase in ("fit", "done") or (phase == "train" and self.weights_version < 0):
             return None
@@ -284,6 +289,7 @@ class Actor:
                 self._send(buf, sent_upto, t + 1, episode, kind, goal, obs, xy, final=t == T - 1)
                 sent_upto = t + 1
         self.episodes_run += 1
+        self.fallbacks_total.update(fallbacks)
         elapsed = time.perf_counter() - t_start
         pm = np.array(self._planner_ms) if self._planner_ms else None
         summary = wire.EpisodeSummary(
@@ -323,7 +329,8 @@ class Actor:
         while True:
             self.refresh()
             st = self.status
-            if st is None or st.stop or st.env_steps < st.env_steps_allowed:
+            steps = max(st.env_steps, st.env_steps_received) if st is not None else 0
+            if st is None or st.stop or steps < st.env_steps_allowed or self.should_stop():
                 break
             self.sleep(0.05)
             waited += 0.05

@@ -82,6 +82,7 @@ class Learner:
         self.phase = "train" if self.flat or config.pretrain.episodes == 0 else "collect"
         self.env_steps = 0
         self.env_steps_pretrain = 0
+        self.env_steps_received = 0  # steps in batches ingested, complete episode or not (rate limit)
         self.episodes_train = 0
         self.train_start = 0
         self.updates: Counter[str] = Counter()
@@ -96,6 +97,7 @@ class Learner:
         self._partials: dict[str, _Partial] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
         self._job: Iterator[None] | None = None
+        self.max_updates_per_pump = 25
         self._phi_round_due = False
         self._last_publish = {"actor": -1e9, "planner": -1e9}
         self._dirty = {"actor": True, "planner": True}
@@ -165,6 +167,7 @@ class Learner:
             return
         part.parts.append(arrays)
         part.next_t += h.n
+        self.env_steps_received += h.n
         part.last_seen = self.clock()
         if h.final:
             del self._partials[h.episode]
@@ -277,6 +280,7 @@ class Learner:
     def status(self) -> wire.LearnerStatus:
         return wire.LearnerStatus(
             run=self.cfg.run, phase=self.phase, env_steps=self.env_steps, env_steps_pretrain=self.env_steps_pretrain,
+            env_steps_received=self.env_steps_received,
             env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
             p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
             buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
@@ -296,12 +300,16 @@ class Learner:
                      "rnd_target": self.rnd.target})
 
     def _publish_weights(self, force: bool = False, bundles: tuple[str, ...] = ("actor", "planner")) -> None:
-        now = self.clock()
+        # Serial runs count env steps instead of seconds, so the same seed gives the same run.
+        now = float(self.env_steps) if self.serial else self.clock()
         for bundle in bundles:
             if bundle == "planner" and self.flat:
                 continue
-            every = (self.cfg.system.actor_weights_every_s if bundle == "actor"
-                     else self.cfg.system.planner_weights_every_s)
+            if self.serial:
+                every = 0.0 if bundle == "actor" else float(self.cfg.system.serial_planner_sync_steps)
+            else:
+                every = (self.cfg.system.actor_weights_every_s if bundle == "actor"
+                         else self.cfg.system.planner_weights_every_s)
             if not force and (not self._dirty[bundle] or now - self._last_publish[bundle] < every):
                 continue
             self.versions[bundle] += 1
@@ -320,8 +328,11 @@ class Learner:
 
     # ------------------------------------------------------------------ work
     def _owed(self, key: str, utd: float, since: int) -> int:
+        """Updates component ``key`` is owed; a distributed learner does at most
+        ``max_updates_per_pump`` per call so it keeps ingesting and publishing status."""
         steps = self.env_steps - max(since, self.base_steps)
-        return max(0, int(utd * steps) - (self.updates[key] - self.base_updates[key]))
+        owed = max(0, int(utd * steps) - (self.updates[key] - self.base_updates[key]))
+        return owed if self.serial else min(owed, self.max_updates_per_pump)
 
     def _update(self, key: str, n: int, count_as: str | None = None) -> dict[str, float]:
         """Run ``n`` gradient steps of component ``key``, counted under ``count_as`` (default ``key``)."""

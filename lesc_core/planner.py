@@ -10,6 +10,7 @@ bundle and ``min_pool_episodes`` episodes. The computation itself is
 from __future__ import annotations
 
 import json
+import threading
 import time
 import traceback
 from collections import Counter, OrderedDict
@@ -53,6 +54,8 @@ class Planner:
         self._weights_sub = transport.subscribe("weights/planner", newest_only=True)
         self._pool_sub = transport.subscribe("pool/new", maxsize=4096)
         self.latencies_ms: list[float] = []
+        self.refresh_on_query = True  # serial mode; a planner process refreshes from its own loop
+        self._lock = threading.Lock()  # one of: a query, or a refresh (weights load + cache rebuild)
 
     def serve(self) -> None:
         self.tx.serve("planner/select", self.handle)
@@ -112,11 +115,15 @@ class Planner:
     def refresh(self) -> None:
         """Take new weights and pool episodes, then rebuild the caches if anything changed."""
         msg = self._weights_sub.latest()
-        if msg is not None:
-            self.load_weights(msg.payload)
-        for m in self._pool_sub.poll():
-            self.add_pool_episode(m.payload)
-        self._rebuild_caches()
+        pool = self._pool_sub.poll()
+        if msg is None and not pool and not self._dirty:
+            return
+        with self._lock:
+            if msg is not None:
+                self.load_weights(msg.payload)
+            for m in pool:
+                self.add_pool_episode(m.payload)
+            self._rebuild_caches()
 
     def _rebuild_caches(self) -> None:
         """φ and N for every pool state; only episodes not yet seen by this bundle are computed."""
@@ -171,7 +178,10 @@ class Planner:
             self.counters["malformed_select"] += 1
             return wire.encode_json(wire.SelectReply(request_id="", status="error", message=str(exc)))
         try:
-            reply = self._answer(req)
+            if self.refresh_on_query:
+                self.refresh()
+            with self._lock:
+                reply = self._answer(req)
         except Exception as exc:  # a bug must not take the planner down; count and report it
             self.counters["errors"] += 1
             reply = wire.SelectReply(request_id=req.request_id, status="error",
@@ -182,7 +192,6 @@ class Planner:
         return wire.encode_json(reply)
 
     def _answer(self, req: wire.SelectRequest) -> wire.SelectReply:
-        self.refresh()
         versions = {k: int(v) for k, v in self.versions.items()}
         if not self.ready:
             self.counters["warming"] += 1

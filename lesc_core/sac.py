@@ -23,6 +23,7 @@ Conventions.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -96,9 +97,7 @@ class SquashedGaussianActor(nn.Module):
         """Env-unit action → normalised u ∈ [−1, 1] (the critic's input)."""
         return (a - self.centre) / self.half
 
-    def sample(
-        self, obs: torch.Tensor, generator: torch.Generator | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised draw. Returns (u ∈ (−1, 1), log-density of u), shapes (B, A), (B,)."""
         mean, log_std = self.dist_params(obs)
         std = log_std.exp()
@@ -187,13 +186,14 @@ class SAC:
     ) -> None:
         self.config = cfg = config or SACConfig()
         self.device = torch.device(device)
-        torch.manual_seed(seed)  # network init only; sampling uses self.generator
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.actor = SquashedGaussianActor(obs_dim, act_low, act_high, cfg.hidden).to(self.device)
+        # Initialise from `seed` without touching the caller's global torch RNG.
+        with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+            torch.manual_seed(seed)
+            self.actor = SquashedGaussianActor(obs_dim, act_low, act_high, cfg.hidden).to(self.device)
+            self.critic = TwinQ(obs_dim + self.actor.act_dim, cfg.hidden).to(self.device)
         self.obs_dim, self.act_dim = obs_dim, self.actor.act_dim
-        self.critic = TwinQ(obs_dim + self.act_dim, cfg.hidden).to(self.device)
-        self.critic_target = TwinQ(obs_dim + self.act_dim, cfg.hidden).to(self.device)
-        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target = copy.deepcopy(self.critic)
         self.critic_target.requires_grad_(False)
         self.log_alpha = torch.tensor(
             math.log(cfg.alpha_init if cfg.auto_entropy else cfg.fixed_alpha),
@@ -231,7 +231,10 @@ class SAC:
         return y if lo is None and hi is None else y.clamp(min=lo, max=hi)
 
     def update(self, batch: Batch) -> dict[str, float]:
-        """One gradient step on critics (Eq. 1), actor (Eq. 2) and α, then a polyak step of Q′."""
+        """One gradient step on the critics (Eq. 1), then the actor (Eq. 2, against the updated
+        critics) and α, then a polyak step of Q′. ``batch``: obs (B, D), action (B, A) in env units,
+        reward (B,), next_obs (B, D), mask (B,) (1 = bootstrap); extra keys are ignored. Returns
+        q_loss, pi_loss, alpha (used this step), entropy (−mean log π, loss units), q_mean."""
         cfg, dev = self.config, self.device
         obs, action = _as_tensor(batch["obs"], dev), _as_tensor(batch["action"], dev)
         reward, mask = _as_tensor(batch["reward"], dev).view(-1), _as_tensor(batch["mask"], dev).view(-1)
@@ -262,9 +265,7 @@ class SAC:
 
         polyak_update(self.critic_target, self.critic, cfg.polyak)
         self.updates += 1
-        stats = torch.stack(
-            [q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()]
-        )
+        stats = torch.stack([q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()])
         return dict(zip(("q_loss", "pi_loss", "alpha", "entropy", "q_mean"), stats.tolist(), strict=True))
 
     # ---- persistence -------------------------------------------------------------------------------

@@ -303,6 +303,7 @@ class LearnerStatus(_Model):
     phase: Literal["collect", "fit", "train", "done"]
     env_steps: int
     env_steps_pretrain: int = 0
+    env_steps_received: int = 0
     env_steps_allowed: int
     episodes_train: int
     p: float
@@ -338,3 +339,53 @@ def decode_json(buf: bytes, model: type[J]) -> J:
     except ValidationError as exc:
         e = exc.errors()[0]
         raise WireError(f"bad {model.__name__}: {'.'.join(map(str, e['loc']))} {e['msg']}") from None
+
+
+class ActorStatus(_Model):
+    """Published by actors and the evaluator at 1 Hz on ``status/actor/<id>``."""
+
+    schema_: Literal["ActorStatus/1"] = Field("ActorStatus/1", alias="schema")
+    run: str
+    actor: str
+    boot: str
+    env_steps: int
+    episodes: int
+    env_steps_per_s: float
+    weights_version: int
+    version_lag: int
+    planner_ms_p50: float | None = None
+    planner_ms_p99: float | None = None
+    fallbacks: dict[str, int] = Field(default_factory=dict)
+    rate_limited_s: float = 0.0
+    counters: dict[str, int] = Field(default_factory=dict)
+    last_eval_success: float | None = None
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class StepRecord(_Model):
+    """One env step as recorded on ``/lesc/step`` (flat, so Foxglove plots can index it)."""
+
+    run: str
+    actor: str
+    episode: str
+    t: int
+    kind: str
+    env_step: int
+    xy: list[float]
+    obs: list[float]
+    action: list[float]
+    reward: float
+    success: bool
+    subgoal: list[float]
+    hl_action: list[float]
+    hl_source: str
+    goal: list[float]
+    weights_version: int
+
+
+class PlannerDecision(_Model):
+    """A planner decision as recorded on ``/lesc/planner``: the request (without obs) and reply."""
+
+    request: dict[str, Any]
+    reply: dict[str, Any] | None = None

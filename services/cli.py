@@ -117,6 +117,111 @@ def measures(
     console.print(f"wrote {output}")
 
 
+ConnectOpt = Annotated[str, typer.Option("--connect", help="Router endpoint, e.g. tcp/127.0.0.1:7447.")]
+
+
+def _role_config(config: Path | None, set_: list[str] | None, env: str | None, preset: str | None,
+                 max_env_steps: int | None, seed: int | None, run_dir: Path | None):
+    """A role's config: the run dir's config.yaml when --config is not given, plus overrides."""
+    if config is None and run_dir is not None and (run_dir / "config.yaml").exists():
+        config = run_dir / "config.yaml"
+    base_set = list(set_ or [])
+    cfg = _config(config, base_set, env=env, preset=preset, max_env_steps=max_env_steps, seed=seed)
+    return cfg, run_dir or Path("runs") / cfg.run
+
+
+@app.command()
+def router(
+    listen: Annotated[str, typer.Option("--listen", help="Endpoint to listen on.")] = "tcp/127.0.0.1:7447",
+) -> None:
+    """A Zenoh session in router mode: the rendezvous of every other process."""
+    from services.router import main as router_main
+
+    raise typer.Exit(router_main(listen))
+
+
+@app.command()
+def learner(
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
+    seed: SeedOpt = None,
+    resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
+) -> None:
+    """The learner process: replay, all networks, phases, UTD, checkpoints."""
+    from services.processes import run_learner
+
+    cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
+    raise typer.Exit(run_learner(cfg, connect, rd, resume=resume))
+
+
+@app.command()
+def planner(
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
+    seed: SeedOpt = None,
+) -> None:
+    """The landmark-planner process: answers planner/select."""
+    from services.processes import run_planner
+
+    cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
+    raise typer.Exit(run_planner(cfg, connect, rd))
+
+
+@app.command()
+def actor(
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
+    seed: SeedOpt = None,
+    actor_id: Annotated[int, typer.Option("--actor-id", min=0, help="Actor index K (seeds, keys).")] = 0,
+    eval_: Annotated[bool, typer.Option("--eval", help="Run as the evaluator.")] = False,
+    record: Annotated[bool, typer.Option("--record/--no-record", help="Write MCAP recordings.")] = True,
+) -> None:
+    """An environment actor (or, with --eval, the evaluator)."""
+    from services.processes import run_actor
+
+    cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
+    raise typer.Exit(run_actor(cfg, connect, rd, actor_id, eval_mode=eval_, record=record))
+
+
+@app.command()
+def replay(
+    files: Annotated[list[Path], typer.Argument(help="MCAP files or directories.")],
+    plot_: Annotated[Path | None, typer.Option("--plot", help="Draw the trajectories into PNG.")] = None,
+    publish: Annotated[bool, typer.Option("--publish", help="Stream transitions into a running learner.")] = False,
+    connect: Annotated[str | None, typer.Option("--connect")] = None,
+    run: Annotated[str | None, typer.Option("--run", help="Run id of the receiving learner.")] = None,
+) -> None:
+    """Summarise MCAP recordings, plot them, or publish them into a learner's buffer."""
+    from services.recording import summarise
+
+    console.print_json(json.dumps(summarise(files), default=str))
+    if plot_ is not None:
+        from services.replaytools import plot_recordings
+
+        plot_recordings(files, plot_)
+        console.print(f"wrote {plot_}")
+    if publish:
+        if not connect:
+            console.print("[red]error:[/red] --publish needs --connect ENDPOINT")
+            raise typer.Exit(2)
+        from services.replaytools import publish_recordings
+
+        n = publish_recordings(files, connect, run)
+        console.print(f"published {n} batches")
+
+
+@app.command()
+def recover(
+    files: Annotated[list[Path], typer.Argument(help="Crashed .mcap.part files.")],
+) -> None:
+    """Rewrite crashed .mcap.part recordings as complete .mcap files."""
+    from services.recording import recover as recover_file
+
+    for f in files:
+        rep = recover_file(f)
+        console.print(f"{f}: kept {rep.kept} messages -> {rep.out_path}")
+
+
 def main() -> None:  # pragma: no cover
     app()
 

@@ -8,15 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import matplotlib
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+from rich.table import Table
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
-from rich.table import Table  # noqa: E402
-
-from lesc_core.envs import ENV_SPECS, MazeGeometry, geometry_of  # noqa: E402
+from lesc_core.envs import ENV_SPECS, MazeGeometry, geometry_of
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -83,15 +79,23 @@ def draw_maze(
     if show_block:
         for k, (x, y) in enumerate(geom.centers(geom.block_cells())):
             ax.add_patch(
-                Rectangle((x - s / 2, y - s / 2), s, s, facecolor="tab:red", alpha=0.6, zorder=2,
-                          label="block" if k == 0 else None)
+                Rectangle(
+                    (x - s / 2, y - s / 2),
+                    s,
+                    s,
+                    facecolor="tab:red",
+                    alpha=0.6,
+                    zorder=2,
+                    label="block" if k == 0 else None,
+                )
             )
     if show_start:
         ax.plot(*geom.start_xy, marker="o", color="tab:blue", markersize=8, zorder=4, label="start")
     if goal is not None:
         ax.plot(goal[0], goal[1], marker="*", color="tab:green", markersize=12, zorder=4, label="goal")
-        ax.add_patch(Circle(goal, success_radius, fill=False, linestyle="--", edgecolor="tab:green",
-                            linewidth=1.2, zorder=3))
+        ax.add_patch(
+            Circle(goal, success_radius, fill=False, linestyle="--", edgecolor="tab:green", linewidth=1.2, zorder=3)
+        )
     x0, x1, y0, y1 = geom.extent
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
@@ -109,15 +113,18 @@ def plot_layouts(out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for spec in ENV_SPECS.values():
-        fig, ax = plt.subplots(figsize=(5, 5))
-        draw_maze(ax, spec.id, title=f"{spec.id}  (s={spec.cell_size:g}, T={spec.max_episode_steps}, "
-                                     f"r={spec.success_radius:g})")
+        fig = Figure(figsize=(5, 5))  # pyplot-free: Agg canvas, no global backend switch
+        ax = fig.subplots()
+        draw_maze(
+            ax,
+            spec.id,
+            title=f"{spec.id}  (s={spec.cell_size:g}, T={spec.max_episode_steps}, r={spec.success_radius:g})",
+        )
         ax.title.set_fontsize(9)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
         ax.grid(True, linewidth=0.3, alpha=0.5)
         path = out_dir / f"{spec.id.replace('/', '_')}.png"
         fig.tight_layout()
         fig.savefig(path, dpi=100)
-        plt.close(fig)
         paths.append(path)
     return paths

@@ -124,8 +124,9 @@ class McapRecorder:
 
     def _open(self) -> None:
         self._file = open(self._part_path(self._index), "wb")  # noqa: SIM115 - closed in _finish
-        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD,
-                              enable_crcs=True)
+        self._writer = Writer(
+            self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD, enable_crcs=True
+        )
         self._writer.start(profile=PROFILE, library="lesc")
         self._writer.add_metadata("lesc", {**self.metadata, "file_index": str(self._index)})
         self._channels = {}
@@ -139,8 +140,12 @@ class McapRecorder:
     def write(self, topic: str, message: Any, log_time_ns: int | None = None, sequence: int = 0) -> None:
         """Record one JSON message; log_time = publish_time (wall-clock ns by default)."""
         if topic not in self._topics:
-            self.register(topic, type(message) if hasattr(message, "model_json_schema") else {
-                "title": topic.strip("/").replace("/", "_"), "type": "object"})
+            self.register(
+                topic,
+                type(message)
+                if hasattr(message, "model_json_schema")
+                else {"title": topic.strip("/").replace("/", "_"), "type": "object"},
+            )
         if self._writer is None:
             self._index += 1
             self._open()
@@ -152,8 +157,7 @@ class McapRecorder:
             channel = self._writer.register_channel(topic, "json", schema_id)
             self._channels[topic] = channel
         t = time.time_ns() if log_time_ns is None else int(log_time_ns)
-        self._writer.add_message(channel, log_time=t, data=_encode(message), publish_time=t,
-                                 sequence=int(sequence))
+        self._writer.add_message(channel, log_time=t, data=_encode(message), publish_time=t, sequence=int(sequence))
         self.messages += 1
 
     def flush(self) -> None:
@@ -233,11 +237,19 @@ def recover(part_path: Path, record_size_limit: int = 1 << 30) -> RecoverReport:
                     schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
                 elif isinstance(record, Channel) and record.id not in channel_ids:
                     channel_ids[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schema_ids.get(record.schema_id, 0),
-                        dict(record.metadata))
+                        record.topic,
+                        record.message_encoding,
+                        schema_ids.get(record.schema_id, 0),
+                        dict(record.metadata),
+                    )
                 elif isinstance(record, Message):
-                    writer.add_message(channel_ids[record.channel_id], record.log_time, record.data,
-                                       record.publish_time, record.sequence)
+                    writer.add_message(
+                        channel_ids[record.channel_id],
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
+                        record.sequence,
+                    )
                     kept += 1
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
@@ -293,9 +305,16 @@ def summarise(paths: Iterable[Path]) -> dict[str, Any]:
     dicts; directories are searched for recordings.
     """
     files = _expand(paths)
-    per_actor: dict[str, dict[str, Any]] = collections.defaultdict(lambda: {
-        "episodes": 0, "steps": 0, "successes": 0, "episode_ids": set(), "kinds": collections.Counter(),
-        "sources": collections.Counter()})
+    per_actor: dict[str, dict[str, Any]] = collections.defaultdict(
+        lambda: {
+            "episodes": 0,
+            "steps": 0,
+            "successes": 0,
+            "episode_ids": set(),
+            "kinds": collections.Counter(),
+            "sources": collections.Counter(),
+        }
+    )
     for path in files:
         for topic, msg, _t in read_messages(path):
             actor = str(msg.get("actor", "?"))
@@ -313,9 +332,12 @@ def summarise(paths: Iterable[Path]) -> dict[str, Any]:
     actors: dict[str, dict[str, Any]] = {}
     for actor, e in sorted(per_actor.items()):
         actors[actor] = {
-            "episodes": e["episodes"], "steps": e["steps"], "successes": e["successes"],
+            "episodes": e["episodes"],
+            "steps": e["steps"],
+            "successes": e["successes"],
             "success_rate": e["successes"] / e["episodes"] if e["episodes"] else 0.0,
-            "episodes_with_steps": len(e["episode_ids"]), "kinds": dict(e["kinds"]),
+            "episodes_with_steps": len(e["episode_ids"]),
+            "kinds": dict(e["kinds"]),
             "sources": dict(e["sources"]),
         }
     total = {k: sum(a[k] for a in actors.values()) for k in ("episodes", "steps", "successes")}
@@ -323,7 +345,9 @@ def summarise(paths: Iterable[Path]) -> dict[str, Any]:
     for a in actors.values():
         sources.update(a["sources"])
     return {
-        "files": len(files), **total,
+        "files": len(files),
+        **total,
         "success_rate": total["successes"] / total["episodes"] if total["episodes"] else 0.0,
-        "sources": dict(sources), "per_actor": actors,
+        "sources": dict(sources),
+        "per_actor": actors,
     }

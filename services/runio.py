@@ -41,6 +41,7 @@ def load_config_file(path: Path | None) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path}: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config file {path} must hold a mapping")
+    data.pop("config_hash", None)  # written beside a resolved config; derived, not an input
     return data
 
 

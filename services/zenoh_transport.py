@@ -137,9 +137,7 @@ class ZenohTransport(Transport):
                 drop = self._drop_keys(key)
                 pub = self.session.declare_publisher(
                     self.full_key(key),
-                    congestion_control=zenoh.CongestionControl.DROP
-                    if drop
-                    else zenoh.CongestionControl.BLOCK,
+                    congestion_control=zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK,
                     reliability=zenoh.Reliability.RELIABLE,
                     priority=zenoh.Priority.DATA if key.startswith(DATA_PREFIXES) else None,
                 )
@@ -294,6 +292,8 @@ class ZenohTransport(Transport):
         puts lost the last few messages (measured on loopback), so close first waits until
         ``linger`` seconds have passed since the last publish (counted inside ``timeout``).
         """
+        if self._closed:
+            return
         since_put = time.monotonic() - self._last_put
         if since_put < linger:
             time.sleep(min(linger - since_put, timeout))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -44,8 +45,9 @@ def test_check_env_and_spaces(env_id: str) -> None:
 def test_table_numbers() -> None:
     assert [ENV_SPECS[i].obs_dim for i in IDS] == [6, 29, 29, 29, 29, 104]
     assert [ENV_SPECS[i].max_episode_steps for i in IDS] == [500, 500, 500, 500, 1000, 500]
-    u, p, w, f = (geometry_of(i) for i in ("lesc/AntMaze-v0", "lesc/AntPush-v0", "lesc/AntMazeW-v0",
-                                           "lesc/AntFourRooms-v0"))
+    u, p, w, f = (
+        geometry_of(i) for i in ("lesc/AntMaze-v0", "lesc/AntPush-v0", "lesc/AntMazeW-v0", "lesc/AntFourRooms-v0")
+    )
     assert u.bbox == (-2, 10, -2, 10) and u.goal_xy == (0, 8) and u.origin == (1, 1)
     assert p.bbox == (-6, 6, -2, 10) and p.origin == (1, 2) and p.block_cells() == [(2, 2)]
     assert p.cell_center(2, 2) == (0, 4) and p.is_wall((4, 0)) and not p.is_wall((-4, 0))
@@ -180,6 +182,7 @@ def test_images_view_hand_checked() -> None:
     # (2, 1) = [-7, -3] and 1/4 of pixel (2, 2) = [-3, 1]
     v = top_down_view(g, (-1.0, 0.0)).reshape(5, 5, 3)[:, :, 0]
     np.testing.assert_allclose(v[2], [0.0, 0.75, 0.25, 0.0, 0.0])
+    assert top_down_view(g, (100.0, -100.0)).sum() == 0.0  # far outside the grid: empty view
     # blocks in channel 2 at their current position (Push: block one cell +y of the start)
     p = geometry_of("lesc/AntPush-v0")
     vb = top_down_view(p, (0.0, 0.0), blocks=p.centers(p.block_cells())).reshape(5, 5, 3)[:, :, 2]
@@ -197,8 +200,9 @@ def test_images_env_zeroes_xy_after_goal() -> None:
     np.testing.assert_array_equal(obs["achieved_goal"], info["xy"])
     g = _unwrapped(env).geometry
     np.testing.assert_allclose(o[29:], top_down_view(g, tuple(info["xy"])))
-    np.testing.assert_allclose(o[2:29], np.concatenate((_unwrapped(env).data.qpos[2:15],
-                                                        _unwrapped(env).data.qvel[:14])))
+    np.testing.assert_allclose(
+        o[2:29], np.concatenate((_unwrapped(env).data.qpos[2:15], _unwrapped(env).data.qvel[:14]))
+    )
 
 
 @pytest.mark.parametrize("env_id", ["lesc/PointMaze-v0", "lesc/AntPush-v0"])
@@ -275,3 +279,30 @@ def test_make_maze_env_new_layout() -> None:
     ant = make_maze_env(layout, "ant", 3.0, max_episode_steps=10, goal=(3.0, 6.0), top_down_view=True)
     obs, _ = ant.reset(seed=0)
     assert obs["observation"].shape == (104,) and obs["desired_goal"].tolist() == [3.0, 6.0]
+
+
+def test_ant_model_structure() -> None:
+    u = _unwrapped(gym.make("lesc/AntPush-v0"))
+    m = u.model
+    assert m.opt.timestep == 0.02 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 and u.frame_skip == 10
+    names = [m.joint(k).name for k in range(m.njnt)]
+    assert names == ["root"] + [f"{p}_{k}" for k in range(1, 5) for p in ("hip", "ankle")] + [
+        "block_0_x",
+        "block_0_y",
+    ]
+    motors = [m.joint(m.actuator_trnid[k, 0]).name for k in range(m.nu)]
+    assert motors == ["hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3"]
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[-16, 16]] * 8)
+    assert m.nq == 17 and m.nv == 16  # robot first (15 / 14), then the block's two slides
+    assert m.body("block_0").mass[0] == pytest.approx(0.0002)
+    np.testing.assert_allclose(np.rad2deg(m.jnt_range[m.joint("ankle_2").id]), [-70, -30])
+    torso = m.geom("torso_geom").id
+    assert m.geom_conaffinity[torso] == 0 and m.geom_size[torso][0] == pytest.approx(0.25)
+
+
+def test_envtools_table_and_plots(tmp_path: Path) -> None:
+    from services.envtools import env_table, plot_layouts
+
+    assert env_table().row_count == len(ENV_SPECS)
+    paths = plot_layouts(tmp_path)
+    assert len(paths) == len(ENV_SPECS) and all(p.exists() and p.stat().st_size > 1000 for p in paths)

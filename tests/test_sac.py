@@ -98,6 +98,17 @@ def test_target_clamp_respected(clamp: tuple[float | None, float | None]) -> Non
         sac.update(b)  # and the update path runs with a clamp
 
 
+def test_init_is_seeded_and_leaves_global_rng_alone() -> None:
+    torch.manual_seed(99)
+    expected = torch.rand(3)
+    torch.manual_seed(99)
+    a, b = SAC(5, LOW, HIGH, SMALL, seed=4), SAC(5, LOW, HIGH, SMALL, seed=4)
+    assert torch.equal(torch.rand(3), expected)
+    for k, v in a.state_dict().items():
+        assert torch.equal(v, b.state_dict()[k]), k
+    assert not torch.equal(a.actor.net[0].weight, SAC(5, LOW, HIGH, SMALL, seed=5).actor.net[0].weight)
+
+
 @pytest.mark.parametrize("auto_entropy", [True, False])
 def test_state_dict_safetensors_round_trip_is_exact_resume(auto_entropy: bool) -> None:
     cfg = SACConfig(hidden=(32, 32), auto_entropy=auto_entropy, target_clamp=(None, 0.0))

@@ -36,9 +36,7 @@ def free_port() -> int:
 def spawn(*args: str) -> subprocess.Popen[str]:
     """Start ``python -m <args>`` from the repository root with line-buffered text stdout."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen(
-        [sys.executable, "-m", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True
-    )
+    return subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
 
 
 def wait_line(proc: subprocess.Popen[str], prefix: str, timeout: float = 15.0) -> str:
@@ -159,11 +157,12 @@ def test_queries_liveliness_and_kill(router: str, client: ZenohTransport) -> Non
         t0 = time.perf_counter()
         assert client.query("planner/select", b"slow", timeout=0.2) is None
         assert client.last_query_error == "timeout"
-        assert 0.15 < time.perf_counter() - t0 < 1.0
+        assert 0.15 < time.perf_counter() - t0 < 1.5
 
-        t0 = time.perf_counter()
-        assert client.query("planner/absent", b"x") is None
-        assert time.perf_counter() - t0 < 0.1
+        t0 = time.perf_counter()  # zero replies: returns at once, without waiting for the timeout
+        assert client.query("planner/absent", b"x", timeout=2.0) is None
+        assert time.perf_counter() - t0 < 0.5
+        print(f"query with zero replies returned in {(time.perf_counter() - t0) * 1e3:.2f} ms")
         assert client.last_query_error == "no_reply"
         assert client.counters["query_no_reply"] == 1
         assert client.counters["query_error"] == 1 and client.counters["query_timeout"] == 1

@@ -184,7 +184,13 @@ class MazeEnv(gym.Env[Obs, np.ndarray]):
     def _finish(self) -> tuple[Obs, float, bool, bool, dict]:
         """Observation, reward, terminated, truncated (always False: TimeLimit truncates), info."""
         d = self.data
-        obs = np.concatenate((d.qpos[: self._nq], d.qvel[: self._nv]))
+        nq, nv = self._nq, self._nv
+        if self._view is None:
+            obs = np.concatenate((d.qpos[:nq], d.qvel[:nv]))
+        else:
+            obs = np.zeros(nq + nv + VIEW_DIM)
+            obs[:nq] = d.qpos[:nq]
+            obs[nq : nq + nv] = d.qvel[:nv]
         x, y = float(obs[0]), float(obs[1])
         dx, dy = x - self._goal[0], y - self._goal[1]
         success = dx * dx + dy * dy < self._r2
@@ -197,8 +203,7 @@ class MazeEnv(gym.Env[Obs, np.ndarray]):
                 reward -= 10.0
         ag = obs[0:2].copy()
         if self._view is not None:
-            view = self._view.render(x, y, self.block_xy if len(self._block_adr) else None)
-            obs = np.concatenate((obs, view))
+            self._view.render_into(obs[nq + nv :], x, y, self.block_xy if len(self._block_adr) else None)
             obs[0:2] = 0.0
         info = {"is_success": bool(success), "xy": ag.copy(), "fell": fell}
         out = {"observation": obs, "achieved_goal": ag, "desired_goal": self._goal.copy()}

@@ -64,7 +64,14 @@ _ANT_LEGS: tuple[tuple[str, tuple[int, int], str, str, str, tuple[int, int]], ..
     ("right_back_leg", (1, -1), "hip_4", "ankle_4", "1 1 0", (30, 70)),
 )
 _ANT_MOTOR_ORDER: tuple[str, ...] = (
-    "hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3",
+    "hip_4",
+    "ankle_4",
+    "hip_1",
+    "ankle_1",
+    "hip_2",
+    "ankle_2",
+    "hip_3",
+    "ankle_3",
 )
 ANT_CTRL = 16.0
 

@@ -24,7 +24,7 @@ _PAD = 7  # zero padding (> 5 cells) around the wall mask so every window slice 
 
 
 class TopDownView:
-    """Precomputed wall mask; :meth:`render` maps robot xy (+ block xys) to the flat 75-vector.
+    """Precomputed wall windows; :meth:`render` maps robot xy (+ block xys) to the flat 75-vector.
 
     Args:
         geom: the maze geometry (walls are read once).
@@ -34,8 +34,17 @@ class TopDownView:
         self.s = geom.cell_size
         self.i_r, self.j_r = geom.origin
         self.n_rows, self.n_cols = geom.n_rows, geom.n_cols
-        self._walls = np.pad(geom.wall_mask.astype(np.float64), _PAD)
-        self._out = np.zeros((VIEW_SIZE, VIEW_SIZE, VIEW_CHANNELS))
+        walls = np.pad(geom.wall_mask.astype(np.float64), _PAD)
+        # per window origin (i0, j0): the 4 corner-shifted 5×5 wall windows, flattened -> (H, W, 4, 25),
+        # so one step is a 4-weight dot product (weights (1-fy)(1-fx), (1-fy)fx, fy(1-fx), fy·fx)
+        h, w = walls.shape[0] - VIEW_SIZE, walls.shape[1] - VIEW_SIZE
+        table = np.zeros((h, w, 4, VIEW_SIZE * VIEW_SIZE))
+        n = VIEW_SIZE
+        for i0 in range(h):
+            for j0 in range(w):
+                win = walls[i0 : i0 + n + 1, j0 : j0 + n + 1]
+                table[i0, j0] = [win[:-1, :-1].ravel(), win[:-1, 1:].ravel(), win[1:, :-1].ravel(), win[1:, 1:].ravel()]
+        self._table = table
 
     def render(self, x: float, y: float, blocks: np.ndarray | None = None) -> np.ndarray:
         """The view at robot position (x, y).
@@ -46,27 +55,26 @@ class TopDownView:
         Returns:
             float64 array of shape (75,), index (5r + c)·3 + ch.
         """
-        out = self._out
-        out.fill(0.0)
+        out = np.zeros(VIEW_DIM)
+        self.render_into(out, x, y, blocks)
+        return out
+
+    def render_into(self, out: np.ndarray, x: float, y: float, blocks: np.ndarray | None = None) -> None:
+        """Write the view into ``out`` (shape (75,), zero-initialised by the caller)."""
         qx = x / self.s + self.j_r
         qy = y / self.s + self.i_r
         bx, by = math.floor(qx), math.floor(qy)
         fx, fy = qx - bx, qy - by
-        # clamp far-away positions to an all-empty window
+        # clamp far-away positions to an all-empty window inside the padding
         bx = min(max(bx, -_PAD + 2), self.n_cols + _PAD - 4)
         by = min(max(by, -_PAD + 2), self.n_rows + _PAD - 4)
-        i0, j0 = by - 2 + _PAD, bx - 2 + _PAD
-        w = self._walls[i0 : i0 + VIEW_SIZE + 1, j0 : j0 + VIEW_SIZE + 1]
         gx, gy = 1.0 - fx, 1.0 - fy
-        wall = out[:, :, 0]
-        wall += (gy * gx) * w[:-1, :-1]
-        wall += (gy * fx) * w[:-1, 1:]
-        wall += (fy * gx) * w[1:, :-1]
-        wall += (fy * fx) * w[1:, 1:]
+        weights = np.array((gy * gx, gy * fx, fy * gx, fy * fx))
+        out[0::VIEW_CHANNELS] = weights @ self._table[by - 2 + _PAD, bx - 2 + _PAD]
         if blocks is not None:
+            chan = out[2::VIEW_CHANNELS].reshape(VIEW_SIZE, VIEW_SIZE)  # a view: writes go to ``out``
             for ox, oy in blocks:
-                self._add_square(out[:, :, 2], (ox - x) / self.s, (oy - y) / self.s)
-        return out.reshape(-1).copy()
+                self._add_square(chan, (ox - x) / self.s, (oy - y) / self.s)
 
     @staticmethod
     def _add_square(chan: np.ndarray, ux: float, uy: float) -> None:

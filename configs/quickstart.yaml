@@ -1,0 +1,18 @@
+# A small run for the quick start: every phase and role runs within a few minutes on 2 cores.
+# The paper-scale defaults (200 pretrain episodes, 50k-step φ rounds, ...) are in lesc_core/config.py.
+pretrain:
+  episodes: 6
+phi:
+  round0_steps: 2000
+  steps_per_round: 1000
+  round_interval: 10
+value:
+  pretrain_steps: 1000
+  catchup_steps: 200
+explore:
+  hl_warmup_episodes: 10
+plan:
+  min_pool_episodes: 4
+eval:
+  every: 5000
+  episodes: 3

@@ -1,0 +1,213 @@
+"""``lesc train``: a local cluster on loopback — router, learner, planner, N actors, evaluator.
+
+Each role is a subprocess running the same ``lesc <role>`` command docker-compose runs. The
+launcher writes ``cluster.json``, shows one live status view fed by the roles' ``status/**``
+messages, restarts actors that die (bounded retries), stops the run if the learner dies, and
+shuts everything down at the step budget or on Ctrl-C (SIGTERM, then SIGKILL after 10 s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from lesc_core.config import RunConfig
+from services.runio import write_config
+from services.zenoh_transport import ZenohTransport
+
+MAX_ACTOR_RESTARTS = 5
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log: Path
+    proc: subprocess.Popen[bytes] | None = None
+    restarts: int = 0
+    exit_codes: list[int] = field(default_factory=list)
+
+    def start(self) -> None:
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        with self.log.open("ab") as out:
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+
+def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None) -> list[str]:
+    """The command line of one role (the same one docker-compose runs)."""
+    argv = [sys.executable, "-m", "services.cli", role]
+    if role == "router":
+        return argv + ["--listen", endpoint]
+    return argv + ["--connect", endpoint, "--run-dir", str(run_dir), "--config", str(run_dir / "config.yaml"),
+                   *(extra or [])]
+
+
+def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child], cfg: RunConfig,
+                  t_start: float) -> Table:
+    lrn = statuses.get("learner/0", {})
+    elapsed = max(time.monotonic() - t_start, 1e-9)
+    env_steps = lrn.get("env_steps", 0)
+    ups = sum(lrn.get("updates", {}).values())
+    title = (f"{cfg.env} · {cfg.preset} · phase {lrn.get('phase', '?')} · {env_steps:,}/{cfg.max_env_steps:,} steps"
+             f" · {env_steps / elapsed:.0f} steps/s · {ups / elapsed:.0f} updates/s"
+             f" · replay {lrn.get('buffer_transitions', 0):,} · p {lrn.get('p', 0):.2f}")
+    table = Table(title=title, expand=True)
+    for col in ("process", "state", "restarts", "env steps/s", "lag", "planner p50/p99 ms", "fallbacks", "notes"):
+        table.add_column(col)
+    counters = lrn.get("counters", {})
+    drops = sum(v for k, v in counters.items() if "drop" in k or "malformed" in k or "gap" in k)
+    for name, child in children.items():
+        st = statuses.get(name.replace("-", "/", 1), {})
+        state = "up" if child.alive() else f"exit {child.exit_codes[-1] if child.exit_codes else '?'}"
+        note = ""
+        if name == "learner":
+            note = f"drops {drops} · versions {lrn.get('versions', {})}"
+        elif name == "planner":
+            pst = statuses.get("planner/0", {})
+            note = f"pool {pst.get('pool_episodes', 0)} eps · ready {pst.get('ready', False)}"
+        elif name == "evaluator":
+            last = st.get("last_eval_success")
+            note = f"last eval success {last:.2f}" if last is not None else "no eval yet"
+        sps = f"{st['env_steps_per_s']:.0f}" if "env_steps_per_s" in st else ""
+        lag = str(st.get("version_lag", "")) if st else ""
+        pl = ""
+        if st.get("planner_ms_p50") is not None:
+            pl = f"{st['planner_ms_p50']:.1f}/{st['planner_ms_p99']:.1f}"
+        fb = str(sum(st.get("fallbacks", {}).values())) if st else ""
+        table.add_row(name, state, str(child.restarts), sps, lag, pl, fb, note)
+    return table
+
+
+def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
+                resume: str | None = None, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
+    """Launch and supervise the cluster; returns the learner's last status."""
+    run_dir = Path(run_dir)
+    write_config(run_dir, cfg)
+    endpoint = router or f"tcp/127.0.0.1:{free_port()}"
+    logs = run_dir / "logs"
+    children: dict[str, Child] = {"router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
+    learner_extra = ["--resume", resume] if resume else []
+    children["learner"] = Child("learner", role_argv("learner", endpoint, run_dir, learner_extra), logs / "learner.out")
+    if cfg.algo != "flat":
+        children["planner"] = Child("planner", role_argv("planner", endpoint, run_dir), logs / "planner.out")
+    for k in range(n_actors):
+        children[f"actor-{k}"] = Child(f"actor-{k}", role_argv("actor", endpoint, run_dir, ["--actor-id", str(k)]),
+                                       logs / f"actor-{k}.out")
+    children["evaluator"] = Child("evaluator", role_argv("actor", endpoint, run_dir, ["--actor-id", "0", "--eval"]),
+                                  logs / "evaluator.out")
+    children["router"].start()
+    time.sleep(0.5)
+    for name, child in children.items():
+        if name != "router":
+            child.start()
+    cluster = {"router": endpoint, "run": cfg.run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
+    (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+
+    tx = ZenohTransport(cfg.run, endpoint)
+    status_sub = tx.subscribe("status/**", maxsize=4096)
+    statuses: dict[str, dict[str, Any]] = {}
+    interrupted, reason = False, "budget"
+
+    def on_sigterm(_s: int, _f: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    t_start = time.monotonic()
+    console = Console(stderr=True)
+    try:
+        with Live(console=console, refresh_per_second=2, transient=False) as live:
+            while True:
+                for msg in status_sub.poll():
+                    try:
+                        statuses[msg.key.split("/", 1)[1]] = json.loads(msg.payload)
+                    except (ValueError, IndexError):
+                        continue
+                if progress:
+                    live.update(_status_table(statuses, children, cfg, t_start))
+                lrn = statuses.get("learner/0", {})
+                if lrn.get("phase") == "done" or lrn.get("stop"):
+                    reason = "budget"
+                    break
+                learner = children["learner"]
+                if not learner.alive():
+                    code = learner.proc.returncode if learner.proc else None
+                    reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
+                    break
+                for name, child in children.items():
+                    if name.startswith("actor-") or name in ("evaluator", "planner"):
+                        if not child.alive() and child.proc is not None:
+                            child.exit_codes.append(child.proc.returncode)
+                            if child.restarts < MAX_ACTOR_RESTARTS:
+                                child.restarts += 1
+                                child.start()
+                                cluster["pids"][name] = child.proc.pid
+                                (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+                if timeout_s is not None and time.monotonic() - t_start > timeout_s:
+                    reason = "timeout"
+                    break
+                time.sleep(0.25)
+    except KeyboardInterrupt:
+        interrupted, reason = True, "interrupted"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        stop_children(children)
+        tx.close(timeout=3.0)
+    if not reason.startswith("learner exited"):
+        console.print(f"[green]cluster stopped ({reason})[/green]")
+    else:
+        console.print(f"[red]run stopped: {reason}[/red]")
+    out = {"reason": reason, "interrupted": interrupted, "wall_s": time.monotonic() - t_start,
+           "learner": statuses.get("learner/0", {}),
+           "restarts": {n: c.restarts for n, c in children.items() if c.restarts}}
+    return out
+
+
+def stop_children(children: dict[str, Child], grace_s: float = 10.0) -> None:
+    """SIGTERM every child (router last), wait up to ``grace_s``, then SIGKILL what is left."""
+    order = [n for n in children if n != "router"] + ["router"]
+    for name in order[:-1]:
+        _signal(children[name], signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for name in order[:-1]:
+        _wait(children[name], deadline)
+    _signal(children["router"], signal.SIGTERM)
+    _wait(children["router"], time.monotonic() + 3.0)
+
+
+def _signal(child: Child, sig: int) -> None:
+    if child.alive() and child.proc is not None:
+        try:
+            os.kill(child.proc.pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+def _wait(child: Child, deadline: float) -> None:
+    if child.proc is None:
+        return
+    try:
+        child.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        child.proc.kill()
+        child.proc.wait(timeout=5)

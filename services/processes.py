@@ -1,0 +1,233 @@
+"""The process loops of ``lesc learner``, ``lesc planner`` and ``lesc actor``: each wires one
+``lesc_core`` role to a Zenoh session, the run directory and the signals, and nothing more."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from lesc_core import wire
+from lesc_core.actor import Actor
+from lesc_core.config import RunConfig
+from lesc_core.learner import Learner
+from lesc_core.planner import Planner
+from services.recording import McapRecorder
+from services.runio import MetricsWriter, find_checkpoint, load_checkpoint, save_checkpoint
+from services.zenoh_transport import ZenohTransport
+
+STOP_GRACE_S = 10.0
+
+
+def install_stop_handlers() -> threading.Event:
+    """SIGTERM / SIGINT set the returned event; loops poll it and shut down cleanly."""
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    return stop
+
+
+def setup_logging(run_dir: Path, role: str, ident: str) -> logging.Logger:
+    """``logs/<role>-<id>.log`` with the pid and role id on every line (SPEC §5.15)."""
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    logging.basicConfig(
+        filename=run_dir / "logs" / f"{role}-{ident}.log", level=logging.INFO,
+        format=f"%(asctime)s pid={os.getpid()} {role}-{ident} %(levelname)s %(name)s: %(message)s",
+    )
+    return logging.getLogger(f"lesc.{role}")
+
+
+class _Control:
+    """Watches ``control`` for a stop command."""
+
+    def __init__(self, tx: ZenohTransport) -> None:
+        self.sub = tx.subscribe("control", maxsize=16)
+
+    def stop_requested(self) -> bool:
+        for msg in self.sub.poll():
+            try:
+                if wire.decode_json(msg.payload, wire.Control).cmd == "stop":
+                    return True
+            except wire.WireError:
+                continue
+        return False
+
+
+# ---------------------------------------------------------------------------------------- learner
+def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
+                stop: threading.Event | None = None) -> int:
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "learner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("learner", "0")
+    control = _Control(tx)
+    metrics = MetricsWriter(run_dir / "metrics.jsonl")
+    learner = Learner(cfg, tx, metrics=metrics, serial=False)
+    if resume:
+        try:
+            ckpt = find_checkpoint(run_dir, resume)
+            tensors, state = load_checkpoint(ckpt)
+            learner.load_state_dict(tensors, state, with_buffer=False)
+            log.info("resumed from %s at %d env steps", ckpt, learner.env_steps)
+        except FileNotFoundError as exc:
+            log.warning("no checkpoint to resume (%s); starting fresh", exc)
+    last_ckpt = time.monotonic()
+    log.info("learner up, phase %s", learner.phase)
+    while not stop.is_set() and not control.stop_requested():
+        t0 = time.perf_counter()
+        learner.pump(max_slices=1)
+        if learner.done:
+            tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps")))
+            learner.publish_status()
+            break
+        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
+            save_checkpoint(run_dir, *learner.state_dict())
+            last_ckpt = time.monotonic()
+        if time.perf_counter() - t0 < 0.002:
+            time.sleep(0.005)  # idle: nothing arrived and nothing owed
+    save_checkpoint(run_dir, *learner.state_dict())
+    log.info("final checkpoint at %d env steps; counters %s", learner.env_steps, dict(learner.counters))
+    metrics.close()
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- planner
+def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Event | None = None) -> int:
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "planner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("planner", "0")
+    control = _Control(tx)
+    planner = Planner(cfg, tx)
+    planner.refresh_on_query = False
+    planner.serve()
+    last_status, caught_up = 0.0, False
+    while not stop.is_set() and not control.stop_requested():
+        if not caught_up or not planner.ready:
+            planner.catch_up()
+            caught_up = True
+        planner.refresh()
+        now = time.monotonic()
+        if now - last_status >= 1.0:
+            lat = np.array(planner.latencies_ms[-1000:]) if planner.latencies_ms else np.zeros(1)
+            tx.publish("status/planner/0", wire.json.dumps({
+                "schema": "PlannerStatus/1", "run": cfg.run, "ready": planner.ready,
+                "pool_episodes": len(planner.pool), "versions": planner.versions,
+                "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "counters": dict(planner.counters)}).encode())
+            last_status = now
+        time.sleep(0.05)
+    log.info("planner stopping; counters %s", dict(planner.counters))
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- actors
+class McapObserver:
+    """Records an actor's steps, planner decisions and episodes to MCAP (SPEC §5.12)."""
+
+    def __init__(self, run_dir: Path, cfg: RunConfig, role: str, ident: str, boot: str) -> None:
+        meta = {"run": cfg.run, "role": role, "id": ident, "boot": boot, "env_id": cfg.env, "preset": cfg.preset,
+                "config_hash": cfg.config_hash(), "seed": str(cfg.seed)}
+        self.rec = McapRecorder(run_dir / "recordings" / f"{role}-{ident}", cfg.run, role, ident, boot, meta)
+        self.rec.register("/lesc/step", wire.StepRecord)
+        self.rec.register("/lesc/episode", wire.EpisodeSummary)
+        self.rec.register("/lesc/planner", wire.PlannerDecision)
+        self.rec.register("/lesc/eval", wire.EvalResult)
+
+    def on_step(self, record: dict[str, Any]) -> None:
+        self.rec.write("/lesc/step", record, sequence=record["t"])
+
+    def on_decision(self, request: dict[str, Any], reply: dict[str, Any] | None) -> None:
+        self.rec.write("/lesc/planner", {"request": request, "reply": reply}, sequence=request["t"])
+
+    def on_episode(self, summary: wire.EpisodeSummary) -> None:
+        self.rec.write("/lesc/episode", summary.model_dump(by_alias=True))
+        self.rec.end_episode()
+
+    def close(self) -> None:
+        self.rec.close()
+
+
+def _actor_status(actor: Actor, t_start: float, steps_start: int, eval_success: float | None) -> bytes:
+    st = actor.status
+    latest = st.versions.get("actor", 0) if st else 0
+    pm = np.array(actor._planner_ms) if actor._planner_ms else None
+    return wire.encode_json(wire.ActorStatus(
+        run=actor.cfg.run, actor=actor.id, boot=actor.boot, env_steps=actor.env_steps, episodes=actor.episodes_run,
+        env_steps_per_s=(actor.env_steps - steps_start) / max(time.monotonic() - t_start, 1e-9),
+        weights_version=actor.weights_version, version_lag=max(0, latest - actor.weights_version),
+        planner_ms_p50=float(np.percentile(pm, 50)) if pm is not None else None,
+        planner_ms_p99=float(np.percentile(pm, 99)) if pm is not None else None,
+        fallbacks=dict(actor.fallbacks_total), rate_limited_s=actor.counters["rate_limited_ms"] / 1000.0,
+        counters=dict(actor.counters), last_eval_success=eval_success,
+    ))
+
+
+def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eval_mode: bool = False,
+              record: bool = True, stop: threading.Event | None = None) -> int:
+    """An actor process (or, with ``eval_mode``, the evaluator)."""
+    stop = stop or install_stop_handlers()
+    role, ident = ("evaluator", str(actor_index)) if eval_mode else ("actor", str(actor_index))
+    log = setup_logging(run_dir, role, ident)
+    torch.set_num_threads(1)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive(role, ident)
+    control = _Control(tx)
+    boot = uuid.uuid4().hex[:8]
+    observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
+    actor = Actor(cfg, tx, f"{role}-{ident}", actor_index + (99 if eval_mode else 0), boot=boot,
+                  observer=observer, rate_limit=cfg.utd.rate_limit and not eval_mode,
+                  should_stop=lambda: stop.is_set())
+    log.info("%s-%s up (boot %s)", role, ident, boot)
+    t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
+    try:
+        while not stop.is_set() and not control.stop_requested():
+            if eval_mode:
+                actor.refresh()
+                st = actor.status
+                if st is not None and st.phase in ("train", "done") and st.env_steps >= next_eval:
+                    result = actor.evaluate(cfg.eval.episodes, st.env_steps)
+                    if observer:
+                        observer.rec.write("/lesc/eval", result.model_dump(by_alias=True))
+                        observer.rec.end_episode()
+                    eval_success = result.success_rate
+                    next_eval = (st.env_steps // cfg.eval.every + 1) * cfg.eval.every
+                else:
+                    time.sleep(0.2)
+            elif actor.run_episode() is None:
+                time.sleep(0.2)
+            if time.monotonic() - last_status >= 1.0:
+                tx.publish(f"status/{role}/{ident}", _actor_status(actor, t_start, 0, eval_success))
+                last_status = time.monotonic()
+            if actor.status is not None and actor.status.stop:
+                break
+    finally:
+        if observer:
+            observer.close()
+        log.info("%s-%s stopping after %d env steps; counters %s", role, ident, actor.env_steps,
+                 dict(actor.counters))
+        actor.close()
+        tx.close(timeout=3.0)
+    return 0
+
+
+def run_router(listen: str) -> int:
+    from services.router import main
+
+    return main(listen)

@@ -1,0 +1,113 @@
+"""Figures from real tiny runs: learning curves (PNG + CSV) and the measure figure (Figure 3)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from lesc_core.config import resolve_config
+from services.plots import plot_curves, plot_measures
+from services.runio import find_checkpoint
+from services.serial import run_serial
+
+OVERRIDES = [
+    "pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "eval.every=1000",
+    "eval.episodes=2", "phi.round_interval=2", "phi.steps_per_round=100", "value.catchup_steps=50",
+    "explore.hl_warmup_episodes=2", "plan.min_pool_episodes=2",
+    # fewer updates and smaller nets keep the two runs short; the figures do not need them trained
+    "utd.low=0.1", "value.utd=0.1", "rnd.utd=0.2", "low.hidden=[64,64]", "high.hidden=[64,64]",
+    "value.hidden=[64,64]", "rnd.hidden=[32,32]", "plan.n_draw=200", "plan.n_candidates=500",
+]
+ENV = "lesc/PointMaze-v0"
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Two real 3000-step runs of one preset: seed 1 with ``buffer.npz``, seed 2 without."""
+    root = tmp_path_factory.mktemp("plots")
+    out = {}
+    for seed, buffer in ((1, True), (2, False)):
+        cfg = resolve_config({}, OVERRIDES, env=ENV, max_env_steps=3000, seed=seed)
+        run_serial(cfg, root / f"s{seed}", save_buffer=buffer, progress=False)
+        out[f"s{seed}"] = root / f"s{seed}"
+    return out
+
+
+def _png(path: Path) -> None:
+    assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_curves_two_seeds(runs: dict[str, Path], tmp_path: Path) -> None:
+    png, table = tmp_path / "curves.png", tmp_path / "curves.csv"
+    plot_curves([runs["s1"], runs["s2"]], png, csv=table)
+    _png(png)
+    rows = _read_csv(table)
+    assert list(rows[0]) == ["env", "preset", "env_steps", "mean", "ci_low", "ci_high", "n_runs"]
+    assert [int(r["env_steps"]) for r in rows] == [1000, 2000, 3000]
+    for r in rows:
+        assert (r["env"], r["preset"], r["n_runs"]) == (ENV, "lesc", "2")
+        assert 0.0 <= float(r["mean"]) <= 1.0
+        assert float(r["ci_low"]) <= float(r["mean"]) <= float(r["ci_high"])
+
+
+def _fake_run(src: Path, dst: Path, evals: list[tuple[int, float]]) -> Path:
+    """A run directory with ``src``'s config and the given (env_steps, success rate) eval lines."""
+    dst.mkdir(parents=True)
+    shutil.copy(src / "config.yaml", dst / "config.yaml")
+    lines = [{"role": "learner", "env_steps": 10, "loss": 1.0}]
+    lines += [{"role": "evaluator", "env_steps": s, "eval_success_rate": v} for s, v in evals]
+    (dst / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines) + '{"torn')
+    return dst
+
+
+def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path) -> None:
+    a = _fake_run(runs["s1"], tmp_path / "a", [(1000, 0.2), (2000, 0.4), (3000, 0.6)])
+    b = _fake_run(runs["s1"], tmp_path / "b", [(1000, 0.4), (2000, 0.8), (3000, 1.0)])
+    c = _fake_run(runs["s1"], tmp_path / "c", [(1500, 0.5), (3000, 0.8)])  # other milestones
+    plot_curves([a, b], tmp_path / "ab.png", csv=tmp_path / "ab.csv")
+    rows = _read_csv(tmp_path / "ab.csv")
+    half = stats.t.ppf(0.975, 1) * np.std([0.2, 0.4], ddof=1) / np.sqrt(2)
+    assert float(rows[0]["mean"]) == pytest.approx(0.3)
+    assert float(rows[0]["ci_low"]) == pytest.approx(0.3 - half)
+    assert float(rows[0]["ci_high"]) == pytest.approx(0.3 + half)
+    plot_curves([a, b, c], tmp_path / "abc.png", csv=tmp_path / "abc.csv")
+    rows = {int(r["env_steps"]): r for r in _read_csv(tmp_path / "abc.csv")}
+    assert sorted(rows) == [1000, 1500, 2000, 3000]
+    assert rows[1000]["n_runs"] == "2"  # c starts at 1500: not extrapolated
+    assert float(rows[1500]["mean"]) == pytest.approx((0.3 + 0.6 + 0.5) / 3)  # a, b interpolated
+    assert rows[3000]["n_runs"] == "3"
+    _png(tmp_path / "abc.png")
+
+
+def test_curves_without_eval_lines(runs: dict[str, Path], tmp_path: Path) -> None:
+    bad = _fake_run(runs["s1"], tmp_path / "noeval", [])
+    with pytest.raises(ValueError, match="no evaluator lines"):
+        plot_curves([runs["s1"], bad], tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
+    with pytest.raises(FileNotFoundError, match="no config.yaml"):
+        plot_curves([tmp_path / "missing"], tmp_path / "x.png")
+
+
+def test_measures_with_buffer(runs: dict[str, Path], tmp_path: Path) -> None:
+    assert (find_checkpoint(runs["s1"]) / "buffer.npz").exists()
+    plot_measures(runs["s1"], tmp_path / "m1.png")
+    _png(tmp_path / "m1.png")
+    plot_measures(runs["s1"], tmp_path / "m2.png", seed=3, state_xy=(7.0, 0.0))
+    _png(tmp_path / "m2.png")
+
+
+def test_measures_without_buffer(runs: dict[str, Path], tmp_path: Path) -> None:
+    assert not (find_checkpoint(runs["s2"]) / "buffer.npz").exists()
+    plot_measures(runs["s2"], tmp_path / "m.png", checkpoint=str(find_checkpoint(runs["s2"])))
+    _png(tmp_path / "m.png")
