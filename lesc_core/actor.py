@@ -91,7 +91,7 @@ class Actor:
         self.seed = actor_seed(config.seed, actor_index)
         self.rng = np.random.default_rng(self.seed)
         self.torch_gen = torch.Generator().manual_seed(self.seed)
-        self.T, self.c = self.spec.T, config.task.c
+        self.T, self.c = config.horizon(), config.task.c
         self.obs_dim, self.act_dim = self.spec.obs_dim, self.spec.act_dim
         self.act_low = self.env.action_space.low.astype(np.float32)
         self.act_high = self.env.action_space.high.astype(np.float32)
@@ -304,6 +304,9 @@ class Actor:
         )
         self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
         if self.observer:
+            on_final = getattr(self.observer, "on_final_state", None)  # optional: s_T for replay
+            if on_final is not None:
+                on_final(episode, T, obs, xy)
             self.observer.on_episode(summary)
         return summary
 

@@ -174,6 +174,12 @@ class RunConfig(_Section):
             raise ValueError(f"run id {self.run!r} must match [A-Za-z0-9_-]+")
         return self
 
+    def horizon(self) -> int:
+        """T: the env's episode length, or ``env_kwargs.max_episode_steps`` when overridden."""
+        from lesc_core.envs import ENV_SPECS
+
+        return int(self.env_kwargs.get("max_episode_steps", ENV_SPECS[self.env].T))
+
     def config_hash(self) -> str:
         """First 12 hex digits of sha256 over the canonical resolved JSON (SPEC §5.15)."""
         canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
@@ -202,6 +208,8 @@ def parse_override(item: str) -> dict[str, Any]:
         value = yaml.safe_load(raw) if raw != "" else ""
     except yaml.YAMLError:
         value = raw
+    if isinstance(value, bool) and raw.strip().lower() not in ("true", "false"):
+        value = raw  # YAML 1.1 reads off/on/yes/no as booleans; `p_mode=off` means the string
     out: dict[str, Any] = {}
     cur = out
     parts = key.strip().split(".")

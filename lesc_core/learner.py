@@ -73,7 +73,7 @@ class Learner:
         self.act_low = env.action_space.low.astype(np.float32)
         self.act_high = env.action_space.high.astype(np.float32)
         env.close()
-        self.T, self.D, self.A, self.c = spec.T, spec.obs_dim, spec.act_dim, config.task.c
+        self.T, self.D, self.A, self.c = config.horizon(), spec.obs_dim, spec.act_dim, config.task.c
         self.flat = config.algo == "flat"
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
@@ -98,6 +98,8 @@ class Learner:
         self._last_seq: dict[tuple[str, str], int] = {}
         self._job: Iterator[None] | None = None
         self.max_updates_per_pump = 25
+        self.status_every_s = 0.1  # distributed: actors poll it for the rate limit
+        self._last_status = -1e9
         self._phi_round_due = False
         self._last_publish = {"actor": -1e9, "planner": -1e9}
         self._dirty = {"actor": True, "planner": True}
@@ -431,7 +433,10 @@ class Learner:
                        "updates": sum(self.updates.values())})
         self._publish_weights(force=self.serial and self.phase in ("train", "done"), bundles=("actor",))
         self._publish_weights(force=False, bundles=("planner",))
-        self.publish_status()
+        now = self.clock()
+        if self.serial or now - self._last_status >= self.status_every_s or self.phase == "done":
+            self.publish_status()
+            self._last_status = now
 
     def _train_work(self, budget: int) -> None:
         cfg = self.cfg
@@ -455,6 +460,8 @@ class Learner:
             self._update("v", self._owed("v", cfg.value.utd, self.train_start))
         if low_info and self.updates["low" if not self.flat else "flat"] % 1000 < max(1, int(cfg.utd.low * self.T)):
             self.emit({"role": "learner", "env_steps": self.env_steps, "updates": sum(self.updates.values()),
+                       "p": self.p, "buffer_transitions": len(self.replay),
+                       **{f"updates_{k}": v for k, v in self.updates.items()}, **dict(self.counters),
                        **{f"{'flat' if self.flat else 'low'}_{k}": v for k, v in low_info.items()}})
 
     @property
@@ -501,5 +508,9 @@ class Learner:
             self.replay.set_phi(self.phi.phi_numpy)
         if not with_buffer:
             self.base_steps, self.base_updates = self.env_steps, Counter(self.updates)
+        elif not self.flat:  # re-offer the reloaded episodes to the planner's pool
+            for slot in self.replay.pool_slots(self.cfg.plan.pool_episodes):
+                ep = self.replay.episode(int(slot))
+                self._add_to_pool(f"resumed-{int(self.replay.insert_seq[slot])}", ep)
         if self.phase in ("train", "done"):
             self._publish_weights(force=True)

@@ -34,7 +34,7 @@ class Planner:
     def __init__(self, config: RunConfig, transport: Transport, seed_offset: int = 7) -> None:
         self.cfg, self.tx = config, transport
         spec = ENV_SPECS[config.env]
-        self.D, self.T, self.c = spec.obs_dim, spec.T, config.task.c
+        self.D, self.T, self.c = spec.obs_dim, config.horizon(), config.task.c
         self.xy_goal_space = not spec.top_down_view  # Images zeroes obs[0:2]: use the nearest pool state
         self.rng = np.random.default_rng(config.seed + seed_offset)
         self.phi = PhiLearner(self.D, c=self.c, hidden=tuple(config.phi.hidden))
@@ -180,6 +180,9 @@ class Planner:
         try:
             if self.refresh_on_query:
                 self.refresh()
+                if not self.ready:
+                    self.catch_up()  # e.g. a resumed serial run: fetch the bundle and the pool
+                    self.refresh()
             with self._lock:
                 reply = self._answer(req)
         except Exception as exc:  # a bug must not take the planner down; count and report it

@@ -162,8 +162,10 @@ def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, d
             raise WireError("final batch without final_obs [1, D]")
         if arrays.get("final_xy", np.zeros(0)).shape != (1, 2):
             raise WireError("final batch without final_xy [1, 2]")
-    if not all(np.isfinite(arrays[k]).all() for k in ("obs", "action", "reward")):
-        raise WireError("non-finite values in TransitionBatch")
+    # every float field: xy feeds the pool, hl_action the high-level SAC, goal every relabel
+    bad = [k for k, v in arrays.items() if v.dtype.kind == "f" and not np.isfinite(v).all()]
+    if bad:
+        raise WireError(f"non-finite values in TransitionBatch field(s) {', '.join(sorted(bad))}")
     return header, arrays
 
 
@@ -251,9 +253,9 @@ class EvalResult(_Model):
     env_steps: int
     weights_version: int
     episodes: int
-    success_rate: float
-    steps: list[int]
-    final_dist: list[float]
+    success_rate: float = Field(ge=0, le=1)
+    steps: list[int] = Field(min_length=1)
+    final_dist: list[float] = Field(min_length=1)
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
@@ -270,7 +272,8 @@ class SelectRequest(_Model):
     phi_version: int
     want_candidates: bool = False
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    # the planner computes on obs/xy/goal: refuse NaN/Infinity (lenient JSON parsers accept them)
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
 
 
 class SelectReply(_Model):

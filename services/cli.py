@@ -222,6 +222,41 @@ def recover(
         console.print(f"{f}: kept {rep.kept} messages -> {rep.out_path}")
 
 
+@app.command()
+def status(
+    connect: ConnectOpt = "tcp/127.0.0.1:7447",
+    run: Annotated[str, typer.Option("--run", help="Run id.")] = "run",
+    seconds: Annotated[float, typer.Option("--seconds", help="How long to listen.")] = 2.0,
+) -> None:
+    """Print the live processes (liveliness tokens) and their latest status messages."""
+    import time
+
+    from rich.table import Table
+
+    from services.zenoh_transport import ZenohTransport
+
+    tx = ZenohTransport(run, connect)
+    alive: dict[str, str] = {}
+    tx.watch_alive("alive/**", lambda kind, key: alive.__setitem__(key.split("/", 1)[-1], kind))
+    sub = tx.subscribe("status/**", maxsize=4096)
+    time.sleep(seconds)
+    latest: dict[str, dict] = {}
+    for msg in sub.poll():
+        try:
+            latest[msg.key.split("/", 1)[1]] = json.loads(msg.payload)
+        except (ValueError, IndexError):
+            continue
+    tx.close()
+    table = Table(title=f"run {run} via {connect}")
+    for col in ("process", "alive", "status"):
+        table.add_column(col)
+    for name in sorted(set(alive) | set(latest)):
+        st = latest.get(name, {})
+        brief = {k: st[k] for k in ("phase", "env_steps", "env_steps_per_s", "weights_version", "p") if k in st}
+        table.add_row(name, "yes" if alive.get(name) == "put" else "no", json.dumps(brief, default=str))
+    console.print(table)
+
+
 def main() -> None:  # pragma: no cover
     app()
 

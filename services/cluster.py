@@ -23,6 +23,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from lesc_core import wire
 from lesc_core.config import RunConfig
 from services.runio import write_config
 from services.zenoh_transport import ZenohTransport
@@ -140,8 +141,14 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
             while True:
                 for msg in status_sub.poll():
                     try:
-                        statuses[msg.key.split("/", 1)[1]] = json.loads(msg.payload)
-                    except (ValueError, IndexError):
+                        name = msg.key.split("/", 1)[1]
+                        if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
+                            st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
+                        else:
+                            st = json.loads(msg.payload)
+                        if isinstance(st, dict):
+                            statuses[name] = st
+                    except (ValueError, IndexError):  # WireError is a ValueError
                         continue
                 if progress:
                     live.update(_status_table(statuses, children, cfg, t_start))

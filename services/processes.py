@@ -54,6 +54,7 @@ class _Control:
 
     def __init__(self, tx: ZenohTransport) -> None:
         self.sub = tx.subscribe("control", maxsize=16)
+        self.counters: Any = {}  # set to the role's counters: malformed messages show in its status
 
     def stop_requested(self) -> bool:
         for msg in self.sub.poll():
@@ -61,6 +62,7 @@ class _Control:
                 if wire.decode_json(msg.payload, wire.Control).cmd == "stop":
                     return True
             except wire.WireError:
+                self.counters["malformed_control"] = self.counters.get("malformed_control", 0) + 1
                 continue
         return False
 
@@ -84,6 +86,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             log.info("resumed from %s at %d env steps", ckpt, learner.env_steps)
         except FileNotFoundError as exc:
             log.warning("no checkpoint to resume (%s); starting fresh", exc)
+    control.counters = learner.counters
     last_ckpt = time.monotonic()
     log.info("learner up, phase %s", learner.phase)
     while not stop.is_set() and not control.stop_requested():
@@ -116,6 +119,7 @@ def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Eve
     planner = Planner(cfg, tx)
     planner.refresh_on_query = False
     planner.serve()
+    control.counters = planner.counters
     last_status, caught_up = 0.0, False
     while not stop.is_set() and not control.stop_requested():
         if not caught_up or not planner.ready:
@@ -138,6 +142,15 @@ def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Eve
 
 
 # ---------------------------------------------------------------------------------------- actors
+FINAL_STATE_SCHEMA = {
+    "title": "FinalState", "type": "object", "required": ["run", "actor", "episode", "t", "obs", "xy"],
+    "properties": {"run": {"type": "string"}, "actor": {"type": "string"}, "episode": {"type": "string"},
+                   "t": {"type": "integer"}, "obs": {"type": "array", "items": {"type": "number"}},
+                   "xy": {"type": "array", "items": {"type": "number"}}},
+}
+"""``/lesc/final``: the state s_T after an episode's last step (step messages hold s_0 … s_{T-1})."""
+
+
 class McapObserver:
     """Records an actor's steps, planner decisions and episodes to MCAP (SPEC §5.12)."""
 
@@ -149,12 +162,20 @@ class McapObserver:
         self.rec.register("/lesc/episode", wire.EpisodeSummary)
         self.rec.register("/lesc/planner", wire.PlannerDecision)
         self.rec.register("/lesc/eval", wire.EvalResult)
+        self.rec.register("/lesc/final", FINAL_STATE_SCHEMA)
+        self.run, self.actor = cfg.run, f"{role}-{ident}"
 
     def on_step(self, record: dict[str, Any]) -> None:
         self.rec.write("/lesc/step", record, sequence=record["t"])
 
     def on_decision(self, request: dict[str, Any], reply: dict[str, Any] | None) -> None:
         self.rec.write("/lesc/planner", {"request": request, "reply": reply}, sequence=request["t"])
+
+    def on_final_state(self, episode: str, t: int, obs: np.ndarray, xy: np.ndarray) -> None:
+        """s_T of an episode (``/lesc/final``), so ``lesc replay --publish`` can rebuild its final batch."""
+        self.rec.write("/lesc/final", {"run": self.run, "actor": self.actor, "episode": episode, "t": int(t),
+                                       "obs": np.asarray(obs).tolist(), "xy": np.asarray(xy).tolist()},
+                       sequence=int(t))
 
     def on_episode(self, summary: wire.EpisodeSummary) -> None:
         self.rec.write("/lesc/episode", summary.model_dump(by_alias=True))
@@ -191,11 +212,23 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
     control = _Control(tx)
     boot = uuid.uuid4().hex[:8]
     observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
+    t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
+
+    def publish_status() -> None:
+        nonlocal last_status
+        if time.monotonic() - last_status >= 1.0:
+            tx.publish(f"status/{role}/{ident}", _actor_status(actor, t_start, 0, eval_success))
+            last_status = time.monotonic()
+
+    def rate_limit_sleep(seconds: float) -> None:  # the 1 Hz status goes on while the rate limit waits
+        time.sleep(seconds)
+        publish_status()
+
     actor = Actor(cfg, tx, f"{role}-{ident}", actor_index + (99 if eval_mode else 0), boot=boot,
                   observer=observer, rate_limit=cfg.utd.rate_limit and not eval_mode,
-                  should_stop=lambda: stop.is_set())
+                  should_stop=lambda: stop.is_set(), sleep=rate_limit_sleep)
+    control.counters = actor.counters
     log.info("%s-%s up (boot %s)", role, ident, boot)
-    t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
     try:
         while not stop.is_set() and not control.stop_requested():
             if eval_mode:
@@ -212,9 +245,7 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
                     time.sleep(0.2)
             elif actor.run_episode() is None:
                 time.sleep(0.2)
-            if time.monotonic() - last_status >= 1.0:
-                tx.publish(f"status/{role}/{ident}", _actor_status(actor, t_start, 0, eval_success))
-                last_status = time.monotonic()
+            publish_status()
             if actor.status is not None and actor.status.stop:
                 break
     finally:

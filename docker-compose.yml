@@ -1,0 +1,75 @@
+# The lesc cluster in containers (SPEC §5.16; docs/deployment.md).
+#
+#   docker compose up --build                     # router, learner, planner, 2 actors, evaluator
+#   docker compose up --build --scale actor=6     # more actors
+#   docker compose logs -f learner                # role logs also land in /runs/pointmaze/logs/
+#   docker compose down                           # SIGTERM every role: final checkpoint, MCAP closed
+#
+# Every role runs the command line `lesc train` gives its subprocess
+# (services.cluster.role_argv), with the router at tcp/router:7447, the run directory on the named
+# volume `runs` and the config baked into the image; tests/test_compose.py checks that.
+# Clients wait for the router forever (connect/timeout_ms -1), so start order does not matter;
+# shared memory is off (deploy/zenoh-client.json5), so no shm_size is needed.
+# `$$` below is compose's escape for a literal `$` that the container's shell expands.
+
+x-image: &image
+  build:
+    context: .
+    dockerfile: deploy/Dockerfile
+  image: lesc:latest
+  init: true               # tini as PID 1: forwards SIGTERM, reaps children
+  stop_grace_period: 15s   # roles exit within 10 s of SIGTERM (SPEC §5.9); docker then SIGKILLs
+
+x-client: &client
+  <<: *image
+  depends_on: [router]     # only ordering; clients would wait for the router anyway
+  volumes:
+    - runs:/runs
+
+services:
+  router:
+    <<: *image
+    command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    ports:
+      - "7447:7447"        # for roles on other hosts: lesc actor --connect tcp/THIS_HOST:7447
+    restart: unless-stopped
+
+  learner:
+    <<: *client
+    # --resume latest: a restarted learner continues from its newest checkpoint (a first start,
+    # with none yet, logs a warning and starts fresh).
+    command: ["learner", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
+              "--config", "/app/deploy/configs/pointmaze.yaml", "--resume", "latest"]
+    restart: on-failure:3  # exit 0 at the step budget is final; a crash restarts it
+
+  planner:
+    <<: *client
+    command: ["planner", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
+              "--config", "/app/deploy/configs/pointmaze.yaml"]
+    restart: on-failure
+
+  actor:
+    <<: *client
+    # Scalable: every replica needs its own --actor-id K (key transitions/actor-K, seed, MCAP
+    # directory). Compose exposes no replica index, so K defaults to the CRC-32 of the container
+    # hostname (the container id): unique per replica, and unchanged when `restart: on-failure`
+    # restarts the same container, so a restarted actor rejoins under its id. Set ACTOR_ID only on a
+    # single-replica service (e.g. a pinned actor on another host).
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - >-
+        ACTOR_ID="$${ACTOR_ID:-$$(hostname | cksum | cut -d ' ' -f 1)}";
+        exec lesc actor --connect tcp/router:7447 --run-dir /runs/pointmaze
+        --config /app/deploy/configs/pointmaze.yaml --actor-id "$$ACTOR_ID"
+    deploy:
+      replicas: 2          # `lesc train --actors 2`; override with --scale actor=N
+    restart: on-failure
+
+  evaluator:
+    <<: *client
+    command: ["actor", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
+              "--config", "/app/deploy/configs/pointmaze.yaml", "--actor-id", "0", "--eval"]
+    restart: on-failure
+
+volumes:
+  runs: {}

@@ -1,0 +1,286 @@
+"""docker-compose.yml, deploy/Dockerfile and the Zenoh config files, checked without a Docker engine.
+
+Each service's command is turned into the argv its container would exec (shell commands are run
+through ``/bin/sh`` with a stand-in ``lesc`` that prints its arguments), parsed by the real typer
+CLI, and compared with ``services.cluster.role_argv`` — the command ``lesc train`` starts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+import typer.main
+import yaml
+
+from services import cli
+from services.cluster import role_argv
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPOSE = ROOT / "docker-compose.yml"
+DOCKERFILE = ROOT / "deploy" / "Dockerfile"
+ROUTER = "tcp/router:7447"
+ROLES = {"router": "router", "learner": "learner", "planner": "planner", "actor": "actor", "evaluator": "actor"}
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict[str, Any]:
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+@pytest.fixture(scope="module")
+def services(compose: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return compose["services"]
+
+
+def _dockerfile_instr(name: str) -> list[str]:
+    """Arguments of every ``name`` instruction of the Dockerfile (continuation lines joined)."""
+    text = re.sub(r"\\\n", " ", DOCKERFILE.read_text())
+    return [line.split(None, 1)[1].strip() for line in text.splitlines()
+            if line.strip() and not line.lstrip().startswith("#") and line.split(None, 1)[0].upper() == name]
+
+
+def _image_entrypoint() -> list[str]:
+    (ep,) = _dockerfile_instr("ENTRYPOINT")
+    return json.loads(ep)
+
+
+def _workdir() -> str:
+    return _dockerfile_instr("WORKDIR")[-1]
+
+
+def _compose_unescape(text: str) -> str:
+    """Compose interpolation: ``$$`` is a literal ``$``; a lone ``$`` would be filled in from the host."""
+    assert "$" not in text.replace("$$", ""), f"unescaped $ (host interpolation) in {text!r}"
+    return text.replace("$$", "$")
+
+
+def _fake_bin(tmp: Path) -> Path:
+    """A directory with a ``lesc`` that prints its argv as JSON and a ``hostname`` that reads $FAKE_HOSTNAME."""
+    bindir = tmp / "bin"
+    bindir.mkdir(exist_ok=True)
+    lesc = bindir / "lesc"
+    lesc.write_text(f"#!/bin/sh\nexec {shlex.quote(sys.executable)} -c "
+                    "'import json, sys; print(json.dumps(sys.argv[1:]))' \"$@\"\n")
+    host = bindir / "hostname"
+    host.write_text('#!/bin/sh\necho "$FAKE_HOSTNAME"\n')
+    for f in (lesc, host):
+        f.chmod(0o755)
+    return bindir
+
+
+def container_argv(svc: dict[str, Any], tmp: Path, hostname: str = "3f2a9c1d0b7e",
+                   env: dict[str, str] | None = None) -> list[str]:
+    """The argv (after ``lesc``) the service's container runs."""
+    entrypoint = svc.get("entrypoint", _image_entrypoint())
+    if isinstance(entrypoint, str):
+        entrypoint = shlex.split(entrypoint)
+    command = svc.get("command", [])
+    if isinstance(command, str):
+        command = shlex.split(command)
+    entrypoint = [_compose_unescape(x) for x in entrypoint]
+    command = [_compose_unescape(x) for x in command]
+    if entrypoint == ["lesc"]:
+        return command
+    assert entrypoint[:2] == ["/bin/sh", "-c"], f"unexpected entrypoint {entrypoint}"
+    bindir = _fake_bin(tmp)
+    run_env = {"PATH": f"{bindir}:{os.environ['PATH']}", "FAKE_HOSTNAME": hostname, **(env or {})}
+    script, *args = command
+    out = subprocess.run(["/bin/sh", "-c", script, "sh", *args], env=run_env, capture_output=True, text=True,
+                         timeout=30, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def parse_cli(argv: list[str]) -> tuple[str, dict[str, Any]]:
+    """Parse ``lesc <argv>`` with the real CLI (no execution); UsageError on unknown roles or options."""
+    group = typer.main.get_command(cli.app)
+    ctx = group.make_context("lesc", list(argv), resilient_parsing=False)
+    name = argv[0]
+    cmd = group.get_command(ctx, name)
+    assert cmd is not None, f"no such command: lesc {name}"
+    sub = cmd.make_context(name, list(argv[1:]), parent=ctx, resilient_parsing=False)
+    return name, dict(sub.params)
+
+
+def _value(argv: list[str], flag: str) -> str:
+    return argv[argv.index(flag) + 1]
+
+
+def _normalise(argv: list[str]) -> list[str]:
+    """Blank the --config value (compose: the config baked into the image; lesc train: run_dir/config.yaml)."""
+    out = list(argv)
+    if "--config" in out:
+        out[out.index("--config") + 1] = "<config>"
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- compose
+def test_services_and_build(services: dict[str, dict[str, Any]]) -> None:
+    assert set(ROLES) <= set(services)
+    for name in ROLES:
+        build = services[name]["build"]
+        assert build["context"] == "."
+        assert (ROOT / build["dockerfile"]).resolve() == DOCKERFILE
+
+
+def test_every_command_parses_against_the_cli(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    for name, role in ROLES.items():
+        argv = container_argv(services[name], tmp_path)
+        got, params = parse_cli(argv)
+        assert got == role, f"{name} runs lesc {got}, expected lesc {role}"
+        if role != "router":
+            assert params["connect"] == ROUTER, name
+            assert params["run_dir"] is not None and params["config"] is not None, name
+    _, params = parse_cli(container_argv(services["evaluator"], tmp_path))
+    assert params["eval_"] is True
+    _, params = parse_cli(container_argv(services["actor"], tmp_path))
+    assert params["eval_"] is False
+
+
+def test_a_bad_flag_is_rejected_by_the_parser() -> None:
+    with pytest.raises(Exception, match="No such option"):
+        parse_cli(["actor", "--connect", ROUTER, "--actor", "1"])
+    with pytest.raises(Exception, match="(?i)no such command"):
+        parse_cli(["evaluator", "--connect", ROUTER])
+
+
+def test_commands_match_role_argv(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    """Same argv as ``lesc train`` gives its subprocesses, modulo endpoint, run dir and config path."""
+    argvs = {name: container_argv(services[name], tmp_path) for name in ROLES}
+    run_dir = Path(_value(argvs["learner"], "--run-dir"))
+    strip = 3  # [sys.executable, "-m", "services.cli"]
+    actor_id = _value(argvs["actor"], "--actor-id")
+    expected = {
+        "router": role_argv("router", _value(argvs["router"], "--listen"), run_dir)[strip:],
+        "learner": role_argv("learner", ROUTER, run_dir, ["--resume", "latest"])[strip:],
+        "planner": role_argv("planner", ROUTER, run_dir)[strip:],
+        "actor": role_argv("actor", ROUTER, run_dir, ["--actor-id", actor_id])[strip:],
+        "evaluator": role_argv("actor", ROUTER, run_dir, ["--actor-id", "0", "--eval"])[strip:],
+    }
+    for name in ROLES:
+        assert _normalise(argvs[name]) == _normalise(expected[name]), name
+    # lesc train's own evaluator line, so a change there shows up here
+    assert role_argv("actor", ROUTER, run_dir, ["--actor-id", "0", "--eval"])[:3] == [sys.executable, "-m",
+                                                                                    "services.cli"]
+
+
+def test_router_listens_where_clients_connect(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    listen = _value(container_argv(services["router"], tmp_path), "--listen")
+    assert listen == "tcp/0.0.0.0:7447"  # all interfaces inside the container
+    assert ROUTER.rsplit(":", 1)[1] == listen.rsplit(":", 1)[1]
+    assert any(str(p).split(":")[-1] == "7447" for p in services["router"].get("ports", []))
+
+
+def test_run_dir_and_config(compose: dict[str, Any], services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    from services.runio import build_config
+
+    assert "runs" in compose["volumes"]
+    run_dirs, configs = set(), set()
+    for name, role in ROLES.items():
+        if role == "router":
+            continue
+        svc = services[name]
+        mounts = {str(v).split(":")[1]: str(v).split(":")[0] for v in svc["volumes"]}
+        assert mounts.get("/runs") == "runs", f"{name} does not mount the named volume runs on /runs"
+        argv = container_argv(svc, tmp_path)
+        run_dirs.add(_value(argv, "--run-dir"))
+        configs.add(_value(argv, "--config"))
+    assert len(run_dirs) == 1 and len(configs) == 1, "every role must share one run dir and one config"
+    (run_dir,) = run_dirs
+    (config,) = configs
+    assert run_dir.startswith("/runs/")
+    # The image copies deploy/ to WORKDIR/deploy: map the container path back into the repository.
+    workdir = _workdir().rstrip("/") + "/"
+    assert config.startswith(workdir)
+    assert any(c.split()[0] == "deploy" for c in _dockerfile_instr("COPY"))
+    cfg = build_config(ROOT / config[len(workdir):], None)
+    assert cfg.run == Path(run_dir).name, "run id (key prefix lesc/<run>/) should name the run dir, as lesc train"
+    assert cfg.algo != "flat", "a flat-sac config runs no planner (lesc train skips it)"
+
+
+def test_restart_policies(services: dict[str, dict[str, Any]]) -> None:
+    for name in ("actor", "evaluator", "planner", "learner"):
+        assert str(services[name].get("restart", "")).startswith("on-failure"), name
+    assert services["router"].get("restart") in ("always", "unless-stopped", "on-failure")
+
+
+def test_actor_ids_are_unique_per_container_and_stable(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    actor = services["actor"]
+    hosts = ["3f2a9c1d0b7e", "9b1e22c4a0f1", "d41d8cd98f00", "lesc-actor-3"]
+    ids = [_value(container_argv(actor, tmp_path, hostname=h), "--actor-id") for h in hosts]
+    assert all(i.isdigit() for i in ids)
+    assert len(set(ids)) == len(ids), "scaled replicas would share an actor id"
+    again = _value(container_argv(actor, tmp_path, hostname=hosts[0]), "--actor-id")
+    assert again == ids[0], "a restarted container (same hostname) must keep its id"
+    pinned = _value(container_argv(actor, tmp_path, env={"ACTOR_ID": "7"}), "--actor-id")
+    assert pinned == "7"
+    # scalable: no fixed container_name (it would forbid --scale), no host port
+    assert "container_name" not in actor and "ports" not in actor
+
+
+@pytest.mark.skipif(shutil.which("docker") is None, reason="no docker client")
+def test_docker_compose_config_parses() -> None:
+    probe = subprocess.run(["docker", "compose", "version"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip("docker compose plugin not installed")
+    out = subprocess.run(["docker", "compose", "-f", str(COMPOSE), "config", "--quiet"], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+
+
+# ---------------------------------------------------------------------------------------------- image
+def test_dockerfile() -> None:
+    (base,) = _dockerfile_instr("FROM")
+    assert base.startswith("python:3.11-slim")
+    assert _image_entrypoint() == ["lesc"]
+    runs = _dockerfile_instr("RUN")
+    torch_i = next(i for i, r in enumerate(runs) if "torch==2.13.0" in r)
+    assert "--index-url https://download.pytorch.org/whl/cpu" in runs[torch_i]
+    install_i = next(i for i, r in enumerate(runs) if re.search(r"pip install \.(\s|$)", r))
+    assert torch_i < install_i, "torch (CPU wheel) must be installed before the package pulls one from PyPI"
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["lesc"] == "services.cli:app"
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    assert "torch==2.13.0" in deps
+    copied = {c.split()[0] for c in _dockerfile_instr("COPY")}
+    assert {"lesc_core", "services", "deploy"} <= copied
+    assert any("pyproject.toml" in c and "README.md" in c for c in _dockerfile_instr("COPY"))
+
+
+# ---------------------------------------------------------------------------------------------- zenoh
+def _strip_comments(text: str) -> str:
+    return "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("//"))
+
+
+ZENOH_KEYS = ["mode", "connect/endpoints", "connect/timeout_ms", "listen/endpoints", "scouting/multicast/enabled",
+              "transport/shared_memory/enabled"]
+
+
+@pytest.mark.parametrize(("name", "mode"), [("zenoh-router.json5", "router"), ("zenoh-client.json5", "client")])
+def test_zenoh_config_files_match_zenoh_config(name: str, mode: str) -> None:
+    import zenoh
+
+    from services.zenoh_transport import zenoh_config
+
+    path = ROOT / "deploy" / name
+    data = json.loads(_strip_comments(path.read_text()))  # strict JSON once the // lines go
+    assert data["mode"] == mode
+    assert data["scouting"]["multicast"]["enabled"] is False
+    assert data["transport"]["shared_memory"]["enabled"] is False
+    if mode == "client":
+        built = zenoh_config("client", connect=data["connect"]["endpoints"])
+        assert data["connect"] == {"endpoints": [ROUTER], "timeout_ms": -1}
+    else:
+        built = zenoh_config("router", listen=data["listen"]["endpoints"])
+    from_file = zenoh.Config.from_file(str(path))
+    for key in ZENOH_KEYS:
+        assert json.loads(from_file.get_json(key)) == json.loads(built.get_json(key)), key
