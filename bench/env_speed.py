@@ -35,20 +35,10 @@ from rich.console import Console
 from rich.table import Table
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.machine import cpu_model  # noqa: E402
 from lesc_core.envs import ENV_SPECS, MazeEnv  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "env_speed.json"
-
-
-def cpu_model() -> str:
-    """CPU model name from /proc/cpuinfo (or platform)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 CHUNK = 50  # env steps per interleaved chunk; divides every T so resets fall on chunk ends

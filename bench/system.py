@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -29,6 +27,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.machine import machine_info  # noqa: E402
 from lesc_core import wire  # noqa: E402
 from lesc_core.actor import Actor  # noqa: E402
 from lesc_core.config import RunConfig, resolve_config  # noqa: E402
@@ -41,20 +40,6 @@ from services.serial import run_serial  # noqa: E402
 SCHEDULE = ["pretrain.episodes=4", "phi.round0_steps=1000", "value.pretrain_steps=500", "phi.round_interval=20",
             "phi.steps_per_round=2000", "value.catchup_steps=200", "explore.hl_warmup_episodes=5",
             "plan.min_pool_episodes=4", "eval.every=1000000", "eval.episodes=1", "utd.rate_slack=2000"]
-
-
-def machine() -> dict[str, object]:
-    cpu = platform.processor()
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    import mujoco
-    import torch
-    import zenoh  # noqa: F401
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
-            "mujoco": mujoco.__version__, "gpu": None}
 
 
 def train_rates(run_dir: Path) -> dict[str, float]:
@@ -220,7 +205,7 @@ def main() -> None:
     args = ap.parse_args()
     console = Console()
     cfg = resolve_config({}, SCHEDULE, env=args.env, preset="lesc", max_env_steps=args.steps, seed=0, run="bench")
-    out: dict[str, object] = {"machine": machine(), "env": args.env, "preset": "lesc", "utd_low": cfg.utd.low}
+    out: dict[str, object] = {"machine": machine_info(), "env": args.env, "preset": "lesc", "utd_low": cfg.utd.low}
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         out["actor_overhead"] = bench_actor_overhead(cfg, args.episodes, tmp)

@@ -124,7 +124,7 @@ class Learner:
                              target_clamp=clamp)
 
         if self.flat:
-            self.flat_sac = SAC(D + 2, self.act_low, self.act_high, sac_cfg(cfg.flat, (-1.0 / (1 - cfg.gamma), 0.0)))
+            self.flat_sac = SAC(D + 2, self.act_low, self.act_high, sac_cfg(cfg.flat, (None, 0.0)))
             return
         box = np.full(2, cfg.high.action_scale, np.float32)
         self.high = SAC(D + 2, -box, box, sac_cfg(cfg.high, (-float(self.T), 0.0)))

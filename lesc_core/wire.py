@@ -30,6 +30,16 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class _Header(_Model):
+    """A safetensors ``__metadata__`` header; dumps under the wire name ``schema``."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    def model_dump(self, **kw: Any) -> dict[str, Any]:
+        kw.setdefault("by_alias", True)
+        return super().model_dump(**kw)
+
+
 # --------------------------------------------------------------------------- safetensors helpers
 def _read_header(buf: bytes) -> dict[str, Any]:
     if len(buf) < 8:
@@ -97,7 +107,7 @@ def decode_arrays(buf: bytes, model: type[M]) -> tuple[M, dict[str, np.ndarray]]
 
 
 # --------------------------------------------------------------------------- transition batches
-class BatchHeader(_Model):
+class BatchHeader(_Header):
     schema_: Literal["TransitionBatch/1"] = Field("TransitionBatch/1", alias="schema")
     run: str
     actor: str
@@ -112,12 +122,6 @@ class BatchHeader(_Model):
     phi_version: int
     env_id: str
     sent_ns: int
-
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
-
-    def model_dump(self, **kw: Any) -> dict[str, Any]:  # keep the wire name "schema"
-        kw.setdefault("by_alias", True)
-        return super().model_dump(**kw)
 
 
 TRANSITION_FIELDS: dict[str, tuple[str, ...]] = {
@@ -170,7 +174,7 @@ def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, d
 
 
 # --------------------------------------------------------------------------- weights and pool
-class WeightsHeader(_Model):
+class WeightsHeader(_Header):
     schema_: Literal["WeightsBundle/1"] = Field("WeightsBundle/1", alias="schema")
     run: str
     bundle: Literal["actor", "planner"]
@@ -185,12 +189,6 @@ class WeightsHeader(_Model):
     obs_dim: int
     act_dim: int
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
-
-    def model_dump(self, **kw: Any) -> dict[str, Any]:
-        kw.setdefault("by_alias", True)
-        return super().model_dump(**kw)
-
 
 def encode_weights(header: WeightsHeader, tensors: dict[str, np.ndarray]) -> bytes:
     return encode_arrays(tensors, header)
@@ -200,18 +198,12 @@ def decode_weights(buf: bytes) -> tuple[WeightsHeader, dict[str, np.ndarray]]:
     return decode_arrays(buf, WeightsHeader)
 
 
-class PoolHeader(_Model):
+class PoolHeader(_Header):
     schema_: Literal["PoolEpisode/1"] = Field("PoolEpisode/1", alias="schema")
     run: str
     episode: str
     kind: Literal["pretrain", "train"]
     insert_seq: int = Field(ge=0)
-
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
-
-    def model_dump(self, **kw: Any) -> dict[str, Any]:
-        kw.setdefault("by_alias", True)
-        return super().model_dump(**kw)
 
 
 def decode_pool(buf: bytes, obs_dim: int) -> tuple[PoolHeader, dict[str, np.ndarray]]:
