@@ -103,6 +103,7 @@ class Actor:
         self.weights_version = -1
         self.phi_version = -1
         self.seq = 0
+        self.steps_sent = 0
         self.episodes_run = 0
         self.env_steps = 0
         self.counters: Counter[str] = Counter()
@@ -112,7 +113,7 @@ class Actor:
 
     # ------------------------------------------------------------------ weights and status
     def _build_networks(self) -> None:
-        D, A = self.obs_dim, self.act_dim
+        D = self.obs_dim
         box = np.full(2, self.hl_scale, np.float32)
         if self.flat:
             self.flat_pi = GaussianPolicy(D + 2, self.act_low, self.act_high, self.cfg.flat.hidden)
@@ -325,6 +326,7 @@ class Actor:
             arrays["final_obs"], arrays["final_xy"] = final_obs, final_xy
         self.tx.publish(f"transitions/{self.id}", wire.encode_batch(header, arrays))
         self.seq += 1
+        self.steps_sent += hi - lo
 
     def _wait_for_allowance(self) -> None:
         """Rate limit (SPEC §5.5): wait while the learner's env_steps ≥ env_steps_allowed."""
@@ -332,7 +334,10 @@ class Actor:
         while True:
             self.refresh()
             st = self.status
-            steps = max(st.env_steps, st.env_steps_received) if st is not None else 0
+            steps = 0
+            if st is not None:  # the learner's count plus this actor's own steps still in flight
+                in_flight = max(0, self.steps_sent - st.received_by_actor.get(self.id, 0))
+                steps = max(st.env_steps, st.env_steps_received) + in_flight
             if st is None or st.stop or steps < st.env_steps_allowed or self.should_stop():
                 break
             self.sleep(0.05)

@@ -83,6 +83,7 @@ class Learner:
         self.env_steps = 0
         self.env_steps_pretrain = 0
         self.env_steps_received = 0  # steps in batches ingested, complete episode or not (rate limit)
+        self.received_by_actor: Counter[str] = Counter()  # lets an actor add its own steps in flight
         self.episodes_train = 0
         self.train_start = 0
         self.updates: Counter[str] = Counter()
@@ -170,6 +171,7 @@ class Learner:
         part.parts.append(arrays)
         part.next_t += h.n
         self.env_steps_received += h.n
+        self.received_by_actor[h.actor] += h.n
         part.last_seen = self.clock()
         if h.final:
             del self._partials[h.episode]
@@ -282,7 +284,7 @@ class Learner:
     def status(self) -> wire.LearnerStatus:
         return wire.LearnerStatus(
             run=self.cfg.run, phase=self.phase, env_steps=self.env_steps, env_steps_pretrain=self.env_steps_pretrain,
-            env_steps_received=self.env_steps_received,
+            env_steps_received=self.env_steps_received, received_by_actor=dict(self.received_by_actor),
             env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
             p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
             buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
@@ -315,10 +317,12 @@ class Learner:
             if not force and (not self._dirty[bundle] or now - self._last_publish[bundle] < every):
                 continue
             self.versions[bundle] += 1
+            self.versions["v"] = self.updates["v"] + self.updates["v_offline"]
+            self.versions["rnd"] = self.updates["rnd"]
             tensors = self.actor_bundle() if bundle == "actor" else self.planner_bundle()
             header = wire.WeightsHeader(
                 run=self.cfg.run, bundle=bundle, version=self.versions[bundle], phi_version=self.versions["phi"],
-                rnd_version=self.updates["rnd"], v_version=self.updates["v"], env_steps=self.env_steps,
+                rnd_version=self.versions["rnd"], v_version=self.versions["v"], env_steps=self.env_steps,
                 updates=sum(self.updates.values()), created_ns=time.time_ns(), config_hash=self.cfg.config_hash(),
                 obs_dim=self.D, act_dim=self.A,
             )

@@ -299,6 +299,7 @@ class LearnerStatus(_Model):
     env_steps: int
     env_steps_pretrain: int = 0
     env_steps_received: int = 0
+    received_by_actor: dict[str, int] = Field(default_factory=dict)
     env_steps_allowed: int
     episodes_train: int
     p: float

@@ -79,17 +79,18 @@ def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child
     counters = lrn.get("counters", {})
     drops = sum(v for k, v in counters.items() if "drop" in k or "malformed" in k or "gap" in k)
     for name, child in children.items():
-        st = statuses.get(name.replace("-", "/", 1), {})
+        st = statuses.get("evaluator/0" if name == "evaluator" else name.replace("-", "/", 1), {})
         state = "up" if child.alive() else f"exit {child.exit_codes[-1] if child.exit_codes else '?'}"
         note = ""
         if name == "learner":
-            note = f"drops {drops} · versions {lrn.get('versions', {})}"
+            v = lrn.get("versions", {})
+            note = f"drops {drops} · w{v.get('actor', 0)}/{v.get('planner', 0)} φ{v.get('phi', 0)}"
         elif name == "planner":
             pst = statuses.get("planner/0", {})
-            note = f"pool {pst.get('pool_episodes', 0)} eps · ready {pst.get('ready', False)}"
+            note = f"pool {pst.get('pool_episodes', 0)} eps" + ("" if pst.get("ready") else " · warming")
         elif name == "evaluator":
             last = st.get("last_eval_success")
-            note = f"last eval success {last:.2f}" if last is not None else "no eval yet"
+            note = f"eval {last:.2f}" if last is not None else "no eval yet"
         sps = f"{st['env_steps_per_s']:.0f}" if "env_steps_per_s" in st else ""
         lag = str(st.get("version_lag", "")) if st else ""
         pl = ""
@@ -107,7 +108,8 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     write_config(run_dir, cfg)
     endpoint = router or f"tcp/127.0.0.1:{free_port()}"
     logs = run_dir / "logs"
-    children: dict[str, Child] = {"router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
+    children: dict[str, Child] = {
+        "router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
     learner_extra = ["--resume", resume] if resume else []
     children["learner"] = Child("learner", role_argv("learner", endpoint, run_dir, learner_extra), logs / "learner.out")
     if cfg.algo != "flat":

@@ -70,7 +70,8 @@ def run_serial(
 
     console = Console(stderr=True)
     bar = Progress(
-        TextColumn("[bold]{task.fields[phase]}"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+        TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
+        TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
         TextColumn("{task.fields[sps]:.0f} steps/s · {task.fields[ups]:.0f} upd/s · eval {task.fields[eval]}"),
         TimeElapsedColumn(), console=console, disable=not progress, transient=False,
     )

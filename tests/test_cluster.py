@@ -423,13 +423,22 @@ def test_d_malformed_payloads_are_counted_and_dropped(cluster: Cluster) -> None:
     deadline, i = time.monotonic() + 60, 0
     while not all_counted():
         assert time.monotonic() < deadline, f"not all counted: { {k: obs.counters(k) for k in obs.status} }"
+        # (only where some receiver still lacks one: a flood of bad statuses would hide the real
+        # ones from the actors, which then wait on a stale rate limit)
+        lacking = {
+            c
+            for r in (*receivers, "planner/0")
+            for c in ("weights", "status")
+            if obs.counters(r).get(f"malformed_{c}", 0) < 1 and not (r == "planner/0" and c == "status")
+        }
         for key, bad in small.items():
-            tx.publish(key, bad[i % len(bad)])
-        for j in range(50):
-            tx.publish("status/learner/0", small["status/learner/0"][j % 3])
-            time.sleep(0.004)
+            if key.split("/")[0] in lacking:
+                tx.publish(key, bad[i % len(bad)])
+        for j in range(25 if "status" in lacking else 0):
+            tx.publish("status/learner/0", small["status/learner/0"][j % len(small["status/learner/0"])])
+            time.sleep(0.008)
         i += 1
-        obs.pump()
+        obs.wait("statuses", lambda: True, 0.3)
     lc = obs.counters("learner/0")
     for counter, n in expect_learner.items():
         assert lc[counter] == n, (counter, lc)  # FIFO + BLOCK + RELIABLE: each one exactly once
