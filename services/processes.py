@@ -21,7 +21,7 @@ from lesc_core.config import RunConfig
 from lesc_core.learner import Learner
 from lesc_core.planner import Planner
 from services.recording import McapRecorder
-from services.runio import MetricsWriter, find_checkpoint, load_checkpoint, save_checkpoint
+from services.runio import MetricsWriter, find_checkpoint, load_checkpoint, save_checkpoint, write_config
 from services.zenoh_transport import ZenohTransport
 
 STOP_GRACE_S = 10.0
@@ -73,10 +73,18 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     stop = stop or install_stop_handlers()
     log = setup_logging(run_dir, "learner", "0")
     torch.set_num_threads(cfg.torch_threads)
+    if not (run_dir / "config.yaml").exists():  # e.g. compose: plots and measures read it from the run dir
+        write_config(run_dir, cfg)
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive("learner", "0")
     control = _Control(tx)
     metrics = MetricsWriter(run_dir / "metrics.jsonl")
+
+    def on_alive(kind: str, key: str) -> None:  # liveliness: a SIGKILLed process shows up as a DELETE
+        log.info("liveliness %s %s", kind, key)
+        metrics({"event": f"alive_{kind}", "process": key.split("/", 1)[-1]})
+
+    tx.watch_alive("alive/**", on_alive)
     learner = Learner(cfg, tx, metrics=metrics, serial=False)
     if resume:
         try:
