@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.machine import machine_info  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
@@ -110,7 +110,9 @@ def main() -> None:
     console.print(table)
     (out / f"{name}.json").write_text(json.dumps({
         "env": args.env, "presets": args.presets, "seeds": args.seeds, "max_env_steps": args.max_env_steps,
-        "machine": {"cpu": platform.processor() or platform.machine(), "python": platform.python_version()},
+        "machine": machine_info(), "extra_args": args.extra,
+        "phi_commits": {rd.name: [r["env_steps"] for r in read_metrics(rd / "metrics.jsonl")
+                                  if r.get("event") == "phi_commit"] for rd in dirs},
         "runs": summary}, indent=2))
     console.print(f"wrote {out / name}.{{png,csv,json}}")
 

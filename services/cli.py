@@ -69,6 +69,8 @@ def train(
 
         out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress)
     console.print_json(json.dumps(out, default=str))
+    if str(out.get("reason", "")).startswith("learner exited"):
+        raise typer.Exit(1)
 
 
 def _run_id(name: str | None) -> str | None:
