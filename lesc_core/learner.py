@@ -17,13 +17,13 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import torch
 
 from lesc_core import wire
+from lesc_core.assembly import EpisodeAssembler
 from lesc_core.bundles import pack
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.config import RunConfig
@@ -40,19 +40,6 @@ def exploration_probability(successes: list[bool] | deque[bool], window: int) ->
     recent = list(successes)[-window:]
     f = float(np.mean(recent)) if recent else 0.0
     return 1.0 / (1.0 + math.exp(-(1.0 - 20.0 * f)))
-
-
-@dataclass
-class _Partial:
-    """An episode being assembled from its batches."""
-
-    actor: str
-    boot: str
-    kind: str
-    next_t: int = 0
-    parts: list[dict[str, np.ndarray]] = field(default_factory=list)
-    last_seen: float = 0.0
-    weights_version: int = 0
 
 
 class Learner:
@@ -95,8 +82,7 @@ class Learner:
         self.pool_ids: deque[str] = deque(maxlen=config.plan.pool_episodes)
         self._pool_blobs: dict[str, bytes] = {}
         self._latest: dict[str, bytes] = {}
-        self._partials: dict[str, _Partial] = {}
-        self._last_seq: dict[tuple[str, str], int] = {}
+        self.assembler = EpisodeAssembler(self.T, self.counters)
         self._job: Iterator[None] | None = None
         self.max_updates_per_pump = 25
         self.status_every_s = 0.1  # distributed: actors poll it for the rate limit
@@ -146,51 +132,16 @@ class Learner:
         except wire.WireError as exc:
             self._malformed(msg.key, str(exc))
             return
-        stream = (h.actor, h.boot)
-        last = self._last_seq.get(stream)
-        self._last_seq[stream] = h.seq
-        part = self._partials.get(h.episode)
-        if last is not None and h.seq != last + 1:
-            self.counters["seq_gaps"] += 1
-            for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
-                del self._partials[eid]
-                self.counters["episodes_dropped_gap"] += 1
-            part = None
-            if h.t0 != 0:
-                return
-        if part is None:
-            if h.t0 != 0:
-                self.counters["batches_orphaned"] += 1
-                return
-            part = _Partial(h.actor, h.boot, h.kind, weights_version=h.weights_version)
-            self._partials[h.episode] = part
-        if h.t0 != part.next_t:
-            self.counters["batches_out_of_order"] += 1
-            del self._partials[h.episode]
-            return
-        part.parts.append(arrays)
-        part.next_t += h.n
         self.env_steps_received += h.n
         self.received_by_actor[h.actor] += h.n
-        part.last_seen = self.clock()
-        if h.final:
-            del self._partials[h.episode]
-            if part.next_t != self.T:
-                self.counters["episodes_wrong_length"] += 1
-                return
-            self._insert(h.episode, part, arrays)
+        episode = self.assembler.feed(h, arrays, self.clock())
+        if episode is not None:
+            self._insert(h.episode, episode)
 
-    def _insert(self, episode_id: str, part: _Partial, final: dict[str, np.ndarray]) -> None:
-        cat = {k: np.concatenate([p[k] for p in part.parts]) for k in wire.TRANSITION_FIELDS if k != "goal"}
-        ep = Episode(
-            obs=np.concatenate([cat["obs"], final["final_obs"]]), xy=np.concatenate([cat["xy"], final["final_xy"]]),
-            action=cat["action"], reward=cat["reward"], success=cat["success"].astype(bool),
-            hl_action=cat["hl_action"], hl_t0=cat["hl_t0"], hl_source=cat["hl_source"], kind=part.kind,
-            goal=final["goal"], actor=part.actor, weights_version=part.weights_version,
-        )
+    def _insert(self, episode_id: str, ep: Episode) -> None:
         self.replay.add(ep)
         self.env_steps += self.T
-        if part.kind == "pretrain":
+        if ep.kind == "pretrain":
             self.env_steps_pretrain += self.T
         else:
             self.episodes_train += 1
@@ -242,10 +193,7 @@ class Learner:
                        "updates": sum(self.updates.values()), "eval_success_rate": r.success_rate,
                        "eval_steps_mean": float(np.mean(r.steps)), "eval_final_dist": float(np.mean(r.final_dist)),
                        "weights_version": r.weights_version})
-        now = self.clock()
-        for eid in [e for e, p in self._partials.items() if now - p.last_seen > 120.0]:
-            del self._partials[eid]
-            self.counters["episodes_dropped_stale"] += 1
+        self.assembler.drop_stale(self.clock())
         self.counters["tx_dropped"] = self._sub_tx.dropped
         return n
 
@@ -503,7 +451,8 @@ class Learner:
         self.env_steps, self.env_steps_pretrain = state["env_steps"], state["env_steps_pretrain"]
         self.episodes_train, self.train_start = state["episodes_train"], state["train_start"]
         self.updates = Counter(state["updates"])
-        self.counters = Counter(state["counters"])
+        self.counters.clear()
+        self.counters.update(state["counters"])  # the assembler shares this Counter
         self.successes.extend(bool(s) for s in state["successes"])
         self.versions.update(state["versions"])
         self._phi_round_due = bool(state.get("phi_round_due", False))

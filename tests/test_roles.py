@@ -132,7 +132,8 @@ def test_seq_gap_drops_the_episode_in_progress() -> None:
     assert learner.counters["episodes_dropped_gap"] == 1
     assert learner.counters["batches_orphaned"] == 1  # the final batch of the dropped episode
     assert learner.replay.n_episodes == 0 and learner.env_steps == 0
-    assert learner.env_steps_received == 20
+    # every decoded batch counts as received (the rate limit's view of the actor), dropped or not
+    assert learner.env_steps_received == 40 and learner.received_by_actor[fwd.actor.id] == 40
 
     assert fwd.episode() == [5, 6, 7, 8, 9]  # the next episode is intact
     learner.pump()

@@ -1,0 +1,87 @@
+"""Episode assembly: TransitionBatches in, complete :class:`~lesc_core.replay.Episode` s out (SPEC §5.5).
+
+Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap drops the
+episode in progress (``episodes_dropped_gap``); an episode silent for ``stale_s`` is dropped
+(``episodes_dropped_stale``); only complete episodes of exactly T steps come out.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lesc_core import wire
+from lesc_core.replay import Episode
+
+
+@dataclass
+class _Partial:
+    """An episode being assembled from its batches."""
+
+    actor: str
+    boot: str
+    kind: str
+    next_t: int = 0
+    parts: list[dict[str, np.ndarray]] = field(default_factory=list)
+    last_seen: float = 0.0
+    weights_version: int = 0
+
+
+class EpisodeAssembler:
+    """Joins each actor's batches into episodes of ``horizon`` steps, counting what it must drop."""
+
+    def __init__(self, horizon: int, counters: Counter[str], stale_s: float = 120.0) -> None:
+        self.T, self.counters, self.stale_s = horizon, counters, stale_s
+        self._partials: dict[str, _Partial] = {}
+        self._last_seq: dict[tuple[str, str], int] = {}
+
+    def _drop_stream(self, stream: tuple[str, str]) -> None:
+        for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
+            del self._partials[eid]
+            self.counters["episodes_dropped_gap"] += 1
+
+    def feed(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float) -> Episode | None:
+        """Add one decoded batch; returns the episode it completes, if any."""
+        stream = (h.actor, h.boot)
+        last = self._last_seq.get(stream)
+        self._last_seq[stream] = h.seq
+        part = self._partials.get(h.episode)
+        if last is not None and h.seq != last + 1:
+            self.counters["seq_gaps"] += 1
+            self._drop_stream(stream)
+            part = None
+            if h.t0 != 0:  # the batch after a gap belongs to the dropped episode
+                return None
+        if part is None:
+            if h.t0 != 0:
+                self.counters["batches_orphaned"] += 1
+                return None
+            part = _Partial(h.actor, h.boot, h.kind, weights_version=h.weights_version)
+            self._partials[h.episode] = part
+        if h.t0 != part.next_t:
+            self.counters["batches_out_of_order"] += 1
+            del self._partials[h.episode]
+            return None
+        part.parts.append(arrays)
+        part.next_t += h.n
+        part.last_seen = now
+        if not h.final:
+            return None
+        del self._partials[h.episode]
+        if part.next_t != self.T:
+            self.counters["episodes_wrong_length"] += 1
+            return None
+        cat = {k: np.concatenate([p[k] for p in part.parts]) for k in wire.TRANSITION_FIELDS if k != "goal"}
+        return Episode(
+            obs=np.concatenate([cat["obs"], arrays["final_obs"]]), xy=np.concatenate([cat["xy"], arrays["final_xy"]]),
+            action=cat["action"], reward=cat["reward"], success=cat["success"].astype(bool),
+            hl_action=cat["hl_action"], hl_t0=cat["hl_t0"], hl_source=cat["hl_source"], kind=part.kind,
+            goal=arrays["goal"], actor=part.actor, weights_version=part.weights_version,
+        )
+
+    def drop_stale(self, now: float) -> None:
+        for eid in [e for e, p in self._partials.items() if now - p.last_seen > self.stale_s]:
+            del self._partials[eid]
+            self.counters["episodes_dropped_stale"] += 1
