@@ -315,8 +315,14 @@ def summarise(paths: Iterable[Path]) -> dict[str, Any]:
             "sources": collections.Counter(),
         }
     )
+    evals: list[dict[str, Any]] = []
     for path in files:
         for topic, msg, _t in read_messages(path):
+            if topic == "/lesc/eval":
+                evals.append({k: msg.get(k) for k in ("evaluator", "env_steps", "success_rate", "episodes")})
+                continue
+            if topic not in (STEP_TOPIC, EPISODE_TOPIC):
+                continue
             actor = str(msg.get("actor", "?"))
             entry = per_actor[actor]
             if topic == STEP_TOPIC:
@@ -350,4 +356,5 @@ def summarise(paths: Iterable[Path]) -> dict[str, Any]:
         "success_rate": total["successes"] / total["episodes"] if total["episodes"] else 0.0,
         "sources": dict(sources),
         "per_actor": actors,
+        "evals": evals,
     }
