@@ -111,11 +111,12 @@ def measures(
     output: Annotated[Path, typer.Option("-o", "--output")] = Path("measures.png"),
     checkpoint: Annotated[str, typer.Option("--checkpoint")] = "latest",
     seed: Annotated[int, typer.Option("--seed")] = 0,
+    state_xy: Annotated[tuple[float, float] | None, typer.Option("--state-xy", help="Place s_t at X Y.")] = None,
 ) -> None:
     """The paper's measure figure: prospect, novelty and combined score over the maze."""
     from services.plots import plot_measures
 
-    plot_measures(run_dir, output, checkpoint=checkpoint, seed=seed)
+    plot_measures(run_dir, output, checkpoint=checkpoint, seed=seed, state_xy=state_xy)
     console.print(f"wrote {output}")
 
 
