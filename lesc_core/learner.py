@@ -171,24 +171,22 @@ class Learner:
         if self.counters[f"malformed_{kind}"] == 1:
             self.emit({"role": "learner", "event": "malformed", "key": key, "reason": reason})
 
+    def _decoded(self, sub: Any, model: Any) -> Iterator[Any]:
+        """The queued JSON messages of ``sub`` that validate as ``model``; the rest are counted."""
+        for msg in sub.poll():
+            try:
+                yield wire.decode_json(msg.payload, model)
+            except wire.WireError as exc:
+                self._malformed(msg.key, str(exc))
+
     def _drain(self) -> int:
         n = 0
         for msg in self._sub_tx.poll():
             self._ingest_batch(msg)
             n += 1
-        for msg in self._sub_ep.poll():
-            try:
-                s = wire.decode_json(msg.payload, wire.EpisodeSummary)
-            except wire.WireError as exc:
-                self._malformed(msg.key, str(exc))
-                continue
+        for s in self._decoded(self._sub_ep, wire.EpisodeSummary):
             self._log_episode(s)
-        for msg in self._sub_eval.poll():
-            try:
-                r = wire.decode_json(msg.payload, wire.EvalResult)
-            except wire.WireError as exc:
-                self._malformed(msg.key, str(exc))
-                continue
+        for r in self._decoded(self._sub_eval, wire.EvalResult):
             self.emit({"role": "evaluator", "id": r.evaluator, "env_steps": r.env_steps,
                        "updates": sum(self.updates.values()), "eval_success_rate": r.success_rate,
                        "eval_steps_mean": float(np.mean(r.steps)), "eval_final_dist": float(np.mean(r.final_dist)),
