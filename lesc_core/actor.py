@@ -32,6 +32,7 @@ from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
 from lesc_core.envs import ENV_SPECS, make_env
 from lesc_core.networks import mlp
+from lesc_core.replay import low_level_input
 from lesc_core.sac import SquashedGaussianActor
 
 
@@ -252,6 +253,9 @@ class Actor:
         hl_action = np.zeros(2, np.float32)
         source = "none"
         ret, first_success, sent_upto = 0.0, None, 0
+        seg_start: list[float] = []  # ‖g − φ(s_t0)‖ at each decision
+        seg_end: list[float] = []  # ‖g − φ(s_t0+c)‖ when the segment ends: is the low level getting there?
+        xy0, max_travel = xy.copy(), 0.0
         t_start = time.perf_counter()
         for t in range(T):
             if kind == "pretrain":
@@ -260,13 +264,16 @@ class Actor:
                 action = self.flat_pi.act(np.concatenate([obs, goal]), False, self.torch_gen)
             else:
                 phi_s = self.phi_of(obs)
+                if t % c == 0 and t > 0:
+                    seg_end.append(float(np.linalg.norm(phi_s - subgoal)))
                 if t % c == 0:
                     raw, source = self._decide(obs, xy, goal, episode, t, sources, fallbacks, explore_log)
                     hl_action = np.clip(raw, -self.hl_scale, self.hl_scale).astype(np.float32)
                     subgoal = phi_s + raw
+                    seg_start.append(float(np.linalg.norm(raw)))
                     sources[source] += 1
                     buf_t0 = t
-                x = np.concatenate([obs, phi_s, subgoal]).astype(np.float32)
+                x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal)
                 action = self.lo_pi.act(x, False, self.torch_gen)
             next_d, reward, _term, _trunc, info = self.env.step(action)
             buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
@@ -285,10 +292,13 @@ class Actor:
                                                         source, goal))
             obs = next_d["observation"].astype(np.float32)
             xy = np.asarray(info["xy"], np.float32)
+            max_travel = max(max_travel, float(np.linalg.norm(xy - xy0)))
             self.env_steps += 1
             if t + 1 - sent_upto == self.cfg.system.batch_steps or t == T - 1:
                 self._send(buf, sent_upto, t + 1, episode, kind, goal, obs, xy, final=t == T - 1)
                 sent_upto = t + 1
+        if seg_start and len(seg_end) < len(seg_start):
+            seg_end.append(float(np.linalg.norm(self.phi_of(obs) - subgoal)))
         self.episodes_run += 1
         self.fallbacks_total.update(fallbacks)
         elapsed = time.perf_counter() - t_start
@@ -302,6 +312,10 @@ class Actor:
             env_steps_per_s=T / max(elapsed, 1e-9), weights_version=self.weights_version,
             alpha_mean=float(np.mean([a for a, _ in explore_log])) if explore_log else None,
             landmark_reachable=float(np.mean([r for _, r in explore_log])) if explore_log else None,
+            subgoal_dist_start=float(np.mean(seg_start)) if seg_start else None,
+            subgoal_dist_end=float(np.mean(seg_end)) if seg_end else None,
+            subgoal_reached=float(np.mean(np.array(seg_end) < self.cfg.value.delta)) if seg_end else None,
+            max_travel=max_travel,
         )
         self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
         if self.observer:
@@ -374,7 +388,7 @@ class Actor:
                     phi_s = self.phi_of(obs)
                     if t % self.c == 0:
                         subgoal = phi_s + self.hi_pi.act(np.concatenate([obs, goal]), True)
-                    action = self.lo_pi.act(np.concatenate([obs, phi_s, subgoal]), True)
+                    action = self.lo_pi.act(low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal), True)
                 obs_d, _r, term, trunc, info = env.step(action)
                 obs = obs_d["observation"].astype(np.float32)
                 t += 1

@@ -65,6 +65,11 @@ class HighConfig(SACSection):
     min_transitions: int = Field(128, ge=1)
 
 
+class LowConfig(SACSection):
+    relative_goal: bool = Field(
+        False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (SPEC §3.4)")
+
+
 class PhiConfig(_Section):
     lr: float = Field(1e-4, gt=0)
     hidden: tuple[int, ...] = (100, 100)
@@ -156,7 +161,7 @@ class RunConfig(_Section):
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     task: TaskConfig = Field(default_factory=TaskConfig)
     high: HighConfig = Field(default_factory=HighConfig)
-    low: SACSection = Field(default_factory=SACSection)
+    low: LowConfig = Field(default_factory=LowConfig)
     flat: SACSection = Field(default_factory=lambda: SACSection(batch_size=256))
     phi: PhiConfig = Field(default_factory=PhiConfig)
     rnd: RNDConfig = Field(default_factory=RNDConfig)

@@ -204,6 +204,9 @@ class Learner:
         if s.alpha_mean is not None:
             rec["alpha"] = s.alpha_mean
             rec["landmark_reachable"] = s.landmark_reachable
+        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel"):
+            if getattr(s, k) is not None:
+                rec[k] = getattr(s, k)
         self.emit(rec)
 
     # ------------------------------------------------------------------ p, allowance, status
@@ -292,7 +295,7 @@ class Learner:
         cfg = self.cfg
         for _ in range(n):
             if key == "low":
-                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng))
+                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng, cfg.low.relative_goal))
             elif key == "high":
                 info = self.high.update(self.replay.sample_high(cfg.high.batch_size, self.c, self.rng))
             elif key == "flat":

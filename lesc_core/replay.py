@@ -26,6 +26,14 @@ PhiFn = Callable[[np.ndarray], np.ndarray]
 """Maps observations (N, D) float32 to φ (N, 2)."""
 
 
+def low_level_input(obs: np.ndarray, phi: np.ndarray, subgoal: np.ndarray, relative_goal: bool) -> np.ndarray:
+    """The low-level policy's input x_l (SPEC §3.4): obs ⊕ φ(obs) ⊕ g, with g the absolute subgoal, or
+    obs ⊕ φ(obs) ⊕ (g − φ(obs)) when ``relative_goal`` (the HIRO-style offset, translation-invariant in φ).
+    Shapes (..., D), (..., 2), (..., 2) → (..., D + 4) float32."""
+    goal_part = subgoal - phi if relative_goal else subgoal
+    return np.concatenate([obs, phi, goal_part], axis=-1).astype(np.float32)
+
+
 @dataclass
 class Episode:
     """One complete episode as an actor sends it (numpy arrays).
@@ -188,10 +196,11 @@ class EpisodeReplay:
         g_t = φ(s_{hl_t0}) + hl_action (SPEC §3.4). Shape (B, 2)."""
         return self.phi[slot, self.hl_t0[slot, t]] + self.hl_action[slot, t]
 
-    def sample_low(self, batch: int, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+    def sample_low(self, batch: int, rng: np.random.Generator | None = None,
+                   relative_goal: bool = False) -> dict[str, np.ndarray]:
         """Low-level SAC batch from ``kind=train`` episodes (SPEC §3.4).
 
-        Keys: ``obs`` (B, D+4) = obs_t ⊕ φ(obs_t) ⊕ g_t; ``action`` (B, A); ``reward`` (B,) =
+        Keys: ``obs`` (B, D+4) = :func:`low_level_input` (obs_t, φ(obs_t), g_t); ``action`` (B, A); ``reward`` (B,) =
         −‖φ(s_{t+1}) − g_t‖₂; ``next_obs`` (B, D+4) = obs_{t+1} ⊕ φ(obs_{t+1}) ⊕ g_t (same subgoal across a
         segment end); ``mask`` (B,) = 1; plus ``subgoal`` (B, 2) = g_t."""
         rng = rng or self.rng
@@ -200,10 +209,10 @@ class EpisodeReplay:
         g = self.subgoal(s, t)
         phi_next = self.phi[s, t + 1]
         return {
-            "obs": np.concatenate([self.obs[s, t], self.phi[s, t], g], axis=1),
+            "obs": low_level_input(self.obs[s, t], self.phi[s, t], g, relative_goal),
             "action": self.action[s, t],
             "reward": -np.linalg.norm(phi_next - g, axis=1).astype(np.float32),
-            "next_obs": np.concatenate([self.obs[s, t + 1], phi_next, g], axis=1),
+            "next_obs": low_level_input(self.obs[s, t + 1], phi_next, g, relative_goal),
             "mask": np.ones(batch, np.float32),
             "subgoal": g,
         }

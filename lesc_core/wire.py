@@ -234,6 +234,10 @@ class EpisodeSummary(_Model):
     weights_version: int = 0
     alpha_mean: float | None = None
     landmark_reachable: float | None = None
+    subgoal_dist_start: float | None = None  # mean ‖g − φ(s_t0)‖ over the episode's decisions
+    subgoal_dist_end: float | None = None  # mean ‖g − φ(s_t0+c)‖: what the low level left of it
+    subgoal_reached: float | None = None  # fraction of segments ending within δ of g
+    max_travel: float | None = None  # max ‖xy_t − xy_0‖ (m): how far the episode got from its start
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lesc_core.replay import Episode, EpisodeReplay
+from lesc_core.replay import Episode, EpisodeReplay, low_level_input
 
 D, A = 5, 2
 
@@ -111,6 +111,26 @@ def test_low_level_subgoal_rebuilt_from_current_phi() -> None:
     # An insert after the commit is cached with the current φ too.
     slot = rb.add(make_episode(8, T, c, rng))
     np.testing.assert_allclose(rb.phi[slot], rb.obs[slot] @ W, rtol=1e-5, atol=1e-5)
+
+
+def test_low_level_relative_goal_input() -> None:
+    """low.relative_goal: the last two inputs are g − φ(s) (for s_t and for s_{t+1}); the reward is unchanged."""
+    rng = np.random.default_rng(3)
+    T, c = 20, 5
+    rb = EpisodeReplay(4 * T, T, D, A)
+    rb.set_phi(id_phi)
+    for i in range(3):
+        rb.add(make_episode(i, T, c, rng))
+    b_abs = rb.sample_low(500, np.random.default_rng(9))
+    b_rel = rb.sample_low(500, np.random.default_rng(9), relative_goal=True)
+    g = b_abs["subgoal"]
+    np.testing.assert_allclose(b_rel["subgoal"], g)
+    np.testing.assert_allclose(b_rel["obs"][:, : D + 2], b_abs["obs"][:, : D + 2])
+    np.testing.assert_allclose(b_rel["obs"][:, D + 2 :], g - b_abs["obs"][:, D : D + 2], atol=1e-5)
+    np.testing.assert_allclose(b_rel["next_obs"][:, D + 2 :], g - b_abs["next_obs"][:, D : D + 2], atol=1e-5)
+    np.testing.assert_allclose(b_rel["reward"], b_abs["reward"])
+    x = low_level_input(np.ones(D, np.float32), np.array([1.0, 2.0]), np.array([4.0, 6.0]), True)
+    assert x.shape == (D + 4,) and x.dtype == np.float32 and x[D:].tolist() == [1.0, 2.0, 3.0, 4.0]
 
 
 def test_high_level_return_and_mask_hand_checked() -> None:

@@ -317,4 +317,7 @@ def test_actor_falls_back_and_counts_the_reason(planner_kind: str, reason: str) 
     learner.pump()
     line = [r for r in records if r.get("role") == "actor"][-1]
     assert line["fallbacks"] == n_decisions and line["explore"] == 0 and line["p"] == 1.0
+    # low-level diagnostics: random subgoals in the ±20 box start ≤ 20√2 away; the Point moved from its start
+    assert 0 < line["subgoal_dist_start"] <= 20 * np.sqrt(2) + 1e-4 and line["subgoal_dist_end"] >= 0
+    assert 0.0 <= line["subgoal_reached"] <= 1.0 and line["max_travel"] > 0
     assert learner.replay.n_episodes == 1
