@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.machine import machine_info  # noqa: E402
+from services.diagnostics import plot_training_diagnostics, summarize_diagnostics  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
@@ -101,7 +102,9 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     dirs = [rd for _, _, rd in todo if (rd / "metrics.jsonl").exists()]
     plot_curves(dirs, out / f"{name}.png", out / f"{name}.csv")
+    plot_training_diagnostics(dirs, out / f"{name}_diag.png")
     summary = [summarise(rd, args.target) for rd in dirs]
+    diagnostics = {rd.name: summarize_diagnostics(rd) for rd in dirs}
     table = Table(title=f"{args.env} learning (eval: deterministic, stop at success)")
     for col in summary[0]:
         table.add_column(col)
@@ -113,8 +116,8 @@ def main() -> None:
         "machine": machine_info(), "extra_args": args.extra,
         "phi_commits": {rd.name: [r["env_steps"] for r in read_metrics(rd / "metrics.jsonl")
                                   if r.get("event") == "phi_commit"] for rd in dirs},
-        "runs": summary}, indent=2))
-    console.print(f"wrote {out / name}.{{png,csv,json}}")
+        "runs": summary, "diagnostics": diagnostics}, indent=2))
+    console.print(f"wrote {out / name}.{{png,csv,json}} and {name}_diag.png")
 
 
 if __name__ == "__main__":

@@ -97,12 +97,19 @@ def plot(
     run_dirs: Annotated[list[Path], typer.Argument(help="Run directories.")],
     output: Annotated[Path, typer.Option("-o", "--output")] = Path("curves.png"),
     csv: Annotated[Path | None, typer.Option("--csv", help="Also write the curve table as CSV.")] = None,
+    diagnostics: Annotated[Path | None, typer.Option(
+        "--diagnostics", help="Also write the training diagnostics figure (travel, subgoal reach).")] = None,
 ) -> None:
     """Eval success vs env steps: mean and 95 % interval over runs of the same preset."""
     from services.plots import plot_curves
 
     plot_curves(run_dirs, output, csv)
     console.print(f"wrote {output}")
+    if diagnostics is not None:
+        from services.diagnostics import plot_training_diagnostics
+
+        plot_training_diagnostics(run_dirs, diagnostics)
+        console.print(f"wrote {diagnostics}")
 
 
 @app.command()

@@ -111,3 +111,25 @@ def test_measures_without_buffer(runs: dict[str, Path], tmp_path: Path) -> None:
     assert not (find_checkpoint(runs["s2"]) / "buffer.npz").exists()
     plot_measures(runs["s2"], tmp_path / "m.png", checkpoint=str(find_checkpoint(runs["s2"])))
     _png(tmp_path / "m.png")
+
+
+def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
+    """Rolling means match a hand computation from metrics.jsonl, and the figure is written."""
+    from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, training_diagnostics
+    from services.runio import read_metrics
+
+    rows = [r for r in read_metrics(runs["s1"] / "metrics.jsonl")
+            if r.get("role") == "actor" and r.get("kind") == "train"]
+    assert rows and all(r["max_travel"] > 0 and "subgoal_dist_end" in r for r in rows)
+    diag = training_diagnostics(runs["s1"], window=2)
+    travel = np.array([r["max_travel"] for r in rows])
+    assert diag["max_travel"][0] == pytest.approx(travel[0])
+    if len(travel) > 1:
+        assert diag["max_travel"][1] == pytest.approx(travel[:2].mean())
+        assert diag["max_travel"][-1] == pytest.approx(travel[-2:].mean())
+    summary = summarize_diagnostics(runs["s1"], last=3)
+    assert summary["train_episodes"] == min(3, len(rows))
+    assert summary["last3_max_travel"] == pytest.approx(travel[-3:].mean())
+    png = tmp_path / "diag.png"
+    plot_training_diagnostics([runs["s1"], runs["s2"]], png)
+    _png(png)
