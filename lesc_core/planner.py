@@ -37,11 +37,9 @@ class Planner:
         self.D, self.T, self.c = spec.obs_dim, config.horizon(), config.task.c
         self.xy_goal_space = not spec.top_down_view  # Images zeroes obs[0:2]: use the nearest pool state
         self.rng = np.random.default_rng(config.seed + seed_offset)
-        self.phi = PhiLearner(self.D, c=self.c, hidden=tuple(config.phi.hidden))
-        self.rnd = RNDLearner(self.D, hidden=tuple(config.rnd.hidden))
-        self.value = ValueLearner(self.D, hidden=tuple(config.value.hidden), delta=config.value.delta,
-                                  gamma=config.gamma)
+        self.phi, self.rnd, self.value = self._new_models()
         self.value_fn = self.value.value_fn_for(self.phi.phi_numpy)
+        self._back: tuple[PhiLearner, RNDLearner, ValueLearner] | None = None  # staging set for refresh()
         self.versions = {"phi": -1, "v": -1, "rnd": -1, "bundle": -1, "pool_episodes": 0}
         # episode id -> {"obs", "xy", and per bundle version "phi", "nov", "ver"}
         self.pool: OrderedDict[str, dict[str, Any]] = OrderedDict()
@@ -55,30 +53,46 @@ class Planner:
         self._pool_sub = transport.subscribe("pool/new", maxsize=4096)
         self.latencies_ms: list[float] = []
         self.refresh_on_query = True  # serial mode; a planner process refreshes from its own loop
-        self._lock = threading.Lock()  # one of: a query, or a refresh (weights load + cache rebuild)
+        self._lock = threading.Lock()  # held by a query, or by the swap at the end of a refresh
 
     def serve(self) -> None:
         self.tx.serve("planner/select", self.handle)
 
+    def _new_models(self) -> tuple[PhiLearner, RNDLearner, ValueLearner]:
+        cfg = self.cfg
+        return (PhiLearner(self.D, c=self.c, hidden=tuple(cfg.phi.hidden)),
+                RNDLearner(self.D, hidden=tuple(cfg.rnd.hidden)),
+                ValueLearner(self.D, hidden=tuple(cfg.value.hidden), delta=cfg.value.delta, gamma=cfg.gamma))
+
     # ------------------------------------------------------------------ inputs
-    def load_weights(self, payload: bytes) -> bool:
+    def _decode_into(self, payload: bytes, models: tuple[PhiLearner, RNDLearner, ValueLearner]
+                     ) -> dict[str, int] | None:
+        """Load a newer planner bundle into ``models``; its versions, or None (old, or malformed: counted)."""
+        phi, rnd, value = models
         try:
             header, tensors = wire.decode_weights(payload)
             if header.bundle != "planner" or header.obs_dim != self.D:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
             if header.version <= self.versions["bundle"]:
-                return False
-            load_into(self.phi.net, tensors, "phi")
-            load_into(self.value.net, tensors, "v")
-            load_into(self.rnd.predictor, tensors, "rnd_predictor")
-            load_into(self.rnd.target, tensors, "rnd_target")
+                return None
+            load_into(phi.net, tensors, "phi")
+            load_into(value.net, tensors, "v")
+            load_into(rnd.predictor, tensors, "rnd_predictor")
+            load_into(rnd.target, tensors, "rnd_target")
         except (wire.WireError, KeyError, RuntimeError):
             self.counters["malformed_weights"] += 1
-            return False
-        self.versions.update(bundle=header.version, phi=header.phi_version, v=header.v_version,
-                             rnd=header.rnd_version)
-        self._dirty = True
-        return True
+            return None
+        return {"bundle": header.version, "phi": header.phi_version, "v": header.v_version, "rnd": header.rnd_version}
+
+    def load_weights(self, payload: bytes) -> bool:
+        """Load a bundle into the networks queries use (synchronous; :meth:`refresh` stages instead)."""
+        with self._lock:
+            versions = self._decode_into(payload, (self.phi, self.rnd, self.value))
+            if versions is None:
+                return False
+            self.versions.update(versions)
+            self._dirty = True
+            return True
 
     def add_pool_episode(self, payload: bytes) -> bool:
         try:
@@ -113,40 +127,72 @@ class Planner:
                     self.add_pool_episode(blob)
 
     def refresh(self) -> None:
-        """Take new weights and pool episodes, then rebuild the caches if anything changed."""
+        """Take new weights and pool episodes and rebuild the caches, off the query lock.
+
+        A new bundle is loaded into a staging set of networks and every cache is computed with it
+        while queries keep being answered from the current (φ, V, RND, pool) — consistent with each
+        other; the lock is held only to swap the finished set in (double buffering). Only the thread
+        that calls ``refresh`` mutates the pool."""
         msg = self._weights_sub.latest()
         pool = self._pool_sub.poll()
         if msg is None and not pool and not self._dirty:
             return
+        staged, versions = None, None
+        if msg is not None:
+            staged = self._back or self._new_models()
+            versions = self._decode_into(msg.payload, staged)
+            if versions is None:
+                staged = None
+        for m in pool:
+            self.add_pool_episode(m.payload)
+        models = staged or (self.phi, self.rnd, self.value)
+        ver = versions["bundle"] if versions else self.versions["bundle"]
+        arrays = self._build_arrays(models, ver) if (staged or self._dirty) else None
         with self._lock:
-            if msg is not None:
-                self.load_weights(msg.payload)
-            for m in pool:
-                self.add_pool_episode(m.payload)
-            self._rebuild_caches()
+            if staged is not None and versions is not None:
+                self._back = (self.phi, self.rnd, self.value)
+                self.phi, self.rnd, self.value = staged
+                self.value_fn = self.value.value_fn_for(self.phi.phi_numpy)
+                self.versions.update(versions)
+            if arrays is not None:
+                self._pool_obs, self._pool_xy, self._pool_phi, self._pool_nov = arrays
+                self.versions["pool_episodes"] = len(self.pool)
+                self._dirty = False
 
-    def _rebuild_caches(self) -> None:
-        """φ and N for every pool state; only episodes not yet seen by this bundle are computed."""
-        if not self._dirty or self.versions["bundle"] < 0 or not self.pool:
-            return
-        ver = self.versions["bundle"]
-        for ep in self.pool.values():
+    def _build_arrays(self, models: tuple[PhiLearner, RNDLearner, ValueLearner], ver: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """φ and N (Eq. 6) of every pool state under bundle ``ver``; episodes already computed for
+        ``ver`` are reused. None while there is no bundle or no pool."""
+        if ver < 0 or not self.pool:
+            return None
+        phi, rnd, _ = models
+        for ep in list(self.pool.values()):
             if ep["ver"] != ver:
-                ep["phi"] = self.phi.phi_numpy(ep["obs"])
+                ep["phi"] = phi.phi_numpy(ep["obs"])
                 # Eq. 6 along the state's own episode, never past s_T
-                ep["nov"] = discounted_novelty(self.rnd.errors(ep["obs"]), self.c, self.cfg.gamma)
+                ep["nov"] = discounted_novelty(rnd.errors(ep["obs"]), self.c, self.cfg.gamma)
                 ep["ver"] = ver
         eps = list(self.pool.values())
-        self._pool_obs = np.concatenate([e["obs"] for e in eps])
-        self._pool_xy = np.concatenate([e["xy"] for e in eps]).astype(np.float32)
-        self._pool_phi = np.concatenate([e["phi"] for e in eps]).astype(np.float32)
-        self._pool_nov = np.concatenate([e["nov"] for e in eps]).astype(np.float32)
-        self.versions["pool_episodes"] = len(self.pool)
-        self._dirty = False
+        return (np.concatenate([e["obs"] for e in eps]), np.concatenate([e["xy"] for e in eps]).astype(np.float32),
+                np.concatenate([e["phi"] for e in eps]).astype(np.float32),
+                np.concatenate([e["nov"] for e in eps]).astype(np.float32))
+
+    def _rebuild_caches(self) -> None:
+        """Synchronous cache rebuild with the current networks (tools and tests that fill the pool directly)."""
+        if not self._dirty:
+            return
+        arrays = self._build_arrays((self.phi, self.rnd, self.value), self.versions["bundle"])
+        if arrays is None:
+            return
+        with self._lock:
+            self._pool_obs, self._pool_xy, self._pool_phi, self._pool_nov = arrays
+            self.versions["pool_episodes"] = len(self.pool)
+            self._dirty = False
 
     @property
     def ready(self) -> bool:
-        return self.versions["bundle"] >= 0 and len(self.pool) >= self.cfg.plan.min_pool_episodes
+        """A bundle and ≥ ``min_pool_episodes`` episodes whose caches queries can use."""
+        return self.versions["bundle"] >= 0 and self.versions["pool_episodes"] >= self.cfg.plan.min_pool_episodes
 
     # ------------------------------------------------------------------ the query
     def goal_phi(self, obs: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:

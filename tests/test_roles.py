@@ -240,6 +240,53 @@ def test_planner_warming_then_ok() -> None:
     assert reply_of(Planner(cfg, tx), request(start)).status == "ok"
 
 
+def test_planner_answers_from_the_old_bundle_while_a_new_one_is_staged() -> None:
+    """refresh() builds the caches for a new bundle off the query lock (double buffering): a query that
+    arrives meanwhile is answered at once with the previous, consistent (φ, V, N, pool); then the swap."""
+    import threading
+
+    cfg = make_cfg()
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    learner.publish_status()
+    for _ in range(2):
+        actor.run_episode()
+        learner.pump()
+    planner = Planner(cfg, tx)
+    planner.refresh_on_query = False
+    planner.catch_up()
+    planner.refresh()
+    start = learner.replay.episode(int(learner.replay.all_slots()[0])).obs[0].astype(np.float32)
+    old = reply_of(planner, request(start))
+    assert old.status == "ok"
+    header, tensors = wire.decode_weights(tx.query("weights/planner/latest", b"", timeout=1.0))
+    tensors = {k: (v * 1.5 if k.startswith("phi.") else v) for k, v in tensors.items()}  # a different φ
+    newer = header.model_copy(update={"version": header.version + 1, "phi_version": header.phi_version + 1})
+    tx.publish("weights/planner", wire.encode_weights(newer, tensors))
+
+    entered, release = threading.Event(), threading.Event()
+    build = planner._build_arrays
+
+    def slow_build(*args: Any) -> Any:
+        entered.set()
+        assert release.wait(10.0)
+        return build(*args)
+
+    planner._build_arrays = slow_build  # type: ignore[method-assign]
+    worker = threading.Thread(target=planner.refresh)
+    worker.start()
+    assert entered.wait(10.0)
+    during = reply_of(planner, request(start))  # would deadlock / time out if the rebuild held the lock
+    assert during.status == "ok" and during.versions == old.versions
+    release.set()
+    worker.join(10.0)
+    after = reply_of(planner, request(start))
+    assert after.status == "ok" and after.versions["bundle"] == header.version + 1
+    assert after.versions["phi"] == header.phi_version + 1
+    np.testing.assert_allclose(planner._pool_phi, planner.phi.phi_numpy(planner._pool_obs), atol=1e-5)
+
+
 def test_planner_warming_with_weights_but_no_pool() -> None:
     cfg = make_cfg("pretrain.episodes=0")  # the learner starts in train and publishes both bundles
     tx = InMemoryTransport()
