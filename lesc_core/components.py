@@ -220,6 +220,31 @@ class PhiLearner:
         return metrics
 
     @torch.no_grad()
+    def align_to(self, obs: np.ndarray, phi_old: np.ndarray) -> dict[str, float]:
+        """Rigidly align the new φ to the previous one at a commit (an option, not in the paper).
+
+        The triplet loss (Eq. 9) depends on φ only through distances, so φ ↦ (φ − μ_new)·R + μ_old with an
+        orthogonal R is an equally good representation. R and the shift are the orthogonal Procrustes fit
+        of φ_new(obs) onto ``phi_old`` (scipy), folded into the last linear layer, so a commit moves the
+        subgoal space only by its non-rigid change. ``obs`` (N, D), ``phi_old`` (N, 2). Returns the RMS
+        distance ‖φ_new − φ_old‖ before and after."""
+        from scipy.linalg import orthogonal_procrustes
+
+        new = self.phi_numpy(obs).astype(np.float64)
+        old = np.asarray(phi_old, np.float64)
+        mu_new, mu_old = new.mean(0), old.mean(0)
+        R, _ = orthogonal_procrustes(new - mu_new, old - mu_old)
+        last = self.net[-1]
+        assert isinstance(last, nn.Linear)
+        Rt = torch.as_tensor(R, dtype=last.weight.dtype, device=last.weight.device)
+        shift = torch.as_tensor(mu_old - mu_new @ R, dtype=last.bias.dtype, device=last.bias.device)
+        last.weight.copy_(Rt.T @ last.weight)  # y' = y·R + shift with y = x·Wᵀ + b
+        last.bias.copy_(last.bias @ Rt + shift)
+        after = self.phi_numpy(obs).astype(np.float64)
+        return {"phi_align_rms_before": float(np.sqrt(((new - old) ** 2).sum(1).mean())),
+                "phi_align_rms_after": float(np.sqrt(((after - old) ** 2).sum(1).mean()))}
+
+    @torch.no_grad()
     def triplet_eval(self, replay: EpisodeReplay, batch: int, rng: np.random.Generator) -> dict[str, float]:
         """Diagnostics on ``batch`` uniform anchors: mean triplet loss, mean ‖Δφ‖ over 1 and c steps."""
         s, t = replay.sample_triplet_indices(batch, self.c, rng)

@@ -82,6 +82,8 @@ class PhiConfig(_Section):
     lam_late: float = 0.1
     lam_switch_episodes: int = 500
     reg_pool: Literal["lowest", "hess_code"] = "lowest"
+    align_on_commit: bool = Field(
+        False, description="rigidly align each new φ to the previous one (orthogonal Procrustes) at a commit")
     batch_size: int = 100
 
 

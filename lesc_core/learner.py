@@ -340,6 +340,11 @@ class Learner:
             left -= n
             yield
         self.phi.end_round()
+        if cfg.phi.align_on_commit and self.phi.round_index > 1:  # not round 0: the cache held a random φ
+            slots = self.replay.all_slots()
+            n = min(20_000, len(self.replay))
+            s, t = self.rng.choice(slots, n), self.rng.integers(0, self.T + 1, n)
+            info = {**info, **self.phi.align_to(self.replay.obs[s, t], self.replay.phi[s, t])}
         # V and the φ cache move together: the buffer's cache switches to the new φ first.
         self.replay.set_phi(self.phi.phi_numpy)
         left = catchup

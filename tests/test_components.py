@@ -172,3 +172,26 @@ def test_rnd_error_drops_on_trained_states_only(walk: EpisodeReplay) -> None:
     other.load_state_dict(rnd.state_dict())
     np.testing.assert_allclose(other.errors(novel), rnd.errors(novel), rtol=1e-6)
     assert all(not p.requires_grad for p in rnd.target.parameters())
+
+
+def test_phi_align_to_undoes_a_rigid_drift() -> None:
+    """align_to: a rotated, reflected and shifted φ is mapped back onto φ_old; distances are unchanged."""
+    rng = np.random.default_rng(0)
+    phi = PhiLearner(obs_dim=5, c=5, seed=3)
+    obs = rng.normal(size=(2000, 5)).astype(np.float32)
+    old = phi.phi_numpy(obs)
+    th = 0.7
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]) @ np.diag([1.0, -1.0])
+    with torch.no_grad():  # drift the output layer rigidly: y ↦ y·R + (3, −2)
+        last = phi.net[-1]
+        Rt = torch.as_tensor(R, dtype=torch.float32)
+        last.weight.copy_(Rt.T @ last.weight)
+        last.bias.copy_(last.bias @ Rt + torch.tensor([3.0, -2.0]))
+    drifted = phi.phi_numpy(obs)
+    assert np.abs(drifted - old).max() > 1.0
+    info = phi.align_to(obs, old)
+    aligned = phi.phi_numpy(obs)
+    assert info["phi_align_rms_before"] > 1.0 and info["phi_align_rms_after"] < 1e-3
+    np.testing.assert_allclose(aligned, old, atol=1e-3)
+    d = lambda x: np.linalg.norm(x[:100, None] - x[None, :100], axis=-1)  # noqa: E731
+    np.testing.assert_allclose(d(aligned), d(drifted), atol=1e-3)

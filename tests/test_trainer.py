@@ -217,3 +217,14 @@ def test_cli_train_serial(tmp_path: Path) -> None:
     assert find_checkpoint(run_dir).name == "ckpt-000000200"
     assert [r["env_steps"] for r in read_metrics(run_dir / "metrics.jsonl") if r["role"] == "actor"] == [
         50, 100, 150, 200]
+
+
+def test_phi_align_on_commit(tmp_path: Path) -> None:
+    """phi.align_on_commit: every commit after round 0 is rigidly aligned to the previous φ, which only
+    lowers the distance between the two; round 0 is never aligned."""
+    cfg = make_cfg(steps=400, extra=["phi.align_on_commit=true", "phi.steps_per_round=200"])
+    train(tmp_path / "run", cfg)
+    commits = [r for r in read_metrics(tmp_path / "run" / "metrics.jsonl") if r.get("event") == "phi_commit"]
+    assert len(commits) >= 3 and "phi_align_rms_before" not in commits[0]
+    for r in commits[1:]:
+        assert 0.0 <= r["phi_align_rms_after"] <= r["phi_align_rms_before"] + 1e-6
