@@ -53,7 +53,7 @@ def summarize_diagnostics(run_dir: Path, last: int = 100) -> dict[str, Any]:
     """Means of :data:`FIELDS` over the last ``last`` training episodes (None where not logged)."""
     rows = [r for r in read_metrics(Path(run_dir) / "metrics.jsonl")
             if r.get("role") == "actor" and r.get("kind") == "train"][-last:]
-    res: dict[str, Any] = {"train_episodes": len(rows)}
+    res: dict[str, Any] = {"episodes_in_window": len(rows)}
     for f in FIELDS:
         vals = [float(r[f]) for r in rows if r.get(f) is not None]
         res[f"last{last}_{f}"] = float(np.mean(vals)) if vals else None

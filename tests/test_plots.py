@@ -128,7 +128,7 @@ def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
         assert diag["max_travel"][1] == pytest.approx(travel[:2].mean())
         assert diag["max_travel"][-1] == pytest.approx(travel[-2:].mean())
     summary = summarize_diagnostics(runs["s1"], last=3)
-    assert summary["train_episodes"] == min(3, len(rows))
+    assert summary["episodes_in_window"] == min(3, len(rows))
     assert summary["last3_max_travel"] == pytest.approx(travel[-3:].mean())
     png = tmp_path / "diag.png"
     plot_training_diagnostics([runs["s1"], runs["s2"]], png)
