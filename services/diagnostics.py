@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from services.runio import read_metrics  # noqa: E402
 
@@ -79,6 +80,7 @@ def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[s
     for ax, title in zip(axes, titles, strict=True):
         ax.set_title(f"{title}\n(rolling mean over {window} training episodes)", fontsize=9)
         ax.set_xlabel("env steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1e3:.0f}k"))
         ax.grid(True, linewidth=0.3, alpha=0.5)
     axes[0].legend(fontsize=8, loc="upper left")
     fig.tight_layout()
