@@ -155,9 +155,7 @@ class Planner:
                 self.value_fn = self.value.value_fn_for(self.phi.phi_numpy)
                 self.versions.update(versions)
             if arrays is not None:
-                self._pool_obs, self._pool_xy, self._pool_phi, self._pool_nov = arrays
-                self.versions["pool_episodes"] = len(self.pool)
-                self._dirty = False
+                self._install(arrays)
 
     def _build_arrays(self, models: tuple[PhiLearner, RNDLearner, ValueLearner], ver: int
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
@@ -185,9 +183,13 @@ class Planner:
         if arrays is None:
             return
         with self._lock:
-            self._pool_obs, self._pool_xy, self._pool_phi, self._pool_nov = arrays
-            self.versions["pool_episodes"] = len(self.pool)
-            self._dirty = False
+            self._install(arrays)
+
+    def _install(self, arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Make built caches the ones queries use (caller holds the lock)."""
+        self._pool_obs, self._pool_xy, self._pool_phi, self._pool_nov = arrays
+        self.versions["pool_episodes"] = len(self.pool)
+        self._dirty = False
 
     @property
     def ready(self) -> bool:

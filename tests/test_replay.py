@@ -35,6 +35,15 @@ def id_phi(obs: np.ndarray) -> np.ndarray:
     return obs[:, :2].copy()
 
 
+def filled_replay(kinds: list[str], T: int, c: int, rng: np.random.Generator, capacity_episodes: int) -> EpisodeReplay:
+    """A replay with φ = xy and one ``make_episode(i, ...)`` per entry of ``kinds``."""
+    rb = EpisodeReplay(capacity_episodes * T, T, D, A)
+    rb.set_phi(id_phi)
+    for i, kind in enumerate(kinds):
+        rb.add(make_episode(i, T, c, rng, kind=kind))
+    return rb
+
+
 def test_fifo_wraparound_keeps_newest() -> None:
     rng = np.random.default_rng(0)
     T = 10
@@ -57,10 +66,7 @@ def test_fifo_wraparound_keeps_newest() -> None:
 def test_value_goals_future_of_same_episode() -> None:
     rng = np.random.default_rng(1)
     T = 30
-    rb = EpisodeReplay(6 * T, T, D, A)
-    rb.set_phi(id_phi)
-    for i in range(6):
-        rb.add(make_episode(i, T, 5, rng, kind="pretrain" if i % 2 else "train"))  # all kinds
+    rb = filled_replay(["train", "pretrain"] * 3, T, 5, rng, capacity_episodes=6)  # all kinds
     b = rb.sample_value(2000, rng, future_prob=1.0, window=7)
     assert b["future"].all()
     t, goal_t = b["obs"][:, 1], b["goal"][:, 1]
@@ -117,10 +123,7 @@ def test_low_level_relative_goal_input() -> None:
     """low.relative_goal: the last two inputs are g − φ(s) (for s_t and for s_{t+1}); the reward is unchanged."""
     rng = np.random.default_rng(3)
     T, c = 20, 5
-    rb = EpisodeReplay(4 * T, T, D, A)
-    rb.set_phi(id_phi)
-    for i in range(3):
-        rb.add(make_episode(i, T, c, rng))
+    rb = filled_replay(["train"] * 3, T, c, rng, capacity_episodes=4)
     b_abs = rb.sample_low(500, np.random.default_rng(9))
     b_rel = rb.sample_low(500, np.random.default_rng(9), relative_goal=True)
     g = b_abs["subgoal"]
@@ -163,10 +166,7 @@ def test_high_level_return_and_mask_hand_checked() -> None:
 def test_pool_and_triplets() -> None:
     rng = np.random.default_rng(4)
     T, c = 12, 4
-    rb = EpisodeReplay(5 * T, T, D, A)
-    rb.set_phi(id_phi)
-    for i in range(7):
-        rb.add(make_episode(i, T, c, rng, kind="pretrain" if i == 6 else "train"))
+    rb = filled_replay(["train"] * 6 + ["pretrain"], T, c, rng, capacity_episodes=5)
     obs, xy, phi = rb.pool_arrays(3)
     assert obs.shape == (3 * (T + 1), D) and xy.shape == phi.shape == (3 * (T + 1), 2)
     np.testing.assert_array_equal(np.unique(obs[:, 0]), [4, 5, 6])
@@ -184,10 +184,7 @@ def test_pool_and_triplets() -> None:
 def test_state_dict_npz_roundtrip(tmp_path) -> None:
     rng = np.random.default_rng(5)
     T = 8
-    rb = EpisodeReplay(4 * T, T, D, A)
-    rb.set_phi(id_phi)
-    for i in range(6):
-        rb.add(make_episode(i, T, 4, rng, kind="pretrain" if i == 4 else "train"))
+    rb = filled_replay(["train"] * 4 + ["pretrain", "train"], T, 4, rng, capacity_episodes=4)
     path = tmp_path / "buf.npz"
     rb.save_npz(str(path))
     small = EpisodeReplay(3 * T, T, D, A)
