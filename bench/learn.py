@@ -39,10 +39,13 @@ def finished(run_dir: Path) -> bool:
     return m.exists() and any(r.get("event") == "done" for r in read_metrics(m))
 
 
-def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str]) -> subprocess.Popen[bytes]:
+def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
+           eval_episodes: int = 50) -> subprocess.Popen[bytes]:
+    """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists."""
     argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", env, "--preset", preset,
-            "--seed", str(seed), "--max-env-steps", str(steps), "--run-dir", str(run_dir), "--no-progress", *extra]
-    if (run_dir / "checkpoints" / "latest").exists():
+            "--seed", str(seed), "--max-env-steps", str(steps), "--run-dir", str(run_dir), "--no-progress",
+            "--save-buffer", "--eval-episodes", str(eval_episodes), *extra]
+    if any((run_dir / "checkpoints").glob("ckpt-*")):  # find_checkpoint falls back past a damaged latest
         argv += ["--resume", "latest"]
     run_dir.mkdir(parents=True, exist_ok=True)
     log = (run_dir.parent / f"{run_dir.name}.log").open("ab")
@@ -79,6 +82,8 @@ def main() -> None:
     ap.add_argument("--run-root", type=Path, default=ROOT / "runs" / "bench")
     ap.add_argument("--name", default=None, help="results/<name>.{csv,png,json}")
     ap.add_argument("--target", type=float, default=0.8)
+    ap.add_argument("--eval-episodes", type=int, default=50,
+                    help="episodes per evaluation (R6: 50 for reported curves, 10 for quick looks)")
     ap.add_argument("--report-only", action="store_true", help="Only collect existing runs.")
     ap.add_argument("extra", nargs="*", help="Extra `lesc train` args after --, e.g. -- --set eval.every=10000")
     args = ap.parse_args()
@@ -91,7 +96,7 @@ def main() -> None:
             while queue and len(running) < args.jobs:
                 p, s, rd = queue.pop(0)
                 console.print(f"start {rd.name}")
-                running.append((launch(rd, args.env, p, s, args.max_env_steps, args.extra), rd))
+                running.append((launch(rd, args.env, p, s, args.max_env_steps, args.extra, args.eval_episodes), rd))
             for proc, rd in list(running):
                 if proc.poll() is not None:
                     console.print(f"{rd.name} exited {proc.returncode}")

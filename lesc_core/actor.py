@@ -25,15 +25,14 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
-import torch
 
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
 from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP
 from lesc_core.networks import mlp
 from lesc_core.replay import low_level_input
-from lesc_core.sac import SquashedGaussianActor
 
 
 class ActorObserver(Protocol):
@@ -44,18 +43,8 @@ class ActorObserver(Protocol):
     def on_episode(self, summary: wire.EpisodeSummary) -> None: ...
 
 
-class GaussianPolicy:
-    """Inference wrapper: a :class:`SquashedGaussianActor` (``.net``) plus numpy in / out."""
-
-    def __init__(self, in_dim: int, low: np.ndarray, high: np.ndarray, hidden: tuple[int, ...]) -> None:
-        self.net = SquashedGaussianActor(in_dim, low, high, hidden).requires_grad_(False).eval()
-
-    @torch.inference_mode()
-    def act(self, x: np.ndarray, deterministic: bool, generator: torch.Generator | None = None) -> np.ndarray:
-        """(in_dim,) → (A,) float32 in env units; deterministic = centre + half·tanh(μ)."""
-        xt = torch.as_tensor(x, dtype=torch.float32).unsqueeze(0)
-        a = self.net.deterministic(xt) if deterministic else self.net.to_env(self.net.sample(xt, generator)[0])
-        return a[0].numpy().astype(np.float32)
+ExploreRecord = tuple[float, bool, float | None]
+"""One exploratory decision: (α, path found, outward step in m or None)."""
 
 
 def actor_seed(seed: int, actor_index: int) -> int:
@@ -91,7 +80,7 @@ class Actor:
         self.env = make_env(config.env, **config.env_kwargs)
         self.seed = actor_seed(config.seed, actor_index)
         self.rng = np.random.default_rng(self.seed)
-        self.torch_gen = torch.Generator().manual_seed(self.seed)
+        self.noise_rng = np.random.default_rng([self.seed, 1])  # policy exploration noise
         self.T, self.c = config.horizon(), config.task.c
         self.obs_dim, self.act_dim = self.spec.obs_dim, self.spec.act_dim
         self.act_low = self.env.action_space.low.astype(np.float32)
@@ -105,11 +94,14 @@ class Actor:
         self.phi_version = -1
         self.seq = 0
         self.steps_sent = 0
+        self._learner_boot: str | None = None  # the learner process the in-flight count refers to
+        self._sent_before_boot = 0  # steps sent before that learner started: never in its counts
         self.episodes_run = 0
         self.env_steps = 0
         self.counters: Counter[str] = Counter()
         self._first_reset = True
         self._planner_ms: list[float] = []
+        self._xy0 = np.zeros(2, np.float32)  # the current episode's start
         self._build_networks()
 
     # ------------------------------------------------------------------ weights and status
@@ -117,11 +109,11 @@ class Actor:
         D = self.obs_dim
         box = np.full(2, self.hl_scale, np.float32)
         if self.flat:
-            self.flat_pi = GaussianPolicy(D + 2, self.act_low, self.act_high, self.cfg.flat.hidden)
+            self.flat_pi = NumpyGaussianPolicy(D + 2, self.act_low, self.act_high, self.cfg.flat.hidden)
         else:
-            self.hi_pi = GaussianPolicy(D + 2, -box, box, self.cfg.high.hidden)
-            self.lo_pi = GaussianPolicy(D + 4, self.act_low, self.act_high, self.cfg.low.hidden)
-            self.phi = mlp([D, *self.cfg.phi.hidden, 2]).eval()
+            self.hi_pi = NumpyGaussianPolicy(D + 2, -box, box, self.cfg.high.hidden)
+            self.lo_pi = NumpyGaussianPolicy(D + 4, self.act_low, self.act_high, self.cfg.low.hidden)
+            self.phi = NumpyMLP(mlp([D, *self.cfg.phi.hidden, 2]).eval())
 
     def load_weights(self, payload: bytes) -> bool:
         """Install an actor bundle; returns False (and counts it) when it is malformed or old."""
@@ -133,10 +125,13 @@ class Actor:
                 return False
             if self.flat:
                 load_into(self.flat_pi.net, tensors, "flat_actor")
+                self.flat_pi.sync()
             else:
                 load_into(self.hi_pi.net, tensors, "hi_actor")
                 load_into(self.lo_pi.net, tensors, "lo_actor")
-                load_into(self.phi, tensors, "phi")
+                load_into(self.phi.module, tensors, "phi")
+                for net in (self.hi_pi, self.lo_pi, self.phi):
+                    net.sync()
         except (wire.WireError, KeyError, RuntimeError) as exc:
             self.counters["malformed_weights"] += 1
             self._last_error = str(exc)
@@ -165,13 +160,12 @@ class Actor:
         return self.status.phase if self.status else "collect"
 
     # ------------------------------------------------------------------ small helpers
-    @torch.inference_mode()
     def phi_of(self, obs: np.ndarray) -> np.ndarray:
         """φ(obs) with the actor's current weights; (D,) → (2,)."""
-        return self.phi(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float32)
+        return self.phi(obs)
 
     def _decide(self, obs: np.ndarray, xy: np.ndarray, goal: np.ndarray, episode: str, t: int,
-                sources: Counter[str], fallbacks: Counter[str], explore_log: list[tuple[float, bool]]
+                sources: Counter[str], fallbacks: Counter[str], explore_log: list[ExploreRecord]
                 ) -> tuple[np.ndarray, str]:
         """One high-level decision (the ``t % c == 0`` branch of Algorithm 2)."""
         st = self.status
@@ -188,10 +182,10 @@ class Actor:
             action = self.rng.uniform(-self.hl_scale, self.hl_scale, 2).astype(np.float32)
             return action, source or "random"
         x = np.concatenate([obs, goal]).astype(np.float32)
-        return self.hi_pi.act(x, deterministic=False, generator=self.torch_gen), source or "policy"
+        return self.hi_pi.act(x, deterministic=False, rng=self.noise_rng), source or "policy"
 
     def _ask_planner(self, obs: np.ndarray, xy: np.ndarray, goal: np.ndarray, episode: str, t: int,
-                     explore_log: list[tuple[float, bool]]) -> tuple[np.ndarray | None, str]:
+                     explore_log: list[ExploreRecord]) -> tuple[np.ndarray | None, str]:
         req = wire.SelectRequest(
             request_id=f"{self.id}-{self.boot}-{self.seq}-{t}", actor=self.id, episode=episode, t=t,
             obs=obs.tolist(), xy=xy.tolist(), goal=goal.tolist(), phi_version=self.phi_version,
@@ -215,7 +209,11 @@ class Actor:
             return None, reply.status
         if reply.versions.get("phi", self.phi_version) != self.phi_version:
             self.counters["phi_version_mismatch"] += 1
-        explore_log.append((float(reply.alpha or 0.0), reply.path_found))
+        outward = None  # how much farther from the episode's start the chosen candidate lies than s_t
+        if "x" in reply.chosen and "y" in reply.chosen:
+            cand = np.array([reply.chosen["x"], reply.chosen["y"]])
+            outward = float(np.linalg.norm(cand - self._xy0) - np.linalg.norm(xy - self._xy0))
+        explore_log.append((float(reply.alpha or 0.0), reply.path_found, outward))
         return np.asarray(reply.action, np.float32), "explore"
 
     # ------------------------------------------------------------------ the episode
@@ -245,10 +243,12 @@ class Actor:
         }
         sources: Counter[str] = Counter()
         fallbacks: Counter[str] = Counter()
-        explore_log: list[tuple[float, bool]] = []
+        explore_log: list[ExploreRecord] = []
+        hl_norms: list[float] = []  # ‖a‖ of π_h's own decisions: does it saturate at the box?
         self._planner_ms = []
         obs = obs_d["observation"].astype(np.float32)
         xy = np.asarray(info["xy"], np.float32)
+        self._xy0 = xy.copy()
         subgoal = np.zeros(2, np.float32)
         hl_action = np.zeros(2, np.float32)
         source = "none"
@@ -261,7 +261,7 @@ class Actor:
             if kind == "pretrain":
                 action = self.rng.uniform(self.act_low, self.act_high).astype(np.float32)
             elif self.flat:
-                action = self.flat_pi.act(np.concatenate([obs, goal]), False, self.torch_gen)
+                action = self.flat_pi.act(np.concatenate([obs, goal]), False, self.noise_rng)
             else:
                 phi_s = self.phi_of(obs)
                 if t % c == 0 and t > 0:
@@ -270,11 +270,13 @@ class Actor:
                     raw, source = self._decide(obs, xy, goal, episode, t, sources, fallbacks, explore_log)
                     hl_action = np.clip(raw, -self.hl_scale, self.hl_scale).astype(np.float32)
                     subgoal = phi_s + raw
+                    if source == "policy":
+                        hl_norms.append(float(np.linalg.norm(raw)))
                     seg_start.append(float(np.linalg.norm(raw)))
                     sources[source] += 1
                     buf_t0 = t
                 x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal)
-                action = self.lo_pi.act(x, False, self.torch_gen)
+                action = self.lo_pi.act(x, False, self.noise_rng)
             next_d, reward, _term, _trunc, info = self.env.step(action)
             buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
             buf["reward"][t], buf["success"][t] = reward, bool(info["is_success"])
@@ -310,8 +312,10 @@ class Actor:
             planner_ms_p50=float(np.percentile(pm, 50)) if pm is not None else None,
             planner_ms_p99=float(np.percentile(pm, 99)) if pm is not None else None,
             env_steps_per_s=T / max(elapsed, 1e-9), weights_version=self.weights_version,
-            alpha_mean=float(np.mean([a for a, _ in explore_log])) if explore_log else None,
-            landmark_reachable=float(np.mean([r for _, r in explore_log])) if explore_log else None,
+            alpha_mean=float(np.mean([e[0] for e in explore_log])) if explore_log else None,
+            landmark_reachable=float(np.mean([e[1] for e in explore_log])) if explore_log else None,
+            outward_step=float(np.mean(outs)) if (outs := [e[2] for e in explore_log if e[2] is not None]) else None,
+            hl_action_norm=float(np.mean(hl_norms)) if hl_norms else None,
             subgoal_dist_start=float(np.mean(seg_start)) if seg_start else None,
             subgoal_dist_end=float(np.mean(seg_end)) if seg_end else None,
             subgoal_reached=float(np.mean(np.array(seg_end) < self.cfg.value.delta)) if seg_end else None,
@@ -342,16 +346,29 @@ class Actor:
         self.seq += 1
         self.steps_sent += hi - lo
 
+    def steps_in_flight(self, st: wire.LearnerStatus) -> int:
+        """This actor's steps sent but not yet ingested by the learner that published ``st``.
+
+        A restarted learner (new ``boot``) has counted none of the steps sent before it started, so
+        the count restarts from what it reports then (issue 10: in-flight steps that a new learner
+        would never receive held the rate limit shut)."""
+        received = st.received_by_actor.get(self.id, 0)
+        if st.boot != self._learner_boot:
+            self._learner_boot = st.boot
+            self._sent_before_boot = self.steps_sent - received
+        return max(0, self.steps_sent - self._sent_before_boot - received)
+
     def _wait_for_allowance(self) -> None:
-        """Rate limit (SPEC §5.5): wait while the learner's env_steps ≥ env_steps_allowed."""
+        """Rate limit (SPEC §5.5): wait while the learner's stored env steps plus this actor's
+        steps in flight ≥ ``env_steps_allowed``. Steps of episodes still being assembled are not
+        counted (each actor holds at most one), so an episode in progress can always finish."""
         waited = 0.0
         while True:
             self.refresh()
             st = self.status
             steps = 0
-            if st is not None:  # the learner's count plus this actor's own steps still in flight
-                in_flight = max(0, self.steps_sent - st.received_by_actor.get(self.id, 0))
-                steps = max(st.env_steps, st.env_steps_received) + in_flight
+            if st is not None:
+                steps = st.env_steps + self.steps_in_flight(st)
             if st is None or st.stop or steps < st.env_steps_allowed or self.should_stop():
                 break
             self.sleep(0.05)

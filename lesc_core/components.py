@@ -111,7 +111,7 @@ class PhiLearner:
         self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
         self.device = torch.device(device)
         self.net = _seeded_mlp([obs_dim, *hidden, 2], seed).to(self.device)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self.phi_old: nn.Module | None = None
         self.rng = np.random.default_rng(seed + 17)
         self.prio = np.ones((0, 0), np.float32)  # (n_slots, T − c + 1) last triplet loss per anchor
@@ -310,7 +310,7 @@ class RNDLearner:
         self.batch_size = batch_size
         self.target = _seeded_mlp([obs_dim, *hidden], seed).to(self.device).requires_grad_(False)
         self.predictor = _seeded_mlp([obs_dim, *hidden], seed + 1).to(self.device)
-        self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr)
+        self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr, fused=True)
         self.updates = 0
 
     def update(self, obs: np.ndarray) -> dict[str, float]:
@@ -338,14 +338,17 @@ class RNDLearner:
             out.append(torch.linalg.vector_norm(self.target(x) - self.predictor(x), dim=1).cpu().numpy())
         return np.concatenate(out) if out else np.zeros(0, np.float32)
 
-    def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float) -> np.ndarray:
-        """Eq. 6 along each stored episode: N(s_i) = Σ_j γ^j e(s_{i+jc}), never past s_T.
+    def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float,
+                        normalized: bool = False) -> np.ndarray:
+        """Eq. 6 along each stored episode: N(s_i) = Σ_j γ^j e(s_{i+jc}), never past s_T (or, with
+        ``normalized``, the discounted mean N̄ of revision R1).
 
         slots (n,) → (n, T+1) float64 (row k belongs to ``slots[k]``; use ``replay.pool_slots()`` for the
         planner pool)."""
         slots = np.asarray(slots)
         e = self.errors(replay.obs[slots].reshape(-1, replay.obs_dim)).reshape(slots.size, replay.T + 1)
-        return np.stack([discounted_novelty(row, c, gamma) for row in e]) if slots.size else e.astype(float)
+        return (np.stack([discounted_novelty(row, c, gamma, normalized) for row in e]) if slots.size
+                else e.astype(float))
 
     def weights_state_dict(self) -> Tensors:
         """``rnd_predictor.*`` and ``rnd_target.*`` (planner bundle, SPEC §5.6)."""
@@ -391,7 +394,7 @@ class ValueLearner:
         self.v_min = -1.0 / (1.0 - gamma)
         self.net = _seeded_mlp([obs_dim + 4, *hidden, 1], seed).to(self.device)
         self.target = copy.deepcopy(self.net).requires_grad_(False)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self.updates = 0
 
     def _v(self, net: nn.Module, obs: torch.Tensor, phi: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:

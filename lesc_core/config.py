@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -78,13 +79,18 @@ class PhiConfig(_Section):
     steps_per_round: int = Field(50_000, ge=0)
     round_interval: int = Field(100, ge=1, description="I: training episodes between φ rounds")
     slice_steps: int = Field(500, ge=1)
-    lam_early: float = 0.001
-    lam_late: float = 0.1
+    lam_early: float = Field(0.1, ge=0, description="λ before lam_switch_episodes (R3: 0.1; HESS: 0.001)")
+    lam_late: float = Field(0.1, ge=0)
     lam_switch_episodes: int = 500
     reg_pool: Literal["lowest", "hess_code"] = "lowest"
     align_on_commit: bool = Field(
-        False, description="rigidly align each new φ to the previous one (orthogonal Procrustes) at a commit")
+        True, description="rigidly align each new φ to the previous one (orthogonal Procrustes) at a commit (R3)")
     batch_size: int = 100
+
+
+class NoveltyConfig(_Section):
+    form: Literal["mean", "sum"] = Field(
+        "mean", description="Eq. 6 as the discounted mean N̄ (R1) or the paper's plain discounted sum")
 
 
 class RNDConfig(_Section):
@@ -126,9 +132,13 @@ class PretrainConfig(_Section):
     episodes: int = Field(200, ge=0)
 
 
+UTD_PROFILES: dict[str, float] = {"paper": 1.0, "default": 0.4}
+"""utd.profile → the low level's updates per env step unless ``utd.low`` is given (R5: paper is the default)."""
+
+
 class UTDConfig(_Section):
-    profile: Literal["default", "paper"] = "default"
-    low: float = Field(0.4, ge=0)
+    profile: Literal["default", "paper"] = "paper"
+    low: float = Field(1.0, ge=0)
     rate_limit: bool = True
     rate_slack: int = Field(5000, ge=0)
 
@@ -167,6 +177,7 @@ class RunConfig(_Section):
     flat: SACSection = Field(default_factory=lambda: SACSection(batch_size=256))
     phi: PhiConfig = Field(default_factory=PhiConfig)
     rnd: RNDConfig = Field(default_factory=RNDConfig)
+    novelty: NoveltyConfig = Field(default_factory=NoveltyConfig)
     value: ValueConfig = Field(default_factory=ValueConfig)
     plan: PlanConfig = Field(default_factory=PlanConfig)
     explore: ExploreConfig = Field(default_factory=ExploreConfig)
@@ -227,11 +238,13 @@ def parse_override(item: str) -> dict[str, Any]:
 
 
 def resolve_config(
-    base: dict[str, Any] | None = None, overrides: list[str] | None = None, **top: Any
+    base: dict[str, Any] | None = None, overrides: list[str] | None = None,
+    warn: Callable[[str], None] | None = None, **top: Any
 ) -> RunConfig:
     """Build a :class:`RunConfig` from a file's dict, ``--set`` items and top-level keywords.
 
     ``top`` keys that are ``None`` are ignored, so CLI options can be passed straight through.
+    ``warn`` receives the changes :func:`fit_budget` makes (default: ``warnings.warn``).
     """
     user: dict[str, Any] = dict(base or {})
     for k, v in top.items():
@@ -246,13 +259,37 @@ def resolve_config(
     if env not in TASK_DEFAULTS:
         raise ConfigError(f"unknown env {env!r}; choose one of {', '.join(TASK_DEFAULTS)}")
     merged = _merge(_merge(TASK_DEFAULTS[env], PRESETS[preset]), user)
-    if merged.get("utd", {}).get("profile") == "paper" and "low" not in user.get("utd", {}):
-        merged = _merge(merged, {"utd": {"low": 1.0}})
+    profile = merged.get("utd", {}).get("profile", "paper")
+    if profile in UTD_PROFILES and "low" not in user.get("utd", {}):
+        merged = _merge(merged, {"utd": {"low": UTD_PROFILES[profile]}})
     try:
-        return RunConfig.model_validate(merged)
+        cfg = RunConfig.model_validate(merged)
     except ValidationError as exc:
         lines = []
         for err in exc.errors():
             loc = ".".join(str(p) for p in err["loc"]) or "<config>"
             lines.append(f"  {loc}: {err['msg']} (got {err.get('input')!r})")
         raise ConfigError("invalid configuration:\n" + "\n".join(lines)) from None
+    return fit_budget(cfg, warn)
+
+
+def fit_budget(cfg: RunConfig, warn: Callable[[str], None] | None = None) -> RunConfig:
+    """R7: ``max_env_steps`` is a hard budget. Pretraining may take at most half of it: more pretrain
+    episodes are cut to fit, with a warning; a budget of less than two episodes is refused."""
+    T = cfg.horizon()
+    if cfg.algo == "flat" or cfg.pretrain.episodes == 0 or cfg.pretrain.episodes * T * 2 <= cfg.max_env_steps:
+        return cfg
+    fit = cfg.max_env_steps // (2 * T)
+    if fit < 1:
+        raise ConfigError(f"max_env_steps={cfg.max_env_steps} is less than two episodes of T={T} steps "
+                          f"(one to pretrain on, one to train on); raise it or set pretrain.episodes=0")
+    (warn or _warn)(f"max_env_steps={cfg.max_env_steps:,} leaves no room for pretrain.episodes="
+                    f"{cfg.pretrain.episodes} ({cfg.pretrain.episodes * T:,} steps): pretraining is cut to "
+                    f"{fit} episodes ({fit * T:,} steps, half the budget)")
+    return cfg.model_copy(update={"pretrain": cfg.pretrain.model_copy(update={"episodes": fit})})
+
+
+def _warn(message: str) -> None:
+    import warnings
+
+    warnings.warn(message, stacklevel=3)

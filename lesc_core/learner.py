@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+import uuid
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -42,6 +43,18 @@ def exploration_probability(successes: list[bool] | deque[bool], window: int) ->
     return 1.0 / (1.0 + math.exp(-(1.0 - 20.0 * f)))
 
 
+def phi_move(old: np.ndarray, new: np.ndarray) -> dict[str, float]:
+    """How far a φ commit moved the subgoal space (SPEC revision R3), on the same states (N, 2):
+    ``phi_rms_move`` = sqrt(mean ‖φ_new − φ_old‖²), ``phi_rms_move_rel`` = that over φ_old's RMS spread,
+    ``phi_scale_ratio`` = φ_new's RMS spread over φ_old's (spread: RMS distance from the mean)."""
+    old, new = np.asarray(old, np.float64), np.asarray(new, np.float64)
+    spread_old = float(np.sqrt(((old - old.mean(0)) ** 2).sum(1).mean()))
+    spread_new = float(np.sqrt(((new - new.mean(0)) ** 2).sum(1).mean()))
+    rms = float(np.sqrt(((new - old) ** 2).sum(1).mean()))
+    return {"phi_rms_move": rms, "phi_rms_move_rel": rms / max(spread_old, 1e-12),
+            "phi_scale_ratio": spread_new / max(spread_old, 1e-12)}
+
+
 class Learner:
     """Holds B and all learners; ``pump()`` does one round of ingestion and owed work."""
 
@@ -54,6 +67,7 @@ class Learner:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.cfg, self.tx, self.serial, self.clock = config, transport, serial, clock
+        self.boot = uuid.uuid4().hex[:8]  # actors reset their in-flight count when it changes
         self.emit = metrics or (lambda record: None)
         spec = ENV_SPECS[config.env]
         env = make_env(config.env, **config.env_kwargs)
@@ -203,8 +217,9 @@ class Learner:
                                "env_steps_per_s": s.env_steps_per_s}
         if s.alpha_mean is not None:
             rec["alpha"] = s.alpha_mean
-            rec["landmark_reachable"] = s.landmark_reachable
-        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel"):
+            rec["landmark_reachable"] = rec["path_found"] = s.landmark_reachable
+        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel", "outward_step",
+                  "hl_action_norm"):
             if getattr(s, k) is not None:
                 rec[k] = getattr(s, k)
         self.emit(rec)
@@ -220,23 +235,52 @@ class Learner:
         return exploration_probability(self.successes, self.cfg.explore.p_window)
 
     def env_steps_allowed(self) -> int:
-        """Rate limit (SPEC §5.5): actors wait while env_steps ≥ this."""
-        if self.phase == "collect":
-            return self.cfg.pretrain.episodes * self.T
+        """Rate limit (SPEC §5.5): an actor waits while ``env_steps`` + its own steps in flight ≥ this.
+
+        ``env_steps`` counts complete, stored episodes only, so steps of an episode that was dropped
+        (stale, seq gap) never hold the limit shut. Liveness: whenever the learner owes no update it
+        is able to run, at least ``max(rate_slack, T)`` more steps are allowed, so the limit can stop
+        growing only while the learner is working (issue 13: pretrain episodes that completed after
+        the fit left the train phase with owed low updates but no training episode to run them on).
+        """
+        if self.phase == "collect":  # + T: a learner resumed without its buffer re-collects its episodes
+            return max(self.cfg.pretrain.episodes * self.T, self.env_steps + self.T)
         if self.phase == "fit":
+            return self.env_steps
+        if self.phase == "done":
             return self.env_steps
         utd = max(self.cfg.utd.low, 1e-9)
         key = "flat" if self.flat else "low"
         done = self.updates[key] - self.base_updates[key]
-        return max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
+        allowed = max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
+        if self.idle_reason() is not None:
+            allowed = max(allowed, self.env_steps + max(self.cfg.utd.rate_slack, self.T))
+        return allowed
+
+    def idle_reason(self) -> str | None:
+        """Why the learner cannot make progress on its own now, or None while it has work it can do."""
+        if self.phase == "collect":
+            return f"waiting for pretrain episodes ({self.replay.n_episodes}/{self.cfg.pretrain.episodes})"
+        if self.phase in ("fit", "done"):
+            return None if self.phase == "fit" else "done"
+        if self._job is not None or self._phi_round_due:
+            return None
+        if self.replay.n_train_episodes == 0:
+            return "waiting for the first training episode"
+        key = "flat" if self.flat else "low"
+        if self._owed(key, self.cfg.utd.low, self.train_start) == 0:
+            return "waiting for env steps (no update owed)"
+        return None
 
     def status(self) -> wire.LearnerStatus:
         return wire.LearnerStatus(
-            run=self.cfg.run, phase=self.phase, env_steps=self.env_steps, env_steps_pretrain=self.env_steps_pretrain,
+            run=self.cfg.run, boot=self.boot, phase=self.phase, env_steps=self.env_steps,
+            env_steps_pretrain=self.env_steps_pretrain,
             env_steps_received=self.env_steps_received, received_by_actor=dict(self.received_by_actor),
             env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
             p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
             buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
+            idle_reason=self.idle_reason(),
         )
 
     def publish_status(self) -> None:
@@ -293,13 +337,15 @@ class Learner:
         """Run ``n`` gradient steps of component ``key``, counted under ``count_as`` (default ``key``)."""
         info: dict[str, float] = {}
         cfg = self.cfg
-        for _ in range(n):
+        for i in range(n):
+            last = i == n - 1  # metrics of the last step only: no device-to-host copy per update
             if key == "low":
-                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng, cfg.low.relative_goal))
+                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng, cfg.low.relative_goal),
+                                       stats=last)
             elif key == "high":
-                info = self.high.update(self.replay.sample_high(cfg.high.batch_size, self.c, self.rng))
+                info = self.high.update(self.replay.sample_high(cfg.high.batch_size, self.c, self.rng), stats=last)
             elif key == "flat":
-                info = self.flat_sac.update(self.replay.sample_flat(cfg.flat.batch_size, self.rng))
+                info = self.flat_sac.update(self.replay.sample_flat(cfg.flat.batch_size, self.rng), stats=last)
             elif key == "rnd":
                 info = self.rnd.step(self.replay, self.rng)
             elif key == "v":
@@ -340,11 +386,14 @@ class Learner:
             left -= n
             yield
         self.phi.end_round()
-        if cfg.phi.align_on_commit and self.phi.round_index > 1:  # not round 0: the cache held a random φ
+        if self.phi.round_index > 1:  # not round 0: the cache held a random φ
             slots = self.replay.all_slots()
             n = min(20_000, len(self.replay))
             s, t = self.rng.choice(slots, n), self.rng.integers(0, self.T + 1, n)
-            info = {**info, **self.phi.align_to(self.replay.obs[s, t], self.replay.phi[s, t])}
+            obs, old = self.replay.obs[s, t], self.replay.phi[s, t]
+            if cfg.phi.align_on_commit:
+                info = {**info, **self.phi.align_to(obs, old)}
+            info = {**info, **phi_move(old, self.phi.phi_numpy(obs))}
         # V and the φ cache move together: the buffer's cache switches to the new φ first.
         self.replay.set_phi(self.phi.phi_numpy)
         left = catchup
@@ -385,7 +434,7 @@ class Learner:
             self._advance_job(budget)
         elif self.phase == "train":
             self._train_work(budget)
-        if self.env_steps >= cfg.max_env_steps and self.phase == "train":
+        if self.env_steps >= cfg.max_env_steps and self.phase in ("collect", "train"):  # R7: a hard budget
             self.phase = "done"
             self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
                        "updates": sum(self.updates.values())})

@@ -69,16 +69,25 @@ def prospect(candidates: np.ndarray, landmark: np.ndarray) -> np.ndarray:
     return -np.linalg.norm(candidates - landmark[None, :], axis=1)
 
 
-def discounted_novelty(errors: np.ndarray, c: int, gamma: float) -> np.ndarray:
+def discounted_novelty(errors: np.ndarray, c: int, gamma: float, normalized: bool = False) -> np.ndarray:
     """Discounted future novelty of every state of one stored episode (paper Eq. 6).
 
     .. math::
-        N(s_i) = \\sum_{j=0}^{⌊(T-i)/c⌋} γ^j ‖f̄(s_{i+jc}) - f̂(s_{i+jc})‖₂
+        N(s_i) = \\sum_{j=0}^{J_i} γ^j ‖f̄(s_{i+jc}) - f̂(s_{i+jc})‖₂,   J_i = ⌊(T_e - 1 - i)/c⌋
 
     An episode of T env steps stores T_e = T + 1 observations s_0 … s_T, so the sum runs over
     i + j·c < T_e and never past s_T (SPEC §3.6, pitfall 6). Computed with the backwards
     recursion N_i = e_i + γ·N_{i+c} (N_i = e_i when i + c ≥ T_e), one block of c states at a
     time.
+
+    With ``normalized=True`` it returns the discounted *mean* of the same terms (SPEC revision R1),
+
+    .. math::
+        N̄(s_i) = N(s_i) / \\sum_{j=0}^{J_i} γ^j,
+
+    which removes the sum's dependence on how many terms a state has left: the plain sum is largest
+    near the episode start (Spearman with the step index −0.90 on the Ant), so argmax N steered the
+    agent back toward its start.
 
     Parameters
     ----------
@@ -88,11 +97,13 @@ def discounted_novelty(errors: np.ndarray, c: int, gamma: float) -> np.ndarray:
         Low-level policy length (the stride of the sum), ≥ 1.
     gamma : float
         Discount γ.
+    normalized : bool
+        Divide each sum by its own Σ_j γ^j (R1, the default of ``novelty.form = "mean"``).
 
     Returns
     -------
     np.ndarray, shape (T_e,)
-        N(s_i) for every i. Late states have fewer terms; that is the formula.
+        N(s_i) (or N̄(s_i)) for every i. Late states have fewer terms; that is the formula.
     """
     if c < 1:
         raise ValueError(f"c must be >= 1, got {c}")
@@ -109,24 +120,30 @@ def discounted_novelty(errors: np.ndarray, c: int, gamma: float) -> np.ndarray:
     for b in range(n_blocks - 2, -1, -1):
         out[b] = blocks[b] + gamma * out[b + 1]
     # Padding entries are zeros, so they add nothing to the sums of real states.
-    return out.reshape(-1)[:t_e]
+    total = out.reshape(-1)[:t_e]
+    if not normalized:
+        return total
+    n_terms = (t_e - 1 - np.arange(t_e)) // c + 1  # J_i + 1
+    weight = (1.0 - gamma ** n_terms) / (1.0 - gamma) if gamma != 1.0 else n_terms.astype(np.float64)
+    return total / weight
 
 
-def pool_novelty_from_errors(errors_per_episode: Sequence[np.ndarray], c: int, gamma: float) -> np.ndarray:
+def pool_novelty_from_errors(errors_per_episode: Sequence[np.ndarray], c: int, gamma: float,
+                             normalized: bool = False) -> np.ndarray:
     """Eq. 6 for a pool of episodes, concatenated in episode order.
 
     Parameters
     ----------
     errors_per_episode : sequence of np.ndarray, each shape (T_e,)
         RND errors of every stored observation, one array per episode.
-    c, gamma : see :func:`discounted_novelty`.
+    c, gamma, normalized : see :func:`discounted_novelty`.
 
     Returns
     -------
     np.ndarray, shape (sum of T_e,)
         N of every pool state; each episode's sums stay inside that episode.
     """
-    parts = [discounted_novelty(e, c, gamma) for e in errors_per_episode]
+    parts = [discounted_novelty(e, c, gamma, normalized) for e in errors_per_episode]
     if not parts:
         return np.zeros(0, dtype=np.float64)
     return np.concatenate(parts)

@@ -20,7 +20,7 @@ def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Seque
 
 
 def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """θ′ ← (1 − τ)·θ′ + τ·θ, in place, without autograd."""
+    """θ′ ← (1 − τ)·θ′ + τ·θ, in place, without autograd: one ``torch._foreach_lerp_`` over all
+    parameters (a private torch API, pinned with torch 2.13.0 and checked in tests/test_sac.py)."""
     with torch.no_grad():
-        for tp, sp in zip(target.parameters(), source.parameters(), strict=True):
-            tp.mul_(1.0 - tau).add_(sp, alpha=tau)
+        torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)

@@ -167,8 +167,9 @@ class Planner:
         for ep in list(self.pool.values()):
             if ep["ver"] != ver:
                 ep["phi"] = phi.phi_numpy(ep["obs"])
-                # Eq. 6 along the state's own episode, never past s_T
-                ep["nov"] = discounted_novelty(rnd.errors(ep["obs"]), self.c, self.cfg.gamma)
+                # Eq. 6 along the state's own episode, never past s_T; N̄ (R1) unless novelty.form = "sum"
+                ep["nov"] = discounted_novelty(rnd.errors(ep["obs"]), self.c, self.cfg.gamma,
+                                               normalized=self.cfg.novelty.form == "mean")
                 ep["ver"] = ver
         eps = list(self.pool.values())
         return (np.concatenate([e["obs"] for e in eps]), np.concatenate([e["xy"] for e in eps]).astype(np.float32),

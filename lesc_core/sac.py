@@ -34,7 +34,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from lesc_core.networks import mlp, polyak_update
+from lesc_core.networks import mlp
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 _LOG2 = math.log(2.0)
@@ -204,7 +204,10 @@ class SAC:
         # fused Adam: one kernel per parameter group instead of ~10 foreach ops (≈ 15 % of an update)
         self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr, fused=True)
         self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr, fused=True)
-        self.alpha_optim = torch.optim.Adam([self.log_alpha], lr=cfg.lr) if cfg.auto_entropy else None
+        self.alpha_optim = torch.optim.Adam([self.log_alpha], lr=cfg.lr, fused=True) if cfg.auto_entropy else None
+        self._actor_params = list(self.actor.parameters())
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
         self.updates = 0
         # log π(u) + this = log π in the units the losses use (0, or −Σ log half for env units).
         self._logp_shift = -float(self.actor.half.log().sum()) if cfg.entropy_in_env_units else 0.0
@@ -230,11 +233,17 @@ class SAC:
         lo, hi = cfg.target_clamp
         return y if lo is None and hi is None else y.clamp(min=lo, max=hi)
 
-    def update(self, batch: Batch) -> dict[str, float]:
+    def update(self, batch: Batch, stats: bool = True) -> dict[str, float]:
         """One gradient step on the critics (Eq. 1), then the actor (Eq. 2, against the updated
         critics) and α, then a polyak step of Q′. ``batch``: obs (B, D), action (B, A) in env units,
         reward (B,), next_obs (B, D), mask (B,) (1 = bootstrap); extra keys are ignored. Returns
-        q_loss, pi_loss, alpha (used this step), entropy (−mean log π, loss units), q_mean."""
+        q_loss, pi_loss, alpha (used this step), entropy (−mean log π, loss units), q_mean, or {} with
+        ``stats=False`` (no device-to-host copy).
+
+        The lean form of the step (issue 9): each loss is differentiated with ``torch.autograd.grad``
+        with respect to its own parameters only, so there is no ``zero_grad``, no ``requires_grad``
+        toggling of the critic for the policy loss, and no critic-weight gradients are computed in the
+        policy pass; the optimisers are fused Adam; Q′ moves by one ``_foreach_lerp_``."""
         cfg, dev = self.config, self.device
         obs, action = _as_tensor(batch["obs"], dev), _as_tensor(batch["action"], dev)
         reward, mask = _as_tensor(batch["reward"], dev).view(-1), _as_tensor(batch["mask"], dev).view(-1)
@@ -243,30 +252,25 @@ class SAC:
         y = self.soft_target(reward, next_obs, mask)
         q = self.critic(obs, self.actor.to_unit(action))  # (2, B)
         q_loss = 0.5 * (q - y).pow(2).mean(1).sum()
-        self.critic_optim.zero_grad(set_to_none=True)
-        q_loss.backward()
-        self.critic_optim.step()
+        _step(self.critic_optim, self._critic_params, q_loss)
 
-        # Eq. 2 policy loss α·log π(ã|s) − min Q(s, ã); critic weights frozen for this pass.
+        # Eq. 2 policy loss α·log π(ã|s) − min Q(s, ã); only the actor's parameters get gradients.
         u, logp = self.actor.sample(obs, self.generator)
         logp = logp + self._logp_shift
-        self.critic.requires_grad_(False)
         pi_loss = (alpha * logp - self.critic(obs, u).min(0).values).mean()
-        self.critic.requires_grad_(True)
-        self.actor_optim.zero_grad(set_to_none=True)
-        pi_loss.backward()
-        self.actor_optim.step()
+        _step(self.actor_optim, self._actor_params, pi_loss)
 
         if self.alpha_optim is not None:
             alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
-            self.alpha_optim.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_optim.step()
+            _step(self.alpha_optim, [self.log_alpha], alpha_loss)
 
-        polyak_update(self.critic_target, self.critic, cfg.polyak)
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.polyak)  # θ′ ← θ′ + τ(θ − θ′)
         self.updates += 1
-        stats = torch.stack([q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()])
-        return dict(zip(("q_loss", "pi_loss", "alpha", "entropy", "q_mean"), stats.tolist(), strict=True))
+        if not stats:
+            return {}
+        out = torch.stack([q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()])
+        return dict(zip(("q_loss", "pi_loss", "alpha", "entropy", "q_mean"), out.tolist(), strict=True))
 
     # ---- persistence -------------------------------------------------------------------------------
     def actor_state_dict(self) -> dict[str, torch.Tensor]:
@@ -304,6 +308,13 @@ class SAC:
             _unflatten_optim("alpha_optim", self.alpha_optim, state)
         self.generator.set_state(state["rng_state"].to(torch.uint8).cpu())
         self.updates = int(state["updates"])
+
+
+def _step(optim: torch.optim.Optimizer, params: list[torch.Tensor], loss: torch.Tensor) -> None:
+    """One optimiser step on ∂loss/∂params, computed for ``params`` alone (nothing else accumulates)."""
+    for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
+        p.grad = g
+    optim.step()
 
 
 def _act(

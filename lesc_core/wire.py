@@ -238,6 +238,8 @@ class EpisodeSummary(_Model):
     subgoal_dist_end: float | None = None  # mean ‖g − φ(s_t0+c)‖: what the low level left of it
     subgoal_reached: float | None = None  # fraction of segments ending within δ of g
     max_travel: float | None = None  # max ‖xy_t − xy_0‖ (m): how far the episode got from its start
+    outward_step: float | None = None  # mean over explore decisions of ‖xy_cand − xy_0‖ − ‖xy_t − xy_0‖ (m)
+    hl_action_norm: float | None = None  # mean ‖a‖ of π_h's own decisions (box saturation shows here)
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
@@ -299,6 +301,7 @@ class LearnerStatus(_Model):
 
     schema_: Literal["LearnerStatus/1"] = Field("LearnerStatus/1", alias="schema")
     run: str
+    boot: str = ""  # the learner process's boot id: a restarted learner has a new one
     phase: Literal["collect", "fit", "train", "done"]
     env_steps: int
     env_steps_pretrain: int = 0
@@ -313,6 +316,7 @@ class LearnerStatus(_Model):
     buffer_transitions: int = 0
     counters: dict[str, int] = Field(default_factory=dict)
     stop: bool = False
+    idle_reason: str | None = None  # why the learner cannot progress on its own (None: it is working)
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 

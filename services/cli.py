@@ -28,7 +28,8 @@ def _config(config: Path | None, overrides: list[str] | None, **top: object):
     from services.runio import build_config
 
     try:
-        return build_config(config, overrides, **top)
+        return build_config(config, overrides, warn=lambda m: console.print(f"[yellow]warning:[/yellow] {m}"),
+                            **top)
     except ConfigError as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
@@ -51,6 +52,12 @@ def train(
     save_buffer: Annotated[bool, typer.Option("--save-buffer", help="Also checkpoint the replay (.npz).")] = False,
     eval_episodes: Annotated[int | None, typer.Option("--eval-episodes", min=1)] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
+    fresh: Annotated[bool, typer.Option("--fresh", help="Start over in a run dir that holds checkpoints "
+                                                        "(they move to previous-N/).")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Resume even if the configuration changed.")] = False,
+    stall_timeout: Annotated[float, typer.Option(
+        "--stall-timeout", min=0, help="Cluster: stop (exit 3) when the learner makes no progress for this "
+                                       "many seconds; 0 disables.")] = 900.0,
 ) -> None:
     """Train an agent: a local cluster on loopback, or every role in one process with --serial."""
     overrides = list(set_ or [])
@@ -60,17 +67,27 @@ def train(
     cfg = _config(config, overrides, env=env, preset=preset, max_env_steps=max_env_steps, seed=seed,
                   run=_run_id(run))
     run_dir = run_dir or Path("runs") / cfg.run
-    if serial:
-        from services.serial import run_serial
+    from services.checkpoints import CheckpointError
 
-        out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress)
-    else:
-        from services.cluster import run_cluster
+    try:
+        if serial:
+            from services.serial import run_serial
 
-        out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress)
+            out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress, fresh=fresh,
+                             force=force)
+        else:
+            from services.cluster import run_cluster
+
+            out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
+                              stall_timeout_s=stall_timeout or None, fresh=fresh, force=force)
+    except (CheckpointError, FileNotFoundError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
     console.print_json(json.dumps(out, default=str))
     if str(out.get("reason", "")).startswith("learner exited"):
         raise typer.Exit(1)
+    if str(out.get("reason", "")).startswith("stalled"):
+        raise typer.Exit(3)
 
 
 def _run_id(name: str | None) -> str | None:
@@ -156,12 +173,19 @@ def learner(
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Resume even if the configuration changed.")] = False,
 ) -> None:
     """The learner process: replay, all networks, phases, UTD, checkpoints."""
+    from services.checkpoints import CheckpointError
     from services.processes import run_learner
 
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
-    raise typer.Exit(run_learner(cfg, connect, rd, resume=resume))
+    try:
+        code = run_learner(cfg, connect, rd, resume=resume, force=force)
+    except CheckpointError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    raise typer.Exit(code)
 
 
 @app.command()

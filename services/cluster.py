@@ -2,8 +2,9 @@
 
 Each role is a subprocess running the same ``lesc <role>`` command docker-compose runs. The
 launcher writes ``cluster.json``, shows one live status view fed by the roles' ``status/**``
-messages, restarts actors that die (bounded retries), stops the run if the learner dies, and
-shuts everything down at the step budget or on Ctrl-C (SIGTERM, then SIGKILL after 10 s).
+messages, restarts actors that die (bounded retries), stops the run if the learner dies or makes no progress for
+``--stall-timeout`` seconds, and shuts everything down at the step budget or on Ctrl-C (SIGTERM, then
+SIGKILL after 10 s).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from rich.table import Table
 
 from lesc_core import wire
 from lesc_core.config import RunConfig
+from services.checkpoints import guard_fresh_start
 from services.runio import write_config
 from services.zenoh_transport import ZenohTransport
 
@@ -101,16 +103,44 @@ def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child
     return table
 
 
+class ProgressWatch:
+    """Flags a run whose learner has made no progress (phase, env steps, updates) for ``stall_s``."""
+
+    def __init__(self, stall_s: float | None, clock: Any = time.monotonic) -> None:
+        self.stall_s, self.clock = stall_s, clock
+        self._mark: tuple[Any, ...] | None = None
+        self._since = clock()
+
+    def stalled(self, lrn: dict[str, Any]) -> bool:
+        mark = (lrn.get("phase"), lrn.get("env_steps"), sum(lrn.get("updates", {}).values()),
+                lrn.get("env_steps_received"))
+        now = self.clock()
+        if mark != self._mark:
+            self._mark, self._since = mark, now
+        return bool(self.stall_s) and now - self._since > float(self.stall_s or 0)
+
+    def describe(self, lrn: dict[str, Any]) -> str:
+        return (f"stalled: no progress for {self.clock() - self._since:.0f} s (phase {lrn.get('phase', '?')}, "
+                f"env_steps {lrn.get('env_steps', 0):,}, allowed {lrn.get('env_steps_allowed', 0):,}, "
+                f"received {lrn.get('env_steps_received', 0):,}, learner: {lrn.get('idle_reason') or 'working'})")
+
+
 def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
-                resume: str | None = None, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
-    """Launch and supervise the cluster; returns the learner's last status."""
+                resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
+                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False) -> dict[str, Any]:
+    """Launch and supervise the cluster; returns the learner's last status.
+
+    ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
+    and received steps have not changed for that long (None or 0: never)."""
     run_dir = Path(run_dir)
+    if not resume:
+        guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
     endpoint = router or f"tcp/127.0.0.1:{free_port()}"
     logs = run_dir / "logs"
     children: dict[str, Child] = {
         "router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
-    learner_extra = ["--resume", resume] if resume else []
+    learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else [])
     children["learner"] = Child("learner", role_argv("learner", endpoint, run_dir, learner_extra), logs / "learner.out")
     if cfg.algo != "flat":
         children["planner"] = Child("planner", role_argv("planner", endpoint, run_dir), logs / "planner.out")
@@ -137,6 +167,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     t_start = time.monotonic()
+    watch = ProgressWatch(stall_timeout_s)
     console = Console(stderr=True)
     try:
         with Live(console=console, refresh_per_second=2, transient=False) as live:
@@ -175,6 +206,9 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                 if timeout_s is not None and time.monotonic() - t_start > timeout_s:
                     reason = "timeout"
                     break
+                if watch.stalled(lrn):
+                    reason = watch.describe(lrn)
+                    break
                 time.sleep(0.25)
     except KeyboardInterrupt:
         interrupted, reason = True, "interrupted"
@@ -182,7 +216,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
         signal.signal(signal.SIGTERM, previous)
         stop_children(children)
         tx.close(timeout=3.0)
-    if not reason.startswith("learner exited"):
+    if not reason.startswith(("learner exited", "stalled")):
         console.print(f"[green]cluster stopped ({reason})[/green]")
     else:
         console.print(f"[red]run stopped: {reason}[/red]")

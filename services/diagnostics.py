@@ -1,13 +1,19 @@
-"""Training diagnostics from ``metrics.jsonl``: is the low level reaching its subgoals, and is the agent
-getting anywhere? Complements the eval curve when success is still 0.
+"""Training diagnostics from ``metrics.jsonl``: does each mechanism of LESC work? Complements the eval
+curve when success is still 0 (issues 3 and 8).
 
-Four panels against env steps, one line per run, each a rolling mean over ``window`` training episodes:
+Nine panels against env steps, one line per run; episode fields are rolling means over ``window``
+training episodes that logged them:
 
 1. training-episode success (the f behind p, SPEC §3.10),
 2. ``max_travel``: how far (m) an episode gets from its start,
 3. ``subgoal_dist_start`` (dashed) and ``subgoal_dist_end`` (solid): ‖g − φ(s)‖ at a decision and when its
    segment ends; the gap is what the low level achieves,
-4. ``subgoal_reached``: the fraction of segments that end within δ of the subgoal.
+4. ``subgoal_reached``: the fraction of segments that end within δ of the subgoal,
+5. ``path_found``: the fraction of exploratory decisions whose landmark graph had a path (R2),
+6. ``alpha``: mean α of the exploratory decisions (Eq. 7; 1 while no landmark is reachable),
+7. ``outward_step``: chosen candidate's distance from the start minus the agent's, per decision (R1),
+8. ``hl_action_norm``: ‖a‖ of π_h's own subgoals against the box (R4),
+9. per φ commit (markers): RMS move relative to φ's spread, and the spread's scale ratio (R3).
 """
 
 from __future__ import annotations
@@ -25,9 +31,12 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from services.runio import read_metrics  # noqa: E402
 
-__all__ = ["training_diagnostics", "plot_training_diagnostics"]
+__all__ = ["FIELDS", "commit_diagnostics", "plot_training_diagnostics", "summarize_diagnostics",
+           "training_diagnostics"]
 
-FIELDS = ("success", "max_travel", "subgoal_dist_start", "subgoal_dist_end", "subgoal_reached")
+FIELDS = ("success", "max_travel", "subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "path_found",
+          "alpha", "outward_step", "hl_action_norm")
+COMMIT_FIELDS = ("phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")
 
 
 def _rolling(x: np.ndarray, window: int) -> np.ndarray:
@@ -38,53 +47,96 @@ def _rolling(x: np.ndarray, window: int) -> np.ndarray:
     return (c[1:] - c[np.arange(1, len(x) + 1) - n]) / n
 
 
-def training_diagnostics(run_dir: Path, window: int = 50) -> dict[str, np.ndarray]:
-    """Rolling means of :data:`FIELDS` over a run's ``kind=train`` episode lines, keyed by field, plus
-    ``env_steps``. Fields a run never logged come back as NaN arrays."""
-    rows = [r for r in read_metrics(Path(run_dir) / "metrics.jsonl")
+def _train_rows(run_dir: Path) -> list[dict[str, Any]]:
+    return [r for r in read_metrics(Path(run_dir) / "metrics.jsonl")
             if r.get("role") == "actor" and r.get("kind") == "train"]
-    out: dict[str, np.ndarray] = {"env_steps": np.array([r["env_steps"] for r in rows], float)}
+
+
+def training_diagnostics(run_dir: Path, window: int = 50) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """For each of :data:`FIELDS`: (env steps, rolling mean) over the run's ``kind=train`` episode lines
+    that logged the field (exploration fields exist only on episodes with exploratory decisions)."""
+    rows = _train_rows(run_dir)
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for f in FIELDS:
-        x = np.array([float(r.get(f, np.nan)) for r in rows], float)
-        out[f] = _rolling(x, window) if not np.isnan(x).any() else x
+        have = [r for r in rows if r.get(f) is not None]
+        x = np.array([r["env_steps"] for r in have], float)
+        out[f] = (x, _rolling(np.array([float(r[f]) for r in have], float), window))
     return out
 
 
-def summarize_diagnostics(run_dir: Path, last: int = 100) -> dict[str, Any]:
-    """Means of :data:`FIELDS` over the last ``last`` training episodes (None where not logged)."""
+def commit_diagnostics(run_dir: Path) -> dict[str, np.ndarray]:
+    """``env_steps`` and :data:`COMMIT_FIELDS` of every ``phi_commit`` event that logged them."""
     rows = [r for r in read_metrics(Path(run_dir) / "metrics.jsonl")
-            if r.get("role") == "actor" and r.get("kind") == "train"][-last:]
+            if r.get("event") == "phi_commit" and "phi_rms_move" in r]
+    return {k: np.array([float(r[k]) for r in rows], float) for k in ("env_steps", *COMMIT_FIELDS)}
+
+
+def summarize_diagnostics(run_dir: Path, last: int = 100) -> dict[str, Any]:
+    """Means of :data:`FIELDS` over the last ``last`` training episodes (None where not logged), and the
+    φ commits' largest relative move and scale change."""
+    rows = _train_rows(run_dir)[-last:]
     res: dict[str, Any] = {"episodes_in_window": len(rows)}
     for f in FIELDS:
         vals = [float(r[f]) for r in rows if r.get(f) is not None]
         res[f"last{last}_{f}"] = float(np.mean(vals)) if vals else None
+    commits = commit_diagnostics(run_dir)
+    if commits["env_steps"].size:
+        res["phi_commits"] = int(commits["env_steps"].size)
+        res["phi_rms_move_rel_max"] = float(commits["phi_rms_move_rel"].max())
+        res["phi_scale_ratio_range"] = [float(commits["phi_scale_ratio"].min()),
+                                        float(commits["phi_scale_ratio"].max())]
     return res
+
+
+def value_at(run_dir: Path, field: str, env_steps: int, window: int = 50) -> float | None:
+    """The rolling mean of ``field`` at the last episode logged at or before ``env_steps``."""
+    x, y = training_diagnostics(run_dir, window)[field]
+    k = int(np.searchsorted(x, env_steps, side="right")) - 1
+    return float(y[k]) if k >= 0 else None
+
+
+PANELS = (
+    ("success", "training-episode success"),
+    ("max_travel", "max ‖xy_t − xy_0‖ per episode (m)"),
+    ("subgoal_dist", "‖g − φ(s)‖ at decision (--) and at segment end (—)"),
+    ("subgoal_reached", "segments ending within δ of g"),
+    ("path_found", "exploratory decisions with a landmark path"),
+    ("alpha", "mean α of exploratory decisions"),
+    ("outward_step", "outward step per exploratory decision (m)"),
+    ("hl_action_norm", "‖a‖ of π_h's subgoals"),
+    ("commits", "φ commits: RMS move / spread (o), scale ratio (x)"),
+)
 
 
 def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[str] | None = None,
                               window: int = 50) -> None:
-    """Write the four-panel diagnostics figure (see the module docstring) for ``run_dirs``."""
+    """Write the nine-panel diagnostics figure (see the module docstring) for ``run_dirs``."""
     labels = labels or [Path(d).parent.name + "/" + Path(d).name for d in run_dirs]
-    fig, axes = plt.subplots(1, 4, figsize=(20, 4))
+    fig, grid = plt.subplots(3, 3, figsize=(18, 12))
+    axes = dict(zip([key for key, _ in PANELS], grid.ravel(), strict=True))
     for d, label in zip(run_dirs, labels, strict=True):
         diag = training_diagnostics(Path(d), window)
-        x = diag["env_steps"]
-        (line,) = axes[0].plot(x, diag["success"], label=label)
+        (line,) = axes["success"].plot(*diag["success"], label=label)
         color = line.get_color()
-        axes[1].plot(x, diag["max_travel"], color=color)
-        axes[2].plot(x, diag["subgoal_dist_start"], color=color, linestyle="--", linewidth=0.8)
-        axes[2].plot(x, diag["subgoal_dist_end"], color=color)
-        axes[3].plot(x, diag["subgoal_reached"], color=color)
-    titles = ("training-episode success", "max ‖xy_t − xy_0‖ per episode (m)",
-              "‖g − φ(s)‖ at decision (--) and at segment end (—)", "segments ending within δ of g")
-    for ax, title in zip(axes, titles, strict=True):
-        ax.set_title(f"{title}\n(rolling mean over {window} training episodes)", fontsize=9)
+        for key in ("max_travel", "subgoal_reached", "path_found", "alpha", "outward_step", "hl_action_norm"):
+            axes[key].plot(*diag[key], color=color)
+        axes["subgoal_dist"].plot(*diag["subgoal_dist_start"], color=color, linestyle="--", linewidth=0.8)
+        axes["subgoal_dist"].plot(*diag["subgoal_dist_end"], color=color)
+        commits = commit_diagnostics(Path(d))
+        axes["commits"].plot(commits["env_steps"], commits["phi_rms_move_rel"], "o", color=color)
+        axes["commits"].plot(commits["env_steps"], commits["phi_scale_ratio"], "x", color=color)
+    axes["outward_step"].axhline(0.0, color="k", linewidth=0.5)
+    axes["commits"].axhline(1.0, color="k", linewidth=0.5)
+    for key, title in PANELS:
+        ax = axes[key]
+        note = "" if key == "commits" else f"\n(rolling mean over {window} training episodes)"
+        ax.set_title(title + note, fontsize=9)
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1e3:.0f}k"))
         ax.grid(True, linewidth=0.3, alpha=0.5)
-    axes[0].legend(fontsize=8, loc="upper left")
+    axes["success"].legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=100)
+    fig.savefig(output, dpi=90)
     plt.close(fig)

@@ -20,8 +20,9 @@ from lesc_core.actor import Actor
 from lesc_core.config import RunConfig
 from lesc_core.learner import Learner
 from lesc_core.planner import Planner
+from services.checkpoints import load_checkpoint, resume_checkpoint, save_checkpoint
 from services.recording import McapRecorder
-from services.runio import MetricsWriter, find_checkpoint, load_checkpoint, save_checkpoint, write_config
+from services.runio import MetricsWriter, write_config
 from services.zenoh_transport import ZenohTransport
 
 STOP_GRACE_S = 10.0
@@ -69,7 +70,7 @@ class _Control:
 
 # ---------------------------------------------------------------------------------------- learner
 def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
-                stop: threading.Event | None = None) -> int:
+                stop: threading.Event | None = None, force: bool = False) -> int:
     stop = stop or install_stop_handlers()
     log = setup_logging(run_dir, "learner", "0")
     torch.set_num_threads(cfg.torch_threads)
@@ -88,12 +89,13 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     learner = Learner(cfg, tx, metrics=metrics, serial=False)
     if resume:
         try:
-            ckpt = find_checkpoint(run_dir, resume)
-            tensors, state = load_checkpoint(ckpt)
-            learner.load_state_dict(tensors, state, with_buffer=False)
-            log.info("resumed from %s at %d env steps", ckpt, learner.env_steps)
+            ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=log.warning)
         except FileNotFoundError as exc:
             log.warning("no checkpoint to resume (%s); starting fresh", exc)
+        else:
+            tensors, state = load_checkpoint(ckpt, verify=False)
+            learner.load_state_dict(tensors, state, with_buffer=False)
+            log.info("resumed from %s at %d env steps", ckpt, learner.env_steps)
     control.counters = learner.counters
     last_ckpt = time.monotonic()
     log.info("learner up, phase %s", learner.phase)
@@ -105,11 +107,11 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             learner.publish_status()
             break
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
-            save_checkpoint(run_dir, *learner.state_dict())
+            save_checkpoint(run_dir, *learner.state_dict(), config=cfg.model_dump(mode="json"))
             last_ckpt = time.monotonic()
         if time.perf_counter() - t0 < 0.002:
             time.sleep(0.005)  # idle: nothing arrived and nothing owed
-    save_checkpoint(run_dir, *learner.state_dict())
+    save_checkpoint(run_dir, *learner.state_dict(), config=cfg.model_dump(mode="json"))
     log.info("final checkpoint at %d env steps; counters %s", learner.env_steps, dict(learner.counters))
     metrics.close()
     tx.close(timeout=3.0)

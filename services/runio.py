@@ -1,26 +1,28 @@
 """Run directories: the resolved config, ``metrics.jsonl``, and atomic checkpoints (SPEC §5.15).
 
-Checkpoints are ``checkpoints/ckpt-<env_steps>/{model.safetensors,state.json}``, written to a
-temporary directory and moved into place with ``os.replace``; the last two are kept and
-``checkpoints/latest`` names the newest. Tensors go through safetensors, counters through JSON;
-nothing is pickled.
+Checkpoints (``checkpoints/ckpt-<env_steps>/``) are written, verified and found by
+:mod:`services.checkpoints`, re-exported here. Nothing is pickled.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import torch
 import yaml
-from safetensors.torch import load_file, save_file
 
 from lesc_core.config import ConfigError, RunConfig, resolve_config
+from services.checkpoints import (  # noqa: F401 - re-exported: the run directory's checkpoint API
+    CheckpointError,
+    find_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
 
 
 def load_config_file(path: Path | None) -> dict[str, Any]:
@@ -45,8 +47,9 @@ def load_config_file(path: Path | None) -> dict[str, Any]:
     return data
 
 
-def build_config(config_file: Path | None, overrides: list[str] | None, **top: Any) -> RunConfig:
-    return resolve_config(load_config_file(config_file), overrides, **top)
+def build_config(config_file: Path | None, overrides: list[str] | None,
+                 warn: Callable[[str], None] | None = None, **top: Any) -> RunConfig:
+    return resolve_config(load_config_file(config_file), overrides, warn=warn, **top)
 
 
 def write_config(run_dir: Path, cfg: RunConfig) -> None:
@@ -96,42 +99,3 @@ def read_metrics(path: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError:
             continue  # a torn last line of a killed process
     return out
-
-
-def save_checkpoint(run_dir: Path, tensors: dict[str, torch.Tensor], state: dict[str, Any], keep: int = 2) -> Path:
-    """Write ``ckpt-<env_steps>`` atomically, update ``latest``, keep the newest ``keep``."""
-    root = Path(run_dir) / "checkpoints"
-    root.mkdir(parents=True, exist_ok=True)
-    name = f"ckpt-{int(state['env_steps']):09d}"
-    tmp = root / f".{name}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp / "model.safetensors"))
-    (tmp / "state.json").write_text(json.dumps(state, default=int))
-    final = root / name
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    atomic_write_text(root / "latest", name + "\n")
-    ckpts = sorted(p for p in root.glob("ckpt-*") if p.is_dir())
-    for old in ckpts[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
-    return final
-
-
-def find_checkpoint(run_dir: Path, which: str = "latest") -> Path:
-    """``latest`` (via the pointer) or an explicit checkpoint directory."""
-    if which != "latest":
-        p = Path(which)
-        if not (p / "state.json").exists():
-            raise FileNotFoundError(f"no checkpoint at {p}")
-        return p
-    root = Path(run_dir) / "checkpoints"
-    pointer = root / "latest"
-    if not pointer.exists():
-        raise FileNotFoundError(f"no checkpoint in {root}")
-    return root / pointer.read_text().strip()
-
-
-def load_checkpoint(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    return load_file(str(Path(path) / "model.safetensors")), json.loads((Path(path) / "state.json").read_text())

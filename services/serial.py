@@ -7,6 +7,7 @@ the same seed gives the same run.
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,16 @@ from lesc_core.config import RunConfig
 from lesc_core.learner import Learner
 from lesc_core.planner import Planner
 from lesc_core.transport import InMemoryTransport
-from services.runio import MetricsWriter, find_checkpoint, load_checkpoint, save_checkpoint, write_config
+from services.checkpoints import guard_fresh_start, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.runio import MetricsWriter, write_config
+
+
+class Terminated(Exception):
+    """SIGTERM arrived: the run stops after a final checkpoint."""
+
+
+def _raise_terminated(_signum: int, _frame: Any) -> None:
+    raise Terminated
 
 
 def run_serial(
@@ -31,9 +41,18 @@ def run_serial(
     save_buffer: bool = False,
     progress: bool = True,
     checkpoint_every_s: float | None = None,
+    fresh: bool = False,
+    force: bool = False,
 ) -> dict[str, Any]:
-    """Train until ``cfg.max_env_steps``; returns the final counters."""
+    """Train until ``cfg.max_env_steps``; returns the final counters.
+
+    SIGTERM and Ctrl-C end the run with a final checkpoint (and ``interrupted: True``). Without
+    ``resume``, a run directory that holds checkpoints is refused unless ``fresh``; a resume whose
+    configuration differs from the checkpoint's is refused unless ``force``."""
     run_dir = Path(run_dir)
+    console = Console(stderr=True)
+    if not resume:
+        guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
@@ -42,8 +61,9 @@ def run_serial(
     tx = InMemoryTransport()
     learner = Learner(cfg, tx, metrics=metrics, serial=True)
     if resume:
-        ckpt = find_checkpoint(run_dir, resume)
-        tensors, state = load_checkpoint(ckpt)
+        ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force,
+                                 note=lambda m: console.print(f"[yellow]checkpoint:[/yellow] {m}"))
+        tensors, state = load_checkpoint(ckpt, verify=False)  # resume_checkpoint verified it
         buffer_file = ckpt / "buffer.npz"
         if buffer_file.exists():
             learner.replay.load_npz(str(buffer_file))
@@ -63,18 +83,17 @@ def run_serial(
 
     def checkpoint() -> Path:
         tensors, state = learner.state_dict()
-        path = save_checkpoint(run_dir, tensors, state)
-        if save_buffer:
-            learner.replay.save_npz(str(path / "buffer.npz"))
-        return path
+        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
+        return save_checkpoint(run_dir, tensors, state, extra=extra, config=cfg.model_dump(mode="json"))
 
-    console = Console(stderr=True)
     bar = Progress(
         TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
         TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
         TextColumn("{task.fields[sps]:.0f} steps/s · {task.fields[ups]:.0f} upd/s · eval {task.fields[eval]}"),
         TimeElapsedColumn(), console=console, disable=not progress, transient=False,
     )
+    interrupted = False
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         with bar:
             task = bar.add_task("train", total=cfg.max_env_steps, completed=learner.env_steps, phase=learner.phase,
@@ -96,10 +115,14 @@ def run_serial(
                 bar.update(task, completed=learner.env_steps, phase=learner.phase,
                            sps=(learner.env_steps - steps_start) / dt, ups=sum(learner.updates.values()) / dt,
                            eval="-" if np.isnan(last_eval) else f"{last_eval:.2f}")
+    except (Terminated, KeyboardInterrupt):
+        interrupted = True
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the final checkpoint
         checkpoint()
+        signal.signal(signal.SIGTERM, previous)
         metrics.close()
         actor.close()
         evaluator.close()
     return {"env_steps": learner.env_steps, "updates": dict(learner.updates), "phase": learner.phase,
-            "eval_success_rate": last_eval, "wall_s": time.monotonic() - t_start}
+            "eval_success_rate": last_eval, "wall_s": time.monotonic() - t_start, "interrupted": interrupted}

@@ -34,9 +34,32 @@ def test_task_defaults(env: str, c: int, n_cov: int, T: int, budget: int) -> Non
     assert cfg.max_env_steps == budget
     assert cfg.phi.lam_switch_episodes == (1000 if env == "lesc/AntMazeImages-v0" else 500)
     # a task default still yields to the user
-    over = resolve_config({}, ["task.c=10", "env_kwargs.max_episode_steps=77"], env=env, max_env_steps=5)
-    assert (over.task.c, over.task.n_cov, over.horizon(), over.max_env_steps) == (10, n_cov, 77, 5)
+    over = resolve_config({}, ["task.c=10", "env_kwargs.max_episode_steps=77"], env=env, max_env_steps=50_000)
+    assert (over.task.c, over.task.n_cov, over.horizon(), over.max_env_steps) == (10, n_cov, 77, 50_000)
     assert len(TASK_DEFAULTS) == 6  # every registered id is covered by this table
+
+
+def test_revised_defaults_and_their_old_options() -> None:
+    """SPEC revisions R1, R3, R5: the new defaults, and the old behaviour one --set away."""
+    cfg = resolve_config({}, [])
+    assert cfg.novelty.form == "mean" and cfg.phi.lam_early == cfg.phi.lam_late == 0.1 and cfg.phi.align_on_commit
+    assert cfg.utd.profile == "paper" and cfg.utd.low == 1.0
+    old = resolve_config({}, ["novelty.form=sum", "phi.lam_early=0.001", "phi.align_on_commit=false",
+                              "utd.profile=default"])
+    assert (old.novelty.form, old.phi.lam_early, old.phi.align_on_commit, old.utd.low) == ("sum", 0.001, False, 0.4)
+    assert resolve_config({}, ["utd.profile=default", "utd.low=0.7"]).utd.low == 0.7
+
+
+def test_budget_is_hard_pretraining_is_cut_or_refused() -> None:
+    """R7: pretraining may take at most half of max_env_steps; less than two episodes is refused."""
+    notes: list[str] = []
+    cfg = resolve_config({}, [], warn=notes.append, max_env_steps=3000)
+    assert cfg.pretrain.episodes == 3 and len(notes) == 1 and "cut to 3 episodes" in notes[0]
+    notes.clear()
+    assert resolve_config({}, [], warn=notes.append).pretrain.episodes == 200 and not notes
+    with pytest.raises(ConfigError, match="less than two episodes"):
+        resolve_config({}, [], warn=notes.append, max_env_steps=900)
+    assert resolve_config({}, ["pretrain.episodes=0"], max_env_steps=900).pretrain.episodes == 0
 
 
 def test_paper_defaults() -> None:
@@ -51,7 +74,7 @@ def test_paper_defaults() -> None:
     assert cfg.explore.p_mode == "adaptive" and cfg.explore.p_window == 50 and cfg.explore.p_fixed == 0.7
     assert cfg.explore.hl_warmup_episodes == 300 and cfg.pretrain.episodes == 200
     assert cfg.value.pretrain_steps == 20_000 and cfg.value.catchup_steps == 5_000 and cfg.value.utd == 0.5
-    assert cfg.utd.low == 0.4 and cfg.utd.rate_slack == 5000
+    assert cfg.utd.low == 1.0 and cfg.utd.rate_slack == 5000  # R5: the paper profile
     assert cfg.eval.every == 25_000 and cfg.eval.episodes == 10
     assert cfg.system.batch_steps == 100 and cfg.system.planner_timeout_s == 0.25
 

@@ -55,6 +55,22 @@ def test_discounted_novelty_matches_direct_sum():
     np.testing.assert_allclose(discounted_novelty(e, c, gamma), expected)
 
 
+def test_normalized_novelty_is_the_discounted_mean_of_the_same_terms():
+    """R1: N̄(s_i) = Σ_j γ^j e_{i+jc} / Σ_j γ^j over the same j; a constant error gives a constant N̄."""
+    rng = np.random.default_rng(1)
+    e, c, gamma = rng.random(47), 5, 0.9
+    got = discounted_novelty(e, c, gamma, normalized=True)
+    for i in range(47):
+        js = np.arange((46 - i) // c + 1)
+        w = gamma ** js
+        assert got[i] == pytest.approx((w * e[i + js * c]).sum() / w.sum())
+    np.testing.assert_allclose(discounted_novelty(np.full(501, 0.7), 20, 0.99, normalized=True), 0.7)
+    # the plain sum keeps its meaning: it falls toward the episode end with a constant error
+    plain = discounted_novelty(np.ones(501), 20, 0.99)
+    assert plain[0] > plain[480] == pytest.approx(1.0 + 0.99)
+    np.testing.assert_allclose(pool_novelty_from_errors([e, e[:10]], c, gamma, normalized=True)[:47], got)
+
+
 def test_discounted_novelty_edge_cases():
     np.testing.assert_allclose(discounted_novelty(np.array([2.0, 3.0]), c=5, gamma=0.5), [2.0, 3.0])
     np.testing.assert_allclose(

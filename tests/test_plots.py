@@ -123,10 +123,16 @@ def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
     assert rows and all(r["max_travel"] > 0 and "subgoal_dist_end" in r for r in rows)
     diag = training_diagnostics(runs["s1"], window=2)
     travel = np.array([r["max_travel"] for r in rows])
-    assert diag["max_travel"][0] == pytest.approx(travel[0])
+    steps, rolled = diag["max_travel"]
+    assert list(steps) == [r["env_steps"] for r in rows]
+    assert rolled[0] == pytest.approx(travel[0])
     if len(travel) > 1:
-        assert diag["max_travel"][1] == pytest.approx(travel[:2].mean())
-        assert diag["max_travel"][-1] == pytest.approx(travel[-2:].mean())
+        assert rolled[1] == pytest.approx(travel[:2].mean())
+        assert rolled[-1] == pytest.approx(travel[-2:].mean())
+    # exploration fields: only the episodes that made exploratory decisions, in order
+    explored = [r for r in rows if r.get("path_found") is not None]
+    assert len(diag["path_found"][0]) == len(explored)
+    assert all(r.get("outward_step") is not None for r in explored if r.get("explore", 0) > 0)
     summary = summarize_diagnostics(runs["s1"], last=3)
     assert summary["episodes_in_window"] == min(3, len(rows))
     assert summary["last3_max_travel"] == pytest.approx(travel[-3:].mean())

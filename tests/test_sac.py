@@ -9,6 +9,7 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch.distributions import AffineTransform, Normal, TanhTransform, TransformedDistribution
 
+from bench.lean_updates import reference_update
 from lesc_core.sac import SAC, Policy, SACConfig, SquashedGaussianActor
 
 torch.set_num_threads(1)
@@ -223,3 +224,30 @@ def test_sac_learns_point_goal_reaching() -> None:
     assert stats["q_mean"] <= 0.5  # rewards ≤ 0 and the target is clamped to ≤ 0
     assert before <= 0.2, before
     assert after >= 0.8 and after > before + 0.5, (before, after)
+
+
+@pytest.mark.parametrize("auto_entropy", [True, False])
+def test_lean_update_matches_the_textbook_step(auto_entropy: bool) -> None:
+    """issue 9: autograd.grad per loss, no requires_grad toggles, foreach lerp — the same parameters
+    as backward/zero_grad (bench/lean_updates.py's reference_update) after 20 steps."""
+    cfg = SACConfig(hidden=(32, 32), batch_size=16, auto_entropy=auto_entropy)
+    lean, ref = SAC(7, LOW, HIGH, cfg, seed=3), SAC(7, LOW, HIGH, cfg, seed=3)
+    for i in range(20):
+        batch = _batch(7, LOW, HIGH, 16, seed=i)
+        lean.update(batch, stats=i % 2 == 0)
+        reference_update(ref, {k: torch.as_tensor(v) for k, v in batch.items()})
+    for name in ("actor", "critic", "critic_target"):
+        for (k, a), b in zip(getattr(lean, name).state_dict().items(), getattr(ref, name).state_dict().values(),
+                             strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=f"{name}.{k}")
+    torch.testing.assert_close(lean.log_alpha, ref.log_alpha)
+    assert lean.update(_batch(7, LOW, HIGH, 16), stats=False) == {}
+
+
+def test_foreach_lerp_is_the_polyak_step() -> None:
+    """torch._foreach_lerp_ (pinned torch 2.13.0) is θ′ ← (1 − τ)·θ′ + τ·θ."""
+    target, source = [torch.randn(5, 3), torch.randn(4)], [torch.randn(5, 3), torch.randn(4)]
+    want = [(1 - 0.005) * t + 0.005 * s for t, s in zip(target, source, strict=True)]
+    torch._foreach_lerp_(target, source, 0.005)
+    for got, w in zip(target, want, strict=True):
+        torch.testing.assert_close(got, w)

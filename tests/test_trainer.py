@@ -178,9 +178,9 @@ def test_resume_continues_counters(tmp_path: Path, save_buffer: bool) -> None:
     for key, n in state1["updates"].items():  # restored counters only grow
         assert out2["updates"][key] >= n, key
     assert out2["updates"]["phi"] == state1["updates"]["phi"] + 2 * 20
-    # low level: 0.4 per env step received after resume (the ratio base moves without the buffer;
-    # with the buffer the owed count is the same because the ratio was already met at 300)
-    assert out2["updates"]["low"] == state1["updates"]["low"] + int(0.4 * 200)
+    # low level: utd.low (1.0, the paper profile) per env step received after resume (the ratio base
+    # moves without the buffer; with the buffer the owed count is the same: the ratio was met at 300)
+    assert out2["updates"]["low"] == state1["updates"]["low"] + int(make_cfg().utd.low * 200)
 
     _t2, state2 = load_checkpoint(find_checkpoint(tmp_path, "latest"))
     assert find_checkpoint(tmp_path, "latest").name == "ckpt-000000500"

@@ -1,0 +1,139 @@
+"""Run, continue and report the whole learning campaign (issue 8) with one command.
+
+    python bench/campaign.py --root ~/lesc-runs --jobs 2          # start / resume everything unfinished
+    python bench/campaign.py --root ~/lesc-runs --report-only     # only rewrite bench/results/<group>.*
+    python bench/campaign.py --root ~/lesc-runs --status          # a table of where each run stands
+
+Each entry of ``bench/campaign.yaml`` is one ``lesc train --serial`` run in ``<root>/<dir>``; finished
+runs (a ``done`` event in ``metrics.jsonl``) are skipped, unfinished ones resume from their newest valid
+checkpoint, which holds the replay buffer. Keep ``--root`` outside the work tree so runs outlive a
+checkout. Every ``group`` is reported as ``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rich.console import Console
+from rich.table import Table
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.learn import finished, launch, summarise  # noqa: E402
+from bench.machine import machine_info  # noqa: E402
+from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
+from services.plots import plot_curves  # noqa: E402
+from services.runio import read_metrics  # noqa: E402
+
+DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"
+
+
+def load_plan(path: Path) -> list[dict[str, Any]]:
+    runs = yaml.safe_load(Path(path).read_text())["runs"]
+    for r in runs:
+        for key in ("group", "dir", "env", "preset", "seed", "steps"):
+            if key not in r:
+                raise SystemExit(f"{path}: entry {r} has no {key!r}")
+    return runs
+
+
+def progress_of(run_dir: Path) -> tuple[int, str]:
+    """(env steps reached, state) of one run directory."""
+    m = run_dir / "metrics.jsonl"
+    if not m.exists():
+        return 0, "not started"
+    rows = read_metrics(m)
+    steps = max((int(r.get("env_steps", 0)) for r in rows), default=0)
+    return steps, "finished" if any(r.get("event") == "done" for r in rows) else "unfinished"
+
+
+def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console) -> None:
+    queue = [r for r in plan if not finished(root / r["dir"])]
+    running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
+    while queue or running:
+        while queue and len(running) < jobs:
+            r = queue.pop(0)
+            rd = root / r["dir"]
+            console.print(f"start {r['dir']} ({progress_of(rd)[0]:,} of {r['steps']:,} steps so far)")
+            proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
+                          int(r.get("eval_episodes", 50)))
+            running.append((proc, r))
+        for proc, r in list(running):
+            if proc.poll() is not None:
+                console.print(f"{r['dir']} exited {proc.returncode} at {progress_of(root / r['dir'])[0]:,} steps")
+                running.remove((proc, r))
+        time.sleep(5)
+
+
+def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
+    out = ROOT / "bench" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    for group in dict.fromkeys(r["group"] for r in plan):
+        rows = [r for r in plan if r["group"] == group and (root / r["dir"] / "metrics.jsonl").exists()]
+        if not rows:
+            continue
+        dirs = [root / r["dir"] for r in rows]
+        plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv")
+        plot_training_diagnostics(dirs, out / f"{group}_diag.png")
+        runs = []
+        for d in dirs:
+            s = summarise(d, 0.8)
+            s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
+                                                                 "outward_step", "subgoal_reached", "hl_action_norm")}
+            s["state"] = progress_of(d)[1]
+            runs.append(s)
+        (out / f"{group}.json").write_text(json.dumps({
+            "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
+            "phi_commits": {d.name: [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
+                                                              "phi_scale_ratio")}
+                                     for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
+                            for d in dirs},
+            "diagnostics": {d.name: summarize_diagnostics(d) for d in dirs}}, indent=2, default=str))
+        console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
+
+
+def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
+    table = Table(title=f"campaign in {root}")
+    for col in ("group", "dir", "steps", "budget", "state", "last eval"):
+        table.add_column(col)
+    for r in plan:
+        rd = root / r["dir"]
+        steps, state = progress_of(rd)
+        evals = [e["eval_success_rate"] for e in read_metrics(rd / "metrics.jsonl")
+                 if "eval_success_rate" in e] if (rd / "metrics.jsonl").exists() else []
+        table.add_row(r["group"], r["dir"], f"{steps:,}", f"{int(r['steps']):,}", state,
+                      f"{evals[-1]:.2f}" if evals else "-")
+    return table
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", type=Path, default=Path.home() / "lesc-runs")
+    ap.add_argument("--plan", type=Path, default=DEFAULT_PLAN)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--only", nargs="*", help="only entries whose group or dir contains one of these strings")
+    ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--status", action="store_true")
+    args = ap.parse_args()
+    plan = load_plan(args.plan)
+    if args.only:
+        plan = [r for r in plan if any(s in r["group"] or s in r["dir"] for s in args.only)]
+    console = Console()
+    if args.status:
+        console.print(status_table(plan, args.root))
+        return
+    if not args.report_only:
+        run_all(plan, args.root, args.jobs, console)
+    report(plan, args.root, console)
+
+
+if __name__ == "__main__":
+    main()
