@@ -1,13 +1,16 @@
 """System benchmark (issue 4, SPEC §6): distributed vs serial throughput, planner latency, actor overhead.
 
-1. ``lesc train`` with 1 and 2 actors next to ``--serial``: env steps/s and learner updates/s in
-   the train phase, same env, preset and UTD.
+1. ``lesc train`` with 1 and 2 actors, and 2 actors with the split learner (issue 9), next to
+   ``--serial``: env steps/s and learner updates/s in the train phase, same env, preset and UTD, and
+   each component's achieved update ratio over its configured one.
 2. Planner select latency p50 / p99 at n_cov 20 / 40 / 60: in-process compute, and end to end
    from a client through a router to a planner session.
 3. Actor overhead: per-step time of the actor loop with Zenoh publishing + MCAP recording vs the
    in-memory transport without recording (p = 0, no planner).
 
     python bench/system.py --steps 20000
+    python bench/system.py --env lesc/AntMaze-v0 --steps 30000 --modes serial actors=2 actors=2,split \\
+        --skip-latency --out system_ant.json
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from lesc_core.config import RunConfig, resolve_config  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.transport import InMemoryTransport  # noqa: E402
 from services.cluster import free_port, run_cluster  # noqa: E402
-from services.runio import read_metrics  # noqa: E402
+from services.runio import find_checkpoint, read_metrics  # noqa: E402
 from services.serial import run_serial  # noqa: E402
 
 SCHEDULE = ["pretrain.episodes=4", "phi.round0_steps=1000", "value.pretrain_steps=500", "phi.round_interval=20",
@@ -52,18 +55,40 @@ def train_rates(run_dir: Path) -> dict[str, float]:
             "updates_per_s": (end["updates"] - start["updates"]) / dt, "train_s": dt}
 
 
-def bench_throughput(cfg: RunConfig, tmp: Path, console: Console) -> list[dict[str, object]]:
+def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
+    """Each component's updates per env step over the train phase, over its configured ratio (1.0 = exact),
+    from the final checkpoint (the low count is the low learner's own in a split run)."""
+    state = json.loads((find_checkpoint(run_dir) / "state.json").read_text())
+    if (run_dir / "low" / "checkpoints").exists():
+        state["updates"]["low"] = json.loads((find_checkpoint(run_dir / "low") / "state.json").read_text())[
+            "updates_low"]
+    trained = max(state["env_steps"] - state["train_start"], 1)
+    u = state["updates"]
+    return {"low": u.get("low", 0) / trained / cfg.utd.low, "v": u.get("v", 0) / trained / cfg.value.utd,
+            "rnd": u.get("rnd", 0) / state["env_steps"] / cfg.rnd.utd,
+            "high": u.get("high", 0) / trained * cfg.task.c}
+
+
+def bench_throughput(cfg: RunConfig, tmp: Path, console: Console, modes: list[str]) -> list[dict[str, object]]:
+    """``serial``, ``actors=N`` or ``actors=N,split`` (the low SAC in its own process)."""
     rows = []
-    for mode in ("serial", "actors=1", "actors=2"):
-        rd = tmp / mode.replace("=", "")
+    for mode in modes:
+        rd = tmp / mode.replace("=", "").replace(",", "-")
         t0 = time.monotonic()
         if mode == "serial":
             run_serial(cfg, rd, progress=False, checkpoint_every_s=-1)
         else:
-            run_cluster(cfg, rd, n_actors=int(mode.split("=")[1]), progress=False, timeout_s=1800)
+            n, *flags = mode.split("=")[1].split(",")
+            mcfg = cfg.model_copy(update={"system": cfg.system.model_copy(update={"learner_split": "split" in flags})})
+            run_cluster(mcfg, rd, n_actors=int(n), progress=False, timeout_s=3600)
         rates = train_rates(rd)
-        rows.append({"mode": mode, **rates, "wall_s": time.monotonic() - t0})
+        ratios = {f"ratio_{k}": v for k, v in achieved_ratios(rd, cfg).items()}
+        rows.append({"mode": mode, **rates, **ratios, "wall_s": time.monotonic() - t0})
         console.print(rows[-1])
+    serial = next((r for r in rows if r["mode"] == "serial"), None)
+    for r in rows:
+        if serial is not None:
+            r["vs_serial"] = float(r["env_steps_per_s"]) / float(serial["env_steps_per_s"])  # type: ignore[arg-type]
     return rows
 
 
@@ -202,17 +227,21 @@ def main() -> None:
     ap.add_argument("--queries", type=int, default=200)
     ap.add_argument("--episodes", type=int, default=6)
     ap.add_argument("--skip-throughput", action="store_true")
+    ap.add_argument("--skip-latency", action="store_true", help="only the throughput part")
+    ap.add_argument("--modes", nargs="+", default=["serial", "actors=1", "actors=2", "actors=2,split"])
+    ap.add_argument("--out", default="system.json", help="bench/results/<name>")
     args = ap.parse_args()
     console = Console()
     cfg = resolve_config({}, SCHEDULE, env=args.env, preset="lesc", max_env_steps=args.steps, seed=0, run="bench")
     out: dict[str, object] = {"machine": machine_info(), "env": args.env, "preset": "lesc", "utd_low": cfg.utd.low}
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        out["actor_overhead"] = bench_actor_overhead(cfg, args.episodes, tmp)
-        console.print(out["actor_overhead"])
-        out["planner_latency"] = bench_planner_latency(cfg, [20, 40, 60], args.queries)
+        if not args.skip_latency:
+            out["actor_overhead"] = bench_actor_overhead(cfg, args.episodes, tmp)
+            console.print(out["actor_overhead"])
+            out["planner_latency"] = bench_planner_latency(cfg, [20, 40, 60], args.queries)
         if not args.skip_throughput:
-            out["throughput"] = bench_throughput(cfg, tmp, console)
+            out["throughput"] = bench_throughput(cfg, tmp, console, args.modes)
     for name in ("planner_latency", "throughput"):
         rows = out.get(name) or []
         if rows:
@@ -222,7 +251,7 @@ def main() -> None:
             for r in rows:
                 t.add_row(*[f"{v:.3g}" if isinstance(v, float) else str(v) for v in r.values()])
             console.print(t)
-    dest = ROOT / "bench" / "results" / "system.json"
+    dest = ROOT / "bench" / "results" / args.out
     dest.write_text(json.dumps(out, indent=2))
     console.print(f"wrote {dest}")
 

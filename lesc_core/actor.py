@@ -92,6 +92,7 @@ class Actor:
         self.status: wire.LearnerStatus | None = None
         self.weights_version = -1
         self.phi_version = -1
+        self._weights_boot: str | None = None
         self.seq = 0
         self.steps_sent = 0
         self._learner_boot: str | None = None  # the learner process the in-flight count refers to
@@ -121,7 +122,9 @@ class Actor:
             header, tensors = wire.decode_weights(payload)
             if header.bundle != "actor" or header.obs_dim != self.obs_dim:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-            if header.version <= self.weights_version:
+            # versions grow within one learner process; a restarted learner (new boot) starts again from
+            # its checkpoint's versions, so its bundles are taken although their numbers are lower
+            if header.version <= self.weights_version and header.boot == self._weights_boot:
                 return False
             if self.flat:
                 load_into(self.flat_pi.net, tensors, "flat_actor")
@@ -132,11 +135,12 @@ class Actor:
                 load_into(self.phi.module, tensors, "phi")
                 for net in (self.hi_pi, self.lo_pi, self.phi):
                     net.sync()
-        except (wire.WireError, KeyError, RuntimeError) as exc:
+        except Exception as exc:  # noqa: BLE001 - a bad bundle is counted; the old weights stay (issue 10)
             self.counters["malformed_weights"] += 1
             self._last_error = str(exc)
             return False
         self.weights_version, self.phi_version = header.version, header.phi_version
+        self._weights_boot = header.boot
         return True
 
     def refresh(self) -> None:
@@ -152,7 +156,7 @@ class Actor:
         if st is not None:
             try:
                 self.status = wire.decode_json(st.payload, wire.LearnerStatus)
-            except wire.WireError:
+            except Exception:  # noqa: BLE001
                 self.counters["malformed_status"] += 1
 
     @property

@@ -111,6 +111,9 @@ class PhiLearner:
         self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
         self.device = torch.device(device)
         self.net = _seeded_mlp([obs_dim, *hidden, 2], seed).to(self.device)
+        # the φ everything outside the round sees (bundles, the replay's cache): ``net`` changes during a
+        # round, which runs in slices between other updates; ``commit()`` copies it here
+        self.committed = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self.phi_old: nn.Module | None = None
         self.rng = np.random.default_rng(seed + 17)
@@ -256,17 +259,28 @@ class PhiLearner:
         }
 
     def phi_numpy(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
-        """φ(obs): (N, D) → (N, 2) float32, batched, no grad. Pass it to ``EpisodeReplay.set_phi``."""
+        """φ(obs) of the network being trained: (N, D) → (N, 2) float32, batched, no grad."""
         return _batched_numpy(self.net, obs, self.device, chunk)
+
+    @torch.no_grad()
+    def commit(self) -> None:
+        """Make the trained network the committed φ (end of a round, after any alignment)."""
+        self.committed.load_state_dict(self.net.state_dict())
+
+    def committed_numpy(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """φ(obs) of the committed φ: (N, D) → (N, 2). Pass it to ``EpisodeReplay.set_phi``."""
+        return _batched_numpy(self.committed, obs, self.device, chunk)
 
     def weights_state_dict(self) -> Tensors:
         """Network tensors only, ``phi.<key>`` (the φ entry of both bundles, SPEC §5.6)."""
         return _module_tensors("phi", self.net)
 
     def state_dict(self) -> Tensors:
-        """``phi.*``, ``phi_opt.*``, ``phi_old.*`` (if frozen), ``phi_prio.values/seq``, ``phi_meta.round``.
+        """``phi.*``, ``phi_committed.*``, ``phi_opt.*``, ``phi_old.*`` (if frozen), ``phi_prio.values/seq``,
+        ``phi_meta.round``.
         The in-round anchor pools are not saved: after a restore, start a new round."""
-        sd = {**_module_tensors("phi", self.net), **_optim_tensors("phi_opt", self.opt)}
+        sd = {**_module_tensors("phi", self.net), **_optim_tensors("phi_opt", self.opt),
+              **_module_tensors("phi_committed", self.committed)}
         if self.phi_old is not None:
             sd.update(_module_tensors("phi_old", self.phi_old))
         sd["phi_prio.values"] = torch.from_numpy(self.prio.copy())
@@ -278,6 +292,9 @@ class PhiLearner:
         """Inverse of :meth:`state_dict`; a ``weights_state_dict`` (bundle) restores the network only."""
         _load_module("phi", self.net, sd)
         _load_optim("phi_opt", self.opt, sd)
+        # checkpoints from before the committed copy existed were taken with net = the committed φ
+        _load_module("phi_committed" if any(k.startswith("phi_committed.") for k in sd) else "phi",
+                     self.committed, sd)
         if any(k.startswith("phi_old.") for k in sd):
             self.phi_old = copy.deepcopy(self.net).requires_grad_(False)
             _load_module("phi_old", self.phi_old, sd)

@@ -155,6 +155,8 @@ class SystemConfig(_Section):
     planner_weights_every_s: float = 10.0
     serial_planner_sync_steps: int = Field(2000, ge=1, description="serial mode: planner refresh period")
     checkpoint_every_s: float = 600.0
+    learner_split: bool = Field(
+        False, description="distributed: run the low-level SAC in its own process (lesc low-learner, issue 9)")
 
 
 class RunConfig(_Section):

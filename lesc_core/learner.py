@@ -25,12 +25,12 @@ import torch
 
 from lesc_core import wire
 from lesc_core.assembly import EpisodeAssembler
-from lesc_core.bundles import pack
+from lesc_core.bundles import load_into, pack
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.config import RunConfig
 from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.factory import flat_sac, high_sac, low_sac
 from lesc_core.replay import Episode, EpisodeReplay
-from lesc_core.sac import SAC, SACConfig
 from lesc_core.transport import Message, Transport
 
 MetricsSink = Callable[[dict[str, Any]], None]
@@ -107,6 +107,14 @@ class Learner:
         self._sub_tx = transport.subscribe("transitions/*", maxsize=1024)
         self._sub_ep = transport.subscribe("episode/*", maxsize=1024)
         self._sub_eval = transport.subscribe("eval/*", maxsize=64)
+        # split learner (issue 9): the low SAC runs in a LowLearner process; this one folds its π_l into
+        # the actor bundle and its update count into the rate limit
+        self.split = config.system.learner_split and not serial and not self.flat
+        self.low_status: wire.LowLearnerStatus | None = None
+        self._low_version = 0
+        if self.split:
+            self._sub_low_w = transport.subscribe("weights/low", newest_only=True)
+            self._sub_low_st = transport.subscribe("status/lowlearner/0", newest_only=True)
         transport.serve("weights/actor/latest", lambda _q: self._latest.get("actor"))
         transport.serve("weights/planner/latest", lambda _q: self._latest.get("planner"))
         transport.serve("pool/manifest", lambda _q: wire.json.dumps(list(self.pool_ids)).encode())
@@ -117,19 +125,11 @@ class Learner:
     # ------------------------------------------------------------------ construction
     def _build_learners(self) -> None:
         cfg, D = self.cfg, self.D
-
-        def sac_cfg(section: Any, clamp: tuple[float | None, float | None]) -> SACConfig:
-            return SACConfig(hidden=tuple(section.hidden), lr=section.lr, batch_size=section.batch_size,
-                             gamma=cfg.gamma, polyak=section.polyak, alpha_init=section.alpha_init,
-                             auto_entropy=section.auto_entropy, fixed_alpha=section.fixed_alpha,
-                             target_clamp=clamp)
-
         if self.flat:
-            self.flat_sac = SAC(D + 2, self.act_low, self.act_high, sac_cfg(cfg.flat, (None, 0.0)))
+            self.flat_sac = flat_sac(cfg, D, self.act_low, self.act_high)
             return
-        box = np.full(2, cfg.high.action_scale, np.float32)
-        self.high = SAC(D + 2, -box, box, sac_cfg(cfg.high, (-float(self.T), 0.0)))
-        self.low = SAC(D + 4, self.act_low, self.act_high, sac_cfg(cfg.low, (None, 0.0)))
+        self.high = high_sac(cfg, D)
+        self.low = low_sac(cfg, D, self.act_low, self.act_high)
         self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
                               batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed)
         self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
@@ -137,7 +137,7 @@ class Learner:
         self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
                                   batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
                                   delta=cfg.value.delta, gamma=cfg.gamma)
-        self.replay.set_phi(self.phi.phi_numpy)
+        self.replay.set_phi(self.phi.committed_numpy)
 
     # ------------------------------------------------------------------ ingestion
     def _ingest_batch(self, msg: Message) -> None:
@@ -196,7 +196,10 @@ class Learner:
     def _drain(self) -> int:
         n = 0
         for msg in self._sub_tx.poll():
-            self._ingest_batch(msg)
+            try:
+                self._ingest_batch(msg)
+            except Exception as exc:  # noqa: BLE001 - one bad message must never stop the learner (issue 10)
+                self._malformed(msg.key, f"{type(exc).__name__}: {exc}")
             n += 1
         for s in self._decoded(self._sub_ep, wire.EpisodeSummary):
             self._log_episode(s)
@@ -207,7 +210,31 @@ class Learner:
                        "weights_version": r.weights_version})
         self.assembler.drop_stale(self.clock())
         self.counters["tx_dropped"] = self._sub_tx.dropped
+        if self.split:
+            self._drain_low()
         return n
+
+    def _drain_low(self) -> None:
+        """The low learner's status (its update count) and π_l (into ``self.low.actor``)."""
+        msg = self._sub_low_st.latest()
+        if msg is not None:
+            try:
+                self.low_status = wire.decode_json(msg.payload, wire.LowLearnerStatus)
+                self.updates["low"] = self.low_status.updates_low
+            except wire.WireError as exc:
+                self._malformed(msg.key, str(exc))
+        msg = self._sub_low_w.latest()
+        if msg is not None:
+            try:
+                header, tensors = wire.decode_weights(msg.payload)
+                if header.bundle != "low" or header.obs_dim != self.D:
+                    raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
+                load_into(self.low.actor, tensors, "lo_actor")
+            except (wire.WireError, KeyError, RuntimeError) as exc:
+                self._malformed(msg.key, str(exc))
+                return
+            self._low_version = header.version
+            self._dirty["actor"] = True
 
     def _log_episode(self, s: wire.EpisodeSummary) -> None:
         rec: dict[str, Any] = {"role": "actor", "id": s.actor, "env_steps": self.env_steps,
@@ -253,6 +280,9 @@ class Learner:
         key = "flat" if self.flat else "low"
         done = self.updates[key] - self.base_updates[key]
         allowed = max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
+        if self.split:  # the low learner keeps its own ratio base (it may have restarted)
+            covered = self.low_status.env_steps_covered if self.low_status else self.train_start
+            allowed = max(covered, self.train_start) + self.cfg.utd.rate_slack
         if self.idle_reason() is not None:
             allowed = max(allowed, self.env_steps + max(self.cfg.utd.rate_slack, self.T))
         return allowed
@@ -267,6 +297,8 @@ class Learner:
             return None
         if self.replay.n_train_episodes == 0:
             return "waiting for the first training episode"
+        if self.split:
+            return None if self.low_status is not None else "waiting for the low learner"
         key = "flat" if self.flat else "low"
         if self._owed(key, self.cfg.utd.low, self.train_start) == 0:
             return "waiting for env steps (no update owed)"
@@ -280,7 +312,7 @@ class Learner:
             env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
             p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
             buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
-            idle_reason=self.idle_reason(),
+            idle_reason=self.idle_reason(), train_start=self.train_start,
         )
 
     def publish_status(self) -> None:
@@ -290,10 +322,10 @@ class Learner:
     def actor_bundle(self) -> dict[str, np.ndarray]:
         if self.flat:
             return pack({"flat_actor": self.flat_sac.actor})
-        return pack({"hi_actor": self.high.actor, "lo_actor": self.low.actor, "phi": self.phi.net})
+        return pack({"hi_actor": self.high.actor, "lo_actor": self.low.actor, "phi": self.phi.committed})
 
     def planner_bundle(self) -> dict[str, np.ndarray]:
-        return pack({"phi": self.phi.net, "v": self.value.net, "rnd_predictor": self.rnd.predictor,
+        return pack({"phi": self.phi.committed, "v": self.value.net, "rnd_predictor": self.rnd.predictor,
                      "rnd_target": self.rnd.target})
 
     def _publish_weights(self, force: bool = False, bundles: tuple[str, ...] = ("actor", "planner")) -> None:
@@ -314,7 +346,8 @@ class Learner:
             self.versions["rnd"] = self.updates["rnd"]
             tensors = self.actor_bundle() if bundle == "actor" else self.planner_bundle()
             header = wire.WeightsHeader(
-                run=self.cfg.run, bundle=bundle, version=self.versions[bundle], phi_version=self.versions["phi"],
+                run=self.cfg.run, bundle=bundle, version=self.versions[bundle], boot=self.boot,
+                phi_version=self.versions["phi"],
                 rnd_version=self.versions["rnd"], v_version=self.versions["v"], env_steps=self.env_steps,
                 updates=sum(self.updates.values()), created_ns=time.time_ns(), config_hash=self.cfg.config_hash(),
                 obs_dim=self.D, act_dim=self.A,
@@ -395,14 +428,15 @@ class Learner:
                 info = {**info, **self.phi.align_to(obs, old)}
             info = {**info, **phi_move(old, self.phi.phi_numpy(obs))}
         # V and the φ cache move together: the buffer's cache switches to the new φ first.
-        self.replay.set_phi(self.phi.phi_numpy)
+        self.phi.commit()  # bundles carry the committed φ, labelled with its version, from here on
+        self.versions["phi"] += 1
+        self.replay.set_phi(self.phi.committed_numpy)
         left = catchup
         while left > 0:
             n = min(left, cfg.phi.slice_steps)
             self._update("v", n, count_as="v_offline")
             left -= n
             yield
-        self.versions["phi"] += 1
         self._dirty["actor"] = self._dirty["planner"] = True
         self.emit({"role": "learner", "event": "phi_commit", "phi_version": self.versions["phi"],
                    "env_steps": self.env_steps, "updates": sum(self.updates.values()),
@@ -460,7 +494,8 @@ class Learner:
         if self.flat:
             low_info = self._update("flat", self._owed("flat", cfg.utd.low, self.train_start))
         else:
-            low_info = self._update("low", self._owed("low", cfg.utd.low, self.train_start))
+            if not self.split:
+                low_info = self._update("low", self._owed("low", cfg.utd.low, self.train_start))
             if self.replay.n_high_transitions(self.c) >= cfg.high.min_transitions:
                 self._update("high", self._owed("high", 1.0 / self.c, self.train_start))
             self._update("rnd", self._owed("rnd", cfg.rnd.utd, 0))
@@ -513,7 +548,7 @@ class Learner:
         self._phi_round_due = bool(state.get("phi_round_due", False))
         self.rng.bit_generator.state = state["numpy_rng"]
         if not self.flat:
-            self.replay.set_phi(self.phi.phi_numpy)
+            self.replay.set_phi(self.phi.committed_numpy)
         if not with_buffer:
             self.base_steps, self.base_updates = self.env_steps, Counter(self.updates)
         elif not self.flat:  # re-offer the reloaded episodes to the planner's pool

@@ -9,7 +9,6 @@ bundle and ``min_pool_episodes`` episodes. The computation itself is
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 import traceback
@@ -79,7 +78,7 @@ class Planner:
             load_into(value.net, tensors, "v")
             load_into(rnd.predictor, tensors, "rnd_predictor")
             load_into(rnd.target, tensors, "rnd_target")
-        except (wire.WireError, KeyError, RuntimeError):
+        except Exception:  # noqa: BLE001 - counted as malformed; the old bundle stays in use
             self.counters["malformed_weights"] += 1
             return None
         return {"bundle": header.version, "phi": header.phi_version, "v": header.v_version, "rnd": header.rnd_version}
@@ -97,7 +96,7 @@ class Planner:
     def add_pool_episode(self, payload: bytes) -> bool:
         try:
             header, arrays = wire.decode_pool(payload, self.D)
-        except wire.WireError:
+        except Exception:  # noqa: BLE001 - a bad pool message is counted, never fatal (issue 10)
             self.counters["malformed_pool"] += 1
             return False
         self.pool[header.episode] = {"obs": arrays["obs"].astype(np.float32), "xy": arrays["xy"], "ver": -1}
@@ -116,8 +115,8 @@ class Planner:
         if not raw:
             return
         try:
-            ids = [str(i) for i in json.loads(raw)]
-        except (json.JSONDecodeError, TypeError):
+            ids = [str(i) for i in wire.loads_bounded(raw, "pool manifest")]
+        except (wire.WireError, TypeError):
             self.counters["malformed_manifest"] += 1
             return
         for eid in ids[-self.cfg.plan.pool_episodes:]:

@@ -40,6 +40,35 @@ class _Header(_Model):
         return super().model_dump(**kw)
 
 
+MAX_JSON_BYTES = 4_000_000  # a JSON payload or header larger than this is refused unparsed
+MAX_JSON_DEPTH = 32  # deeper nesting is refused before parsing (issue 10: a 6 KB nested header was fatal)
+_OPEN = np.zeros(256, np.int8)
+_OPEN[[ord("["), ord("{")]] = 1
+_OPEN[[ord("]"), ord("}")]] = -1
+
+
+def check_json_bounds(buf: bytes | str, what: str = "JSON") -> None:
+    """Refuse a JSON text that is too large or nested deeper than :data:`MAX_JSON_DEPTH`, before any parser
+    recurses into it. Brackets inside strings count too: no message of ours nests them that deep."""
+    raw = buf.encode() if isinstance(buf, str) else bytes(buf)
+    if len(raw) > MAX_JSON_BYTES:
+        raise WireError(f"{what} of {len(raw)} B exceeds {MAX_JSON_BYTES} B")
+    if raw.count(b"[") + raw.count(b"{") <= MAX_JSON_DEPTH:
+        return
+    depth = np.cumsum(_OPEN[np.frombuffer(raw, np.uint8)], dtype=np.int64)
+    if depth.size and int(depth.max()) > MAX_JSON_DEPTH:
+        raise WireError(f"{what} nested {int(depth.max())} deep (at most {MAX_JSON_DEPTH})")
+
+
+def loads_bounded(buf: bytes | str, what: str = "JSON") -> Any:
+    """``json.loads`` after :func:`check_json_bounds`; every failure is a :class:`WireError`."""
+    check_json_bounds(buf, what)
+    try:
+        return json.loads(buf)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise WireError(f"bad {what}: {exc}") from None
+
+
 # --------------------------------------------------------------------------- safetensors helpers
 def _read_header(buf: bytes) -> dict[str, Any]:
     if len(buf) < 8:
@@ -47,10 +76,7 @@ def _read_header(buf: bytes) -> dict[str, Any]:
     (n,) = struct.unpack("<Q", buf[:8])
     if n > len(buf) - 8 or n > 10_000_000:
         raise WireError(f"truncated safetensors buffer (header length {n} > {len(buf) - 8})")
-    try:
-        header = json.loads(buf[8 : 8 + n])
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise WireError(f"bad safetensors header: {exc}") from None
+    header = loads_bounded(buf[8 : 8 + n], "safetensors header")
     if not isinstance(header, dict):
         raise WireError("bad safetensors header: not an object")
     return header
@@ -91,8 +117,9 @@ def _parse_meta(model: type[M], raw: dict[str, str]) -> M:
 
 def _j(v: str) -> Any:
     try:
-        return json.loads(v)
-    except json.JSONDecodeError:
+        return loads_bounded(v, "header value")
+    except WireError:
+        check_json_bounds(v, "header value")  # a plain string is kept; a too-deep one is refused
         return v
 
 
@@ -177,8 +204,9 @@ def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, d
 class WeightsHeader(_Header):
     schema_: Literal["WeightsBundle/1"] = Field("WeightsBundle/1", alias="schema")
     run: str
-    bundle: Literal["actor", "planner"]
+    bundle: Literal["actor", "planner", "low"]
     version: int = Field(ge=0)
+    boot: str = ""  # the publishing learner process: versions only compare within one boot
     phi_version: int
     rnd_version: int = 0
     v_version: int = 0
@@ -317,6 +345,24 @@ class LearnerStatus(_Model):
     counters: dict[str, int] = Field(default_factory=dict)
     stop: bool = False
     idle_reason: str | None = None  # why the learner cannot progress on its own (None: it is working)
+    train_start: int = 0  # env steps stored when the train phase began (the UTD base)
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class LowLearnerStatus(_Model):
+    """Published by the low learner of a split learner (issue 9) at 10 Hz on ``status/lowlearner/0``."""
+
+    schema_: Literal["LowLearnerStatus/1"] = Field("LowLearnerStatus/1", alias="schema")
+    run: str
+    boot: str
+    env_steps: int  # steps of complete episodes in its replay (counted as the main learner counts them)
+    updates_low: int
+    env_steps_covered: int = 0  # the env steps its updates pay for at utd.low (the rate limit's base)
+    phi_version: int
+    weights_version: int
+    buffer_transitions: int = 0
+    counters: dict[str, int] = Field(default_factory=dict)
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
@@ -338,8 +384,11 @@ def encode_json(msg: BaseModel) -> bytes:
 
 def decode_json(buf: bytes, model: type[J]) -> J:
     """Validate a JSON control-plane payload; :class:`WireError` on any problem."""
+    check_json_bounds(buf, model.__name__)
     try:
         return model.model_validate_json(buf)
+    except RecursionError:
+        raise WireError(f"bad {model.__name__}: nested too deep") from None
     except ValidationError as exc:
         e = exc.errors()[0]
         raise WireError(f"bad {model.__name__}: {'.'.join(map(str, e['loc']))} {e['msg']}") from None

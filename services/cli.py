@@ -79,7 +79,8 @@ def train(
             from services.cluster import run_cluster
 
             out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
-                              stall_timeout_s=stall_timeout or None, fresh=fresh, force=force)
+                              stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
+                              save_buffer=save_buffer)
     except (CheckpointError, FileNotFoundError) as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
@@ -174,18 +175,28 @@ def learner(
     seed: SeedOpt = None,
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Resume even if the configuration changed.")] = False,
+    save_buffer: Annotated[bool, typer.Option("--save-buffer", help="Checkpoint the replay buffer too.")] = False,
 ) -> None:
     """The learner process: replay, all networks, phases, UTD, checkpoints."""
-    from services.checkpoints import CheckpointError
-    from services.processes import run_learner
+    from services.processes import exit_on_error, run_learner
 
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
-    try:
-        code = run_learner(cfg, connect, rd, resume=resume, force=force)
-    except CheckpointError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
-    raise typer.Exit(code)
+    raise typer.Exit(exit_on_error("learner", run_learner, cfg, connect, rd, resume=resume, force=force,
+                                   save_buffer=save_buffer))
+
+
+@app.command("low-learner")
+def low_learner(
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
+    seed: SeedOpt = None,
+    resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
+) -> None:
+    """The low-level SAC of a split learner (system.learner_split): its own replay, π_l, the φ cache."""
+    from services.processes import exit_on_error, run_low_learner
+
+    cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
+    raise typer.Exit(exit_on_error("lowlearner", run_low_learner, cfg, connect, rd, resume=resume))
 
 
 @app.command()
@@ -195,10 +206,10 @@ def planner(
     seed: SeedOpt = None,
 ) -> None:
     """The landmark-planner process: answers planner/select."""
-    from services.processes import run_planner
+    from services.processes import exit_on_error, run_planner
 
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
-    raise typer.Exit(run_planner(cfg, connect, rd))
+    raise typer.Exit(exit_on_error("planner", run_planner, cfg, connect, rd))
 
 
 @app.command()
@@ -211,10 +222,11 @@ def actor(
     record: Annotated[bool, typer.Option("--record/--no-record", help="Write MCAP recordings.")] = True,
 ) -> None:
     """An environment actor (or, with --eval, the evaluator)."""
-    from services.processes import run_actor
+    from services.processes import exit_on_error, run_actor
 
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
-    raise typer.Exit(run_actor(cfg, connect, rd, actor_id, eval_mode=eval_, record=record))
+    raise typer.Exit(exit_on_error("evaluator" if eval_ else "actor", run_actor, cfg, connect, rd, actor_id,
+                                   eval_mode=eval_, record=record))
 
 
 @app.command()

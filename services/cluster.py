@@ -2,7 +2,8 @@
 
 Each role is a subprocess running the same ``lesc <role>`` command docker-compose runs. The
 launcher writes ``cluster.json``, shows one live status view fed by the roles' ``status/**``
-messages, restarts actors that die (bounded retries), stops the run if the learner dies or makes no progress for
+messages, restarts actors, the planner and a learner that die (bounded retries; the learner from its newest valid
+checkpoint), stops the run if the learner keeps dying or makes no progress for
 ``--stall-timeout`` seconds, and shuts everything down at the step budget or on Ctrl-C (SIGTERM, then
 SIGKILL after 10 s).
 """
@@ -31,6 +32,7 @@ from services.runio import write_config
 from services.zenoh_transport import ZenohTransport
 
 MAX_ACTOR_RESTARTS = 5
+MAX_LEARNER_RESTARTS = 3
 
 
 def free_port() -> int:
@@ -81,7 +83,8 @@ def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child
     counters = lrn.get("counters", {})
     drops = sum(v for k, v in counters.items() if "drop" in k or "malformed" in k or "gap" in k)
     for name, child in children.items():
-        st = statuses.get("evaluator/0" if name == "evaluator" else name.replace("-", "/", 1), {})
+        key = {"evaluator": "evaluator/0", "lowlearner": "lowlearner/0"}.get(name, name.replace("-", "/", 1))
+        st = statuses.get(key, {})
         state = "up" if child.alive() else f"exit {child.exit_codes[-1] if child.exit_codes else '?'}"
         note = ""
         if name == "learner":
@@ -90,6 +93,8 @@ def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child
         elif name == "planner":
             pst = statuses.get("planner/0", {})
             note = f"pool {pst.get('pool_episodes', 0)} eps" + ("" if pst.get("ready") else " · warming")
+        elif name == "lowlearner":
+            note = f"low updates {st.get('updates_low', 0):,} · φ{st.get('phi_version', '?')}"
         elif name == "evaluator":
             last = st.get("last_eval_success")
             note = f"eval {last:.2f}" if last is not None else "no eval yet"
@@ -127,7 +132,8 @@ class ProgressWatch:
 
 def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
                 resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
-                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False) -> dict[str, Any]:
+                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False,
+                save_buffer: bool = False) -> dict[str, Any]:
     """Launch and supervise the cluster; returns the learner's last status.
 
     ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
@@ -140,10 +146,15 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     logs = run_dir / "logs"
     children: dict[str, Child] = {
         "router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
-    learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else [])
+    learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else []) + (
+        ["--save-buffer"] if save_buffer else [])
     children["learner"] = Child("learner", role_argv("learner", endpoint, run_dir, learner_extra), logs / "learner.out")
     if cfg.algo != "flat":
         children["planner"] = Child("planner", role_argv("planner", endpoint, run_dir), logs / "planner.out")
+    if cfg.system.learner_split and cfg.algo != "flat":
+        low_extra = ["--resume", resume] if resume else []
+        children["lowlearner"] = Child("lowlearner", role_argv("low-learner", endpoint, run_dir, low_extra),
+                                       logs / "lowlearner.out")
     for k in range(n_actors):
         children[f"actor-{k}"] = Child(f"actor-{k}", role_argv("actor", endpoint, run_dir, ["--actor-id", str(k)]),
                                        logs / f"actor-{k}.out")
@@ -178,13 +189,16 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                         if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
                             st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
                         else:
-                            st = json.loads(msg.payload)
+                            st = wire.loads_bounded(msg.payload, "status")
                         if isinstance(st, dict):
                             statuses[name] = st
-                    except (ValueError, IndexError):  # WireError is a ValueError
+                    except Exception:  # noqa: BLE001, S112 - no status message may stop the supervisor (issue 10)
                         continue
                 if progress:
-                    live.update(_status_table(statuses, children, cfg, t_start))
+                    try:
+                        live.update(_status_table(statuses, children, cfg, t_start))
+                    except Exception:  # noqa: BLE001 - odd values in a status never stop the supervisor
+                        statuses = {k: v for k, v in statuses.items() if k == "learner/0"}
                 lrn = statuses.get("learner/0", {})
                 if lrn.get("phase") == "done" or lrn.get("stop"):
                     reason = "budget"
@@ -192,10 +206,20 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                 learner = children["learner"]
                 if not learner.alive():
                     code = learner.proc.returncode if learner.proc else None
-                    reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
-                    break
+                    if learner.restarts >= MAX_LEARNER_RESTARTS or code == 2:  # 2: a checkpoint it cannot use
+                        reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
+                        break
+                    # issue 10: a dead learner comes back from its newest valid checkpoint; the actors see
+                    # its new boot id and restart their in-flight count
+                    learner.exit_codes.append(code if code is not None else -1)
+                    learner.restarts += 1
+                    if any((run_dir / "checkpoints").glob("ckpt-*")) and "--resume" not in learner.argv:
+                        learner.argv += ["--resume", "latest"]
+                    learner.start()
+                    cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
+                    (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
                 for name, child in children.items():
-                    if name.startswith("actor-") or name in ("evaluator", "planner"):
+                    if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
                         if not child.alive() and child.proc is not None:
                             child.exit_codes.append(child.proc.returncode)
                             if child.restarts < MAX_ACTOR_RESTARTS:

@@ -6,9 +6,12 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import sys
 import threading
 import time
+import traceback
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,13 +22,33 @@ from lesc_core import wire
 from lesc_core.actor import Actor
 from lesc_core.config import RunConfig
 from lesc_core.learner import Learner
+from lesc_core.low_learner import LowLearner
 from lesc_core.planner import Planner
-from services.checkpoints import load_checkpoint, resume_checkpoint, save_checkpoint
+from services.checkpoints import CheckpointError, load_checkpoint, resume_checkpoint, save_checkpoint
 from services.recording import McapRecorder
 from services.runio import MetricsWriter, write_config
 from services.zenoh_transport import ZenohTransport
 
 STOP_GRACE_S = 10.0
+
+
+def exit_on_error(role: str, fn: Callable[..., int], *args: Any, **kwargs: Any) -> int:
+    """Run a role's loop. An uncaught exception is logged and ends the process at once with ``os._exit``
+    (2 for a checkpoint problem, with its message; 1 otherwise, with the traceback): an open zenoh
+    session's threads would otherwise keep the process, and its liveliness token, alive (issue 10)."""
+    try:
+        return fn(*args, **kwargs)
+    except KeyboardInterrupt:
+        os._exit(130)
+    except CheckpointError as exc:
+        logging.getLogger(f"lesc.{role}").error("%s", exc)
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        os._exit(2)
+    except BaseException:  # noqa: BLE001 - whatever it is, the process must not linger
+        logging.getLogger(f"lesc.{role}").exception("fatal error; exiting")
+        traceback.print_exc()
+        sys.stderr.flush()
+        os._exit(1)
 
 
 def install_stop_handlers() -> threading.Event:
@@ -70,7 +93,7 @@ class _Control:
 
 # ---------------------------------------------------------------------------------------- learner
 def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
-                stop: threading.Event | None = None, force: bool = False) -> int:
+                stop: threading.Event | None = None, force: bool = False, save_buffer: bool = False) -> int:
     stop = stop or install_stop_handlers()
     log = setup_logging(run_dir, "learner", "0")
     torch.set_num_threads(cfg.torch_threads)
@@ -94,9 +117,18 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             log.warning("no checkpoint to resume (%s); starting fresh", exc)
         else:
             tensors, state = load_checkpoint(ckpt, verify=False)
-            learner.load_state_dict(tensors, state, with_buffer=False)
-            log.info("resumed from %s at %d env steps", ckpt, learner.env_steps)
+            with_buffer = (ckpt / "buffer.npz").exists()
+            if with_buffer:
+                learner.replay.load_npz(str(ckpt / "buffer.npz"))
+            learner.load_state_dict(tensors, state, with_buffer=with_buffer)
+            log.info("resumed from %s at %d env steps (%s buffer)", ckpt, learner.env_steps,
+                     "with its" if with_buffer else "without a")
     control.counters = learner.counters
+
+    def checkpoint() -> None:
+        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
+        save_checkpoint(run_dir, *learner.state_dict(), extra=extra, config=cfg.model_dump(mode="json"))
+
     last_ckpt = time.monotonic()
     log.info("learner up, phase %s", learner.phase)
     while not stop.is_set() and not control.stop_requested():
@@ -107,12 +139,50 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             learner.publish_status()
             break
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
-            save_checkpoint(run_dir, *learner.state_dict(), config=cfg.model_dump(mode="json"))
+            checkpoint()
             last_ckpt = time.monotonic()
         if time.perf_counter() - t0 < 0.002:
             time.sleep(0.005)  # idle: nothing arrived and nothing owed
-    save_checkpoint(run_dir, *learner.state_dict(), config=cfg.model_dump(mode="json"))
+    checkpoint()
     log.info("final checkpoint at %d env steps; counters %s", learner.env_steps, dict(learner.counters))
+    metrics.close()
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- low learner
+def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
+                    stop: threading.Event | None = None) -> int:
+    """``lesc low-learner``: the low-level SAC of a split learner (issue 9), checkpointed in ``low/``."""
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "lowlearner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("lowlearner", "0")
+    control = _Control(tx)
+    metrics = MetricsWriter(run_dir / "metrics.jsonl", role="lowlearner")
+    low = LowLearner(cfg, tx, metrics=metrics)
+    ckpt_dir = run_dir / "low"
+    if resume:
+        try:
+            ckpt = resume_checkpoint(ckpt_dir, resume, cfg.model_dump(mode="json"), note=log.warning)
+        except FileNotFoundError as exc:
+            log.warning("no low-learner checkpoint to resume (%s); starting fresh", exc)
+        else:
+            low.load_state_dict(*load_checkpoint(ckpt, verify=False))
+            log.info("resumed from %s at %d updates", ckpt, low.updates_low)
+    control.counters = low.counters
+    last_ckpt = time.monotonic()
+    while not stop.is_set() and not control.stop_requested():
+        if low.main is not None and low.main.stop:
+            break
+        if low.pump() == 0:
+            time.sleep(0.005)
+        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
+            save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
+            last_ckpt = time.monotonic()
+    save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
+    log.info("low learner stopping at %d updates; counters %s", low.updates_low, dict(low.counters))
     metrics.close()
     tx.close(timeout=3.0)
     return 0

@@ -111,3 +111,45 @@ def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path) -> Non
     assert out["learner"]["episodes_train"] >= 2
     assert wire.LearnerStatus.model_validate(out["learner"]).idle_reason == "done"
 
+
+
+def test_a_killed_learner_is_restarted_and_the_run_goes_on(tmp_path: Path) -> None:
+    """issue 10: kill -9 of the learner mid-run; lesc train restarts it from its checkpoint (with the
+    buffer), the actors take the new learner's (lower-numbered) bundles, and the run reaches its budget."""
+    import os
+    import signal
+    import time
+
+    from services.runio import read_metrics
+
+    sets = ["pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "phi.round_interval=4",
+            "phi.steps_per_round=100", "value.catchup_steps=50", "explore.hl_warmup_episodes=2",
+            "plan.min_pool_episodes=2", "utd.rate_slack=300", "env_kwargs.max_episode_steps=100",
+            "eval.every=100000", "system.checkpoint_every_s=2"]
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
+            "--max-env-steps", "4000", "--router", f"tcp/127.0.0.1:{free_port()}", "--run-dir", str(run_dir),
+            "--no-progress", "--save-buffer", "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 200
+        while time.monotonic() < deadline:
+            m = run_dir / "metrics.jsonl"
+            if m.exists() and sum(r.get("kind") == "train" for r in read_metrics(m)) >= 6 and any(
+                    (run_dir / "checkpoints").glob("ckpt-*")):
+                break
+            time.sleep(0.5)
+        else:
+            raise AssertionError("the run did not reach 6 training episodes")
+        pid = json.loads((run_dir / "cluster.json").read_text())["pids"]["learner"]
+        os.kill(pid, signal.SIGKILL)
+        out_s, err_s = proc.communicate(timeout=400)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out_s[-2000:] + err_s[-2000:]
+    out = json.loads(out_s[out_s.index("{"):])
+    assert out["reason"] == "budget" and out["restarts"].get("learner") == 1
+    assert out["learner"]["env_steps"] >= 4000
+    log = (run_dir / "logs" / "learner-0.log").read_text()
+    assert "with its buffer" in log

@@ -1,0 +1,88 @@
+"""The split learner (issue 9): the low SAC in a LowLearner, everything else in the main Learner.
+
+In memory: the two cores see the same stream, the low learner follows φ commits (its φ cache equals the
+main learner's), the main learner runs no low update itself, counts the low learner's updates in its
+rate limit and ships its π_l in the actor bundle. Across processes: ``lesc train`` with
+``system.learner_split`` trains to its budget with the low-level ratio kept."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lesc_core import wire
+from lesc_core.actor import Actor
+from lesc_core.bundles import unpack
+from lesc_core.learner import Learner
+from lesc_core.low_learner import LowLearner
+from lesc_core.transport import InMemoryTransport
+from services.cluster import free_port
+from tests.test_roles import make_cfg
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_split_learner_in_memory() -> None:
+    cfg = make_cfg("system.learner_split=true", "utd.profile=paper", "system.actor_weights_every_s=0",
+                   "system.planner_weights_every_s=0")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False)
+    low = LowLearner(cfg, tx)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    weights = tx.subscribe("weights/actor", newest_only=True)
+    for _ in range(400):
+        actor.run_episode()
+        learner.pump(max_slices=1000)
+        for _ in range(20):
+            low.pump()
+        learner.pump(max_slices=1000)
+        if learner.episodes_train >= 6 and learner.versions["phi"] >= 2:
+            break
+    for _ in range(20):  # let the low learner see the last bundle and pay what it owes
+        low.pump()
+    learner.pump(max_slices=0)
+    assert learner.phase == "train" and learner.episodes_train >= 6
+    assert low.updates_low > 0 and learner.low.updates == 0  # every low update ran in the low learner
+    assert learner.updates["low"] == low.updates_low
+    assert low.updates_low == int(cfg.utd.low * (low.env_steps - learner.train_start))  # owed, all paid
+    st = learner.status()
+    assert st.env_steps_allowed == low.env_steps_covered() + cfg.utd.rate_slack
+    # φ: the low learner follows every commit and its cache matches the main learner's
+    assert low.phi_version == learner.versions["phi"] >= 2
+    slots = learner.replay.all_slots()
+    np.testing.assert_allclose(low.replay.phi[slots], learner.replay.phi[slots], atol=1e-5)
+    # the actor bundle carries the low learner's π_l
+    low.publish_weights()
+    learner.pump(max_slices=1000)
+    _h, tensors = wire.decode_weights(weights.latest().payload)
+    got = unpack(tensors, "lo_actor")
+    for k, v in low.low.actor.state_dict().items():
+        torch.testing.assert_close(got[k], v)
+
+
+def test_split_learner_across_processes(tmp_path: Path) -> None:
+    sets = ["system.learner_split=true", "utd.profile=paper", "pretrain.episodes=4", "phi.round0_steps=300",
+            "phi.steps_per_round=200", "phi.round_interval=4", "value.pretrain_steps=100", "value.catchup_steps=50",
+            "plan.min_pool_episodes=2", "eval.every=100000", "explore.hl_warmup_episodes=2",
+            "env_kwargs.max_episode_steps=100", "utd.rate_slack=200"]
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "2",
+            "--max-env-steps", "3000", "--router", f"tcp/127.0.0.1:{free_port()}", "--run-dir", str(run_dir),
+            "--no-progress", "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=400)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = json.loads(proc.stdout[proc.stdout.index("{"):])
+    lrn = out["learner"]
+    assert out["reason"] == "budget" and lrn["env_steps"] >= 3000
+    trained = lrn["env_steps"] - lrn["train_start"]
+    # the rate limit lets actors run at most rate_slack plus one episode per actor ahead of the low learner
+    assert 0 <= trained - lrn["updates"]["low"] <= 200 + 2 * 100 + 25, (lrn["updates"], trained)
+    assert (run_dir / "low" / "checkpoints" / "latest").exists()
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    follows = [r for r in rows if r.get("event") == "phi_follow"]
+    assert follows and follows[-1]["phi_version"] >= 2
