@@ -170,7 +170,8 @@ class RunConfig(_Section):
     max_env_steps: int = Field(1_000_000, ge=1)
     buffer_transitions: int = Field(1_000_000, ge=1000)
     gamma: float = Field(0.99, gt=0, lt=1)
-    device: str = "cpu"
+    device: str = Field("cpu", pattern=r"^(cpu|cuda(:\d+)?)$",
+                        description="the learner's networks and batches: cpu, cuda or cuda:N")
     torch_threads: int = Field(1, ge=1)
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     task: TaskConfig = Field(default_factory=TaskConfig)
@@ -272,6 +273,13 @@ def resolve_config(
             loc = ".".join(str(p) for p in err["loc"]) or "<config>"
             lines.append(f"  {loc}: {err['msg']} (got {err.get('input')!r})")
         raise ConfigError("invalid configuration:\n" + "\n".join(lines)) from None
+    if cfg.device.startswith("cuda"):
+        import torch
+
+        index = int(cfg.device.split(":")[1]) if ":" in cfg.device else 0
+        if not torch.cuda.is_available() or index >= torch.cuda.device_count():
+            raise ConfigError(f"device={cfg.device}: no such CUDA device here "
+                              f"({torch.cuda.device_count()} visible); use device=cpu")
     return fit_budget(cfg, warn)
 
 

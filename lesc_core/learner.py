@@ -131,12 +131,13 @@ class Learner:
         self.high = high_sac(cfg, D)
         self.low = low_sac(cfg, D, self.act_low, self.act_high)
         self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
-                              batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed)
+                              batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed,
+                              device=cfg.device)
         self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
-                              seed=cfg.seed + 1)
+                              seed=cfg.seed + 1, device=cfg.device)
         self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
                                   batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
-                                  delta=cfg.value.delta, gamma=cfg.gamma)
+                                  delta=cfg.value.delta, gamma=cfg.gamma, device=cfg.device)
         self.replay.set_phi(self.phi.committed_numpy)
 
     # ------------------------------------------------------------------ ingestion

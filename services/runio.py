@@ -72,23 +72,33 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 class MetricsWriter:
-    """Appends one flat JSON object per line; every record gets ``time`` and a default ``role``."""
+    """Appends one flat JSON object per line; every record gets ``time`` and a default ``role``. With
+    ``tensorboard`` (the default) the numeric fields also go to ``tensorboard/<role>-<id>/`` beside it."""
 
-    def __init__(self, path: Path, role: str = "learner", ident: str = "0") -> None:
+    def __init__(self, path: Path, role: str = "learner", ident: str = "0", tensorboard: bool = True) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self._f = path.open("a", buffering=1)
         self._lock = threading.Lock()
         self.role, self.ident = role, ident
         self.last: dict[str, dict[str, Any]] = {}
+        self._tb = None
+        if tensorboard:
+            from services.tensorboard_sink import TensorBoardSink
+
+            self._tb = TensorBoardSink(path.parent / "tensorboard" / f"{role}-{ident}")
 
     def __call__(self, record: dict[str, Any]) -> None:
         rec = {"time": time.time(), "role": self.role, "id": self.ident, **record}
         with self._lock:
             self._f.write(json.dumps(rec, default=float) + "\n")
+            if self._tb is not None:
+                self._tb(rec)
         self.last[str(rec.get("event") or rec["role"])] = rec
 
     def close(self) -> None:
         self._f.close()
+        if self._tb is not None:
+            self._tb.close()
 
 
 def read_metrics(path: Path) -> list[dict[str, Any]]:
