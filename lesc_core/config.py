@@ -154,7 +154,7 @@ class SystemConfig(_Section):
     actor_weights_every_s: float = 2.0
     planner_weights_every_s: float = 10.0
     serial_planner_sync_steps: int = Field(2000, ge=1, description="serial mode: planner refresh period")
-    checkpoint_every_s: float = 600.0
+    checkpoint_every_s: float = Field(600.0, gt=0, description="seconds between periodic checkpoints")
     learner_split: bool = Field(
         False, description="distributed: run the low-level SAC in its own process (lesc low-learner, issue 9)")
 

@@ -81,7 +81,7 @@ def train(
             out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
                               stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
                               save_buffer=save_buffer)
-    except (CheckpointError, FileNotFoundError) as exc:
+    except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
     console.print_json(json.dumps(out, default=str))
@@ -260,12 +260,20 @@ def replay(
 def recover(
     files: Annotated[list[Path], typer.Argument(help="Crashed .mcap.part files.")],
 ) -> None:
-    """Rewrite crashed .mcap.part recordings as complete .mcap files."""
+    """Rewrite crashed .mcap.part recordings (or cut .mcap files) as complete .mcap files; inputs are kept."""
     from services.recording import recover as recover_file
 
+    failed = 0
     for f in files:
-        rep = recover_file(f)
+        try:
+            rep = recover_file(f)
+        except (OSError, RuntimeError) as exc:
+            console.print(f"[red]error:[/red] {f}: {exc}")
+            failed += 1
+            continue
         console.print(f"{f}: kept {rep.kept} messages -> {rep.out_path}")
+    if failed:
+        raise typer.Exit(1)
 
 
 @app.command()

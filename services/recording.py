@@ -214,15 +214,25 @@ class RecoverReport:
 
 
 def recover(part_path: Path, record_size_limit: int = 1 << 30) -> RecoverReport:
-    """Rewrite the complete chunks of a ``.part`` file to ``.mcap``; delete the ``.part`` once verified.
+    """Rewrite the complete chunks of a crashed recording as a complete ``.mcap``. The input is never
+    deleted: ``X.mcap.part`` becomes ``X.mcap`` with the original kept as ``X.mcap.part.orig`` (which
+    readers skip); any other file ``X.mcap`` is rewritten to ``X.recovered.mcap`` beside it.
 
     Streams the records (schemas, channels, messages and metadata inside complete, CRC-valid chunks)
     until the truncation, rewrites them to a fresh file, checks that a seeking reader sees exactly the
-    kept messages and only then renames it into place and removes the ``.part``.
+    kept messages and only then renames it into place. An existing output is never overwritten.
     """
     part_path = Path(part_path)
     name = part_path.name
-    out_path = part_path.with_name(name[: -len(".part")] if name.endswith(".part") else name + ".mcap")
+    if not part_path.is_file():
+        raise FileNotFoundError(f"no recording at {part_path}")
+    if name.endswith(".mcap.part"):
+        out_path = part_path.with_name(name[: -len(".part")])
+    else:
+        stem = name[: -len(".mcap")] if name.endswith(".mcap") else name
+        out_path = part_path.with_name(stem + ".recovered.mcap")
+    if out_path.exists():
+        raise FileExistsError(f"{out_path} already exists; move it away to recover {part_path} again")
     tmp_path = out_path.with_name(out_path.name + ".tmp")
     size = part_path.stat().st_size
     kept, good_offset, error = 0, 0, ""
@@ -263,7 +273,8 @@ def recover(part_path: Path, record_size_limit: int = 1 << 30) -> RecoverReport:
         tmp_path.unlink()
         raise RuntimeError(f"recovered file has {verified} messages, expected {kept}; kept {part_path}")
     os.replace(tmp_path, out_path)
-    part_path.unlink()
+    if name.endswith(".mcap.part"):
+        os.replace(part_path, part_path.with_name(name + ".orig"))
     return RecoverReport(kept=kept, lost_bytes=size - good_offset, out_path=out_path, error=error)
 
 
@@ -271,20 +282,28 @@ def recover(part_path: Path, record_size_limit: int = 1 << 30) -> RecoverReport:
 def read_messages(path: Path) -> Iterator[tuple[str, dict[str, Any], int]]:
     """Yield ``(topic, decoded JSON, log_time)`` from a finished ``.mcap`` or a (truncated) ``.part``.
 
-    ``.part`` files are streamed in file order and end quietly at the first incomplete record.
+    ``.part`` files, and ``.mcap`` files a seeking reader cannot read to the end (truncated), are
+    streamed in file order and end quietly at the first incomplete record.
     """
     path = Path(path)
-    with open(path, "rb") as f:
-        if path.name.endswith(".part"):
-            messages = NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False)
-        else:
-            messages = make_reader(f).iter_messages()
+    done = 0
+    if not path.name.endswith(".part"):
         try:
-            for _schema, channel, message in messages:
-                yield channel.topic, json.loads(message.data), message.log_time
-        except Exception:  # noqa: BLE001 - the truncation point of a .part file
-            if not path.name.endswith(".part"):
-                raise
+            with open(path, "rb") as f:
+                for _schema, channel, message in make_reader(f).iter_messages():
+                    yield channel.topic, json.loads(message.data), message.log_time
+                    done += 1
+            return
+        except Exception:  # noqa: BLE001 - no summary or a cut file: stream what is complete instead
+            pass
+    with open(path, "rb") as f:
+        messages = NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False)
+        try:
+            for k, (_schema, channel, message) in enumerate(messages):
+                if k >= done:
+                    yield channel.topic, json.loads(message.data), message.log_time
+        except Exception:  # noqa: BLE001 - the truncation point
+            return
 
 
 def _expand(paths: Iterable[Path]) -> list[Path]:

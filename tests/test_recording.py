@@ -165,7 +165,7 @@ def test_kill_and_recover(tmp_path: Path) -> None:
     assert report.kept == 3 * (STEPS + 1)
     assert report.lost_bytes == 0  # the lost steps never left the writer's memory
     assert report.out_path == tmp_path / "r1_actor0_b00t_0000.mcap"
-    assert not part.exists()
+    assert not part.exists() and part.with_name(part.name + ".orig").stat().st_size > 0  # input kept aside
     assert count(report.out_path) == {"/lesc/step": 3 * STEPS, "/lesc/episode": 3}
     with open(report.out_path, "rb") as f:
         meta = list(make_reader(f).iter_metadata())
@@ -188,6 +188,26 @@ def test_recover_truncated_mid_chunk(tmp_path: Path) -> None:
     # A short read inside a record surfaces as struct.error, not EndOfFile: recover catches both.
     assert report.lost_bytes == 30 and report.error
     assert count(report.out_path)["/lesc/episode"] == 3
+
+
+def test_recover_keeps_its_input_and_never_overwrites(tmp_path: Path) -> None:
+    """issue 10: `lesc recover X.mcap` wrote X.mcap.mcap and deleted X.mcap."""
+    rec = recorder(tmp_path)
+    for k in range(3):
+        write_episode(rec, k)
+    rec.close()
+    final = rec.finished[0]
+    cut = final.with_name("cut.mcap")
+    data = final.read_bytes()
+    cut.write_bytes(data[: len(data) // 3])  # a .mcap cut short: no summary, no footer
+    streamed = list(read_messages(cut))  # readers fall back to streaming what is complete
+    assert 0 < len(streamed) < 3 * (STEPS + 1)
+    report = recover(cut)
+    assert report.out_path == tmp_path / "cut.recovered.mcap" and cut.read_bytes() == data[: len(data) // 3]
+    assert report.kept == len(streamed)
+    with pytest.raises(FileExistsError, match="already exists"):
+        recover(cut)
+    assert recover(final).kept == 3 * (STEPS + 1) and final.exists()
 
 
 def test_summarise(tmp_path: Path) -> None:
