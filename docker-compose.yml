@@ -11,6 +11,11 @@
 # Clients wait for the router forever (connect/timeout_ms -1), so start order does not matter;
 # shared memory is off (deploy/zenoh-client.json5), so no shm_size is needed.
 # `$$` below is compose's escape for a literal `$` that the container's shell expands.
+#
+# Authenticated by default (issue 10): every role logs in to the router as its own user and the router
+# enforces the ACL of services/zenoh_auth.py. Make the credentials once, before the first `up`:
+#   lesc auth init deploy/secrets --mount /secrets
+# (deploy/secrets/ is git-ignored; each service reads /secrets/<role>.json5 through LESC_ZENOH_CONFIG).
 
 x-image: &image
   build:
@@ -25,11 +30,15 @@ x-client: &client
   depends_on: [router]     # only ordering; clients would wait for the router anyway
   volumes:
     - runs:/runs
+    - ./deploy/secrets:/secrets:ro
 
 services:
   router:
     <<: *image
     command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    environment: {LESC_ZENOH_CONFIG: /secrets/router.json5}
+    volumes:
+      - ./deploy/secrets:/secrets:ro
     ports:
       - "7447:7447"        # for roles on other hosts: lesc actor --connect tcp/THIS_HOST:7447
     restart: unless-stopped
@@ -40,12 +49,14 @@ services:
     # with none yet, logs a warning and starts fresh).
     command: ["learner", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
               "--config", "/app/deploy/configs/pointmaze.yaml", "--resume", "latest"]
+    environment: {LESC_ZENOH_CONFIG: /secrets/learner.json5}
     restart: on-failure:3  # exit 0 at the step budget is final; a crash restarts it
 
   planner:
     <<: *client
     command: ["planner", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
               "--config", "/app/deploy/configs/pointmaze.yaml"]
+    environment: {LESC_ZENOH_CONFIG: /secrets/planner.json5}
     restart: on-failure
 
   actor:
@@ -61,6 +72,7 @@ services:
         ACTOR_ID="$${ACTOR_ID:-$$(hostname | cksum | cut -d ' ' -f 1)}";
         exec lesc actor --connect tcp/router:7447 --run-dir /runs/pointmaze
         --config /app/deploy/configs/pointmaze.yaml --actor-id "$$ACTOR_ID"
+    environment: {LESC_ZENOH_CONFIG: /secrets/actor.json5}
     deploy:
       replicas: 2          # `lesc train --actors 2`; override with --scale actor=N
     restart: on-failure
@@ -69,6 +81,7 @@ services:
     <<: *client
     command: ["actor", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
               "--config", "/app/deploy/configs/pointmaze.yaml", "--actor-id", "0", "--eval"]
+    environment: {LESC_ZENOH_CONFIG: /secrets/evaluator.json5}
     restart: on-failure
 
 volumes:

@@ -93,6 +93,7 @@ class Actor:
         self.weights_version = -1
         self.phi_version = -1
         self._weights_boot: str | None = None
+        self._config_hash = config.config_hash()
         self.seq = 0
         self.steps_sent = 0
         self._learner_boot: str | None = None  # the learner process the in-flight count refers to
@@ -122,6 +123,9 @@ class Actor:
             header, tensors = wire.decode_weights(payload)
             if header.bundle != "actor" or header.obs_dim != self.obs_dim:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
+            if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
+                self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
+                return False
             # versions grow within one learner process; a restarted learner (new boot) starts again from
             # its checkpoint's versions, so its bundles are taken although their numbers are lower
             if header.version <= self.weights_version and header.boot == self._weights_boot:

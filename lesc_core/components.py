@@ -336,11 +336,14 @@ class RNDLearner:
         with torch.no_grad():
             y = self.target(x)
         loss = torch.nn.functional.mse_loss(self.predictor(x), y)
+        value = loss.item()
+        if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
+            return {"rnd_loss": value, "skipped_nonfinite": 1.0}
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
         self.updates += 1
-        return {"rnd_loss": loss.item()}
+        return {"rnd_loss": value}
 
     def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
         """One update on ``batch_size`` states uniform over B (all kinds)."""
@@ -428,12 +431,15 @@ class ValueLearner:
             y = ((reached - 1.0) + self.gamma * (1.0 - reached) * v_next).clamp(self.v_min, 0.0)
         v = self._v(self.net, obs, phi, goal)
         loss = torch.nn.functional.mse_loss(v, y)
+        value = loss.item()
+        if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
+            return {"v_loss": value, "skipped_nonfinite": 1.0}
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
         polyak_update(self.target, self.net, self.polyak)
         self.updates += 1
-        return {"v_loss": loss.item(), "v_mean": v.mean().item(), "v_reached": reached.mean().item()}
+        return {"v_loss": value, "v_mean": v.mean().item(), "v_reached": reached.mean().item()}
 
     def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
         """One update on ``batch_size`` transitions from ``replay.sample_value`` (current φ cache)."""

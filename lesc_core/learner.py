@@ -144,6 +144,8 @@ class Learner:
     def _ingest_batch(self, msg: Message) -> None:
         try:
             h, arrays = wire.decode_batch(msg.payload, self.D, self.A)
+            if msg.key.rsplit("/", 1)[-1] != h.actor:
+                raise wire.WireError(f"key {msg.key} carries a batch of actor {h.actor!r}")
         except wire.WireError as exc:
             self._malformed(msg.key, str(exc))
             return
@@ -180,6 +182,18 @@ class Learner:
         """``pool/get/<id>``: the query payload carries the episode id."""
         return self._pool_blobs.get(payload.decode(errors="replace"))
 
+    def _alarm(self, counter: str, message: str) -> None:
+        """Count a numerical fault; the first of each kind goes to the metrics as an ``alarm`` event."""
+        self.counters[counter] += 1
+        if self.counters[counter] == 1:
+            self.emit({"role": "learner", "event": "alarm", "counter": counter, "message": message,
+                       "env_steps": self.env_steps})
+
+    def weights_finite(self) -> bool:
+        """True when every network weight is finite (checkpoints are only written then)."""
+        return all(bool(torch.isfinite(t).all()) for name, t in self.state_dict()[0].items()
+                   if t.is_floating_point() and "optim" not in name and "_opt." not in name)
+
     def _malformed(self, key: str, reason: str) -> None:
         kind = key.split("/", 1)[0]
         self.counters[f"malformed_{kind}"] += 1
@@ -210,7 +224,9 @@ class Learner:
                        "eval_steps_mean": float(np.mean(r.steps)), "eval_final_dist": float(np.mean(r.final_dist)),
                        "weights_version": r.weights_version})
         self.assembler.drop_stale(self.clock())
-        self.counters["tx_dropped"] = self._sub_tx.dropped
+        self.counters["tx_dropped"] = self._sub_tx.dropped  # full queues never drop silently
+        self.counters["episode_dropped"] = self._sub_ep.dropped
+        self.counters["eval_dropped"] = self._sub_eval.dropped
         if self.split:
             self._drain_low()
         return n
@@ -346,6 +362,10 @@ class Learner:
             self.versions["v"] = self.updates["v"] + self.updates["v_offline"]
             self.versions["rnd"] = self.updates["rnd"]
             tensors = self.actor_bundle() if bundle == "actor" else self.planner_bundle()
+            if not all(np.isfinite(t).all() for t in tensors.values()):  # never ship poisoned weights
+                self._alarm(f"nonfinite_bundle_{bundle}", f"the {bundle} bundle has non-finite weights; not published")
+                self._dirty[bundle] = False
+                continue
             header = wire.WeightsHeader(
                 run=self.cfg.run, bundle=bundle, version=self.versions[bundle], boot=self.boot,
                 phi_version=self.versions["phi"],
@@ -384,6 +404,8 @@ class Learner:
                 info = self.rnd.step(self.replay, self.rng)
             elif key == "v":
                 info = self.value.step(self.replay, self.rng)
+            if info.get("skipped_nonfinite"):
+                self._alarm(f"nonfinite_{key}", f"{key}: a non-finite loss; the update was skipped")
             self.updates[count_as or key] += 1
         if n:
             self._dirty["actor" if key in ("low", "high", "flat") else "planner"] = True

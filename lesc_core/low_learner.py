@@ -63,6 +63,7 @@ class LowLearner:
         self.low = low_sac(config, self.D, act_low, act_high)
         self.phi = NumpyMLP(mlp([self.D, *config.phi.hidden, 2]).eval())
         self.phi_version = -1  # none yet: updates wait for φ round 0
+        self._main_boot: str | None = None
         self.counters: Counter[str] = Counter()
         self.assembler = EpisodeAssembler(self.T, self.counters)
         self.env_steps = 0
@@ -84,7 +85,9 @@ class LowLearner:
         for msg in self._sub_tx.poll():
             try:
                 h, arrays = wire.decode_batch(msg.payload, self.D, self.A)
-            except wire.WireError:
+                if msg.key.rsplit("/", 1)[-1] != h.actor:
+                    raise wire.WireError("key and header name different actors")
+            except Exception:  # noqa: BLE001 - counted, never fatal
                 self.counters["malformed_transitions"] += 1
                 continue
             ep = self.assembler.feed(h, arrays, self.clock())
@@ -107,8 +110,12 @@ class LowLearner:
         """A planner bundle: if its φ version is new, load φ and rebuild the whole φ cache now."""
         try:
             header, tensors = wire.decode_weights(payload)
-            if header.phi_version <= self.phi_version:
+            if header.phi_version <= self.phi_version and header.boot == self._main_boot:
                 return
+            if (header.run, header.config_hash) != (self.cfg.run, self.cfg.config_hash()):
+                self.counters["foreign_weights"] += 1
+                return
+            self._main_boot = header.boot
             load_into(self.phi.module, tensors, "phi")
         except (wire.WireError, KeyError, RuntimeError):
             self.counters["malformed_weights"] += 1

@@ -32,6 +32,8 @@ class Planner:
 
     def __init__(self, config: RunConfig, transport: Transport, seed_offset: int = 7) -> None:
         self.cfg, self.tx = config, transport
+        self._config_hash = config.config_hash()
+        self._bundle_boot: str | None = None  # the learner process the bundle versions come from
         spec = ENV_SPECS[config.env]
         self.D, self.T, self.c = spec.obs_dim, config.horizon(), config.task.c
         self.xy_goal_space = not spec.top_down_view  # Images zeroes obs[0:2]: use the nearest pool state
@@ -72,8 +74,12 @@ class Planner:
             header, tensors = wire.decode_weights(payload)
             if header.bundle != "planner" or header.obs_dim != self.D:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-            if header.version <= self.versions["bundle"]:
+            if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
+                self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
                 return None
+            if header.version <= self.versions["bundle"] and header.boot == self._bundle_boot:
+                return None  # old; a restarted learner (new boot) restarts its versions lower
+            self._bundle_boot = header.boot
             load_into(phi.net, tensors, "phi")
             load_into(value.net, tensors, "v")
             load_into(rnd.predictor, tensors, "rnd_predictor")

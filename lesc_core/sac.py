@@ -209,6 +209,7 @@ class SAC:
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
         self.updates = 0
+        self.skipped_nonfinite = 0  # updates refused because a loss was NaN/inf
         # log π(u) + this = log π in the units the losses use (0, or −Σ log half for env units).
         self._logp_shift = -float(self.actor.half.log().sum()) if cfg.entropy_in_env_units else 0.0
 
@@ -252,12 +253,18 @@ class SAC:
         y = self.soft_target(reward, next_obs, mask)
         q = self.critic(obs, self.actor.to_unit(action))  # (2, B)
         q_loss = 0.5 * (q - y).pow(2).mean(1).sum()
+        if not bool(torch.isfinite(q_loss)):  # never step on a non-finite loss (issue 10)
+            self.skipped_nonfinite += 1
+            return {"skipped_nonfinite": 1.0}
         _step(self.critic_optim, self._critic_params, q_loss)
 
         # Eq. 2 policy loss α·log π(ã|s) − min Q(s, ã); only the actor's parameters get gradients.
         u, logp = self.actor.sample(obs, self.generator)
         logp = logp + self._logp_shift
         pi_loss = (alpha * logp - self.critic(obs, u).min(0).values).mean()
+        if not bool(torch.isfinite(pi_loss)):
+            self.skipped_nonfinite += 1
+            return {"skipped_nonfinite": 1.0}
         _step(self.actor_optim, self._actor_params, pi_loss)
 
         if self.alpha_optim is not None:

@@ -163,6 +163,8 @@ TRANSITION_FIELDS: dict[str, tuple[str, ...]] = {
     "goal": ("2",),
 }
 _DTYPES = {"success": np.uint8, "hl_source": np.uint8, "hl_t0": np.int32}
+MAX_ABS_VALUE = 1e4  # |obs|, |xy|, |action|, |hl_action|, |goal| beyond this is refused (issue 10: 1e30 poisoned V)
+MAX_ABS_REWARD = 100.0  # rewards are −1 per step and −10 for an Ant fall
 
 
 def encode_batch(header: BatchHeader, arrays: dict[str, np.ndarray]) -> bytes:
@@ -193,10 +195,19 @@ def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, d
             raise WireError("final batch without final_obs [1, D]")
         if arrays.get("final_xy", np.zeros(0)).shape != (1, 2):
             raise WireError("final batch without final_xy [1, 2]")
+    wrong = [f"{k} is {v.dtype}" for k, v in arrays.items() if v.dtype != _DTYPES.get(k, np.float32)]
+    if wrong:
+        raise WireError(f"TransitionBatch dtypes: {', '.join(sorted(wrong))}")
     # every float field: xy feeds the pool, hl_action the high-level SAC, goal every relabel
     bad = [k for k, v in arrays.items() if v.dtype.kind == "f" and not np.isfinite(v).all()]
     if bad:
         raise WireError(f"non-finite values in TransitionBatch field(s) {', '.join(sorted(bad))}")
+    big = [k for k, v in arrays.items()
+           if v.dtype.kind == "f" and v.size and np.abs(v).max() > (MAX_ABS_REWARD if k == "reward" else MAX_ABS_VALUE)]
+    if big:
+        raise WireError(f"absurd magnitudes in TransitionBatch field(s) {', '.join(sorted(big))}")
+    if arrays["hl_source"].size and int(arrays["hl_source"].max()) >= len(SOURCE_CODES):
+        raise WireError("TransitionBatch hl_source outside the known codes")
     return header, arrays
 
 
@@ -371,6 +382,8 @@ class Control(_Model):
     schema_: Literal["Control/1"] = Field("Control/1", alias="schema")
     cmd: Literal["stop"]
     reason: str = ""
+    run: str = ""  # receivers ignore a stop from another run or configuration (issue 10)
+    config_hash: str = ""
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -55,6 +56,9 @@ def train(
     fresh: Annotated[bool, typer.Option("--fresh", help="Start over in a run dir that holds checkpoints "
                                                         "(they move to previous-N/).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Resume even if the configuration changed.")] = False,
+    zenoh_config_dir: Annotated[Path | None, typer.Option(
+        "--zenoh-config-dir", help="Cluster: authenticate every role with the files of `lesc auth init DIR`.",
+        exists=True, file_okay=False)] = None,
     stall_timeout: Annotated[float, typer.Option(
         "--stall-timeout", min=0, help="Cluster: stop (exit 3) when the learner makes no progress for this "
                                        "many seconds; 0 disables.")] = 900.0,
@@ -80,7 +84,7 @@ def train(
 
             out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
                               stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
-                              save_buffer=save_buffer)
+                              save_buffer=save_buffer, auth_dir=zenoh_config_dir)
     except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
@@ -146,6 +150,17 @@ def measures(
 
 
 ConnectOpt = Annotated[str, typer.Option("--connect", help="Router endpoint, e.g. tcp/127.0.0.1:7447.")]
+ZenohOpt = Annotated[Path | None, typer.Option(
+    "--zenoh-config", help="JSON5 Zenoh config merged over lesc's defaults: credentials, TLS (deploy/auth/).",
+    envvar="LESC_ZENOH_CONFIG", exists=True, dir_okay=False)]
+
+
+def _use_zenoh(path: Path | None) -> None:
+    """Every Zenoh session this process opens reads ``path`` (services.zenoh_transport.CONFIG_ENV)."""
+    if path is not None:
+        from services.zenoh_transport import CONFIG_ENV
+
+        os.environ[CONFIG_ENV] = str(path.resolve())
 
 
 def _role_config(config: Path | None, set_: list[str] | None, env: str | None, preset: str | None,
@@ -161,16 +176,19 @@ def _role_config(config: Path | None, set_: list[str] | None, env: str | None, p
 @app.command()
 def router(
     listen: Annotated[str, typer.Option("--listen", help="Endpoint to listen on.")] = "tcp/127.0.0.1:7447",
+    zenoh_config: ZenohOpt = None,
 ) -> None:
-    """A Zenoh session in router mode: the rendezvous of every other process."""
+    """A Zenoh session in router mode: the rendezvous of every other process. With --zenoh-config, e.g.
+    deploy/auth/router.json5: user/password or mTLS authentication and the ACL of every role."""
     from services.router import main as router_main
 
-    raise typer.Exit(router_main(listen))
+    raise typer.Exit(router_main(listen, str(zenoh_config) if zenoh_config else None))
 
 
 @app.command()
 def learner(
-    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", zenoh_config: ZenohOpt = None, run_dir: RunDirOpt = None,
+    config: ConfigOpt = None,
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
@@ -180,6 +198,7 @@ def learner(
     """The learner process: replay, all networks, phases, UTD, checkpoints."""
     from services.processes import exit_on_error, run_learner
 
+    _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
     raise typer.Exit(exit_on_error("learner", run_learner, cfg, connect, rd, resume=resume, force=force,
                                    save_buffer=save_buffer))
@@ -187,7 +206,8 @@ def learner(
 
 @app.command("low-learner")
 def low_learner(
-    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", zenoh_config: ZenohOpt = None, run_dir: RunDirOpt = None,
+    config: ConfigOpt = None,
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
@@ -195,26 +215,30 @@ def low_learner(
     """The low-level SAC of a split learner (system.learner_split): its own replay, π_l, the φ cache."""
     from services.processes import exit_on_error, run_low_learner
 
+    _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
     raise typer.Exit(exit_on_error("lowlearner", run_low_learner, cfg, connect, rd, resume=resume))
 
 
 @app.command()
 def planner(
-    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", zenoh_config: ZenohOpt = None, run_dir: RunDirOpt = None,
+    config: ConfigOpt = None,
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
 ) -> None:
     """The landmark-planner process: answers planner/select."""
     from services.processes import exit_on_error, run_planner
 
+    _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
     raise typer.Exit(exit_on_error("planner", run_planner, cfg, connect, rd))
 
 
 @app.command()
 def actor(
-    connect: ConnectOpt = "tcp/127.0.0.1:7447", run_dir: RunDirOpt = None, config: ConfigOpt = None,
+    connect: ConnectOpt = "tcp/127.0.0.1:7447", zenoh_config: ZenohOpt = None, run_dir: RunDirOpt = None,
+    config: ConfigOpt = None,
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
     actor_id: Annotated[int, typer.Option("--actor-id", min=0, help="Actor index K (seeds, keys).")] = 0,
@@ -224,6 +248,7 @@ def actor(
     """An environment actor (or, with --eval, the evaluator)."""
     from services.processes import exit_on_error, run_actor
 
+    _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
     raise typer.Exit(exit_on_error("evaluator" if eval_ else "actor", run_actor, cfg, connect, rd, actor_id,
                                    eval_mode=eval_, record=record))
@@ -236,8 +261,10 @@ def replay(
     publish: Annotated[bool, typer.Option("--publish", help="Stream transitions into a running learner.")] = False,
     connect: Annotated[str | None, typer.Option("--connect")] = None,
     run: Annotated[str | None, typer.Option("--run", help="Run id of the receiving learner.")] = None,
+    zenoh_config: ZenohOpt = None,
 ) -> None:
     """Summarise MCAP recordings, plot them, or publish them into a learner's buffer."""
+    _use_zenoh(zenoh_config)
     from services.recording import summarise
 
     console.print_json(json.dumps(summarise(files), default=str))
@@ -254,6 +281,26 @@ def replay(
 
         n = publish_recordings(files, connect, run)
         console.print(f"published {n} batches")
+
+
+auth_app = typer.Typer(help="Credentials and the access-control list of an authenticated cluster.")
+app.add_typer(auth_app, name="auth")
+
+
+@auth_app.command("init")
+def auth_init(
+    out_dir: Annotated[Path, typer.Argument(help="Directory for credentials.txt, router.json5, <role>.json5.")],
+    mount: Annotated[str | None, typer.Option(
+        "--mount", help="Where containers see DIR (docker-compose: /secrets); default DIR itself.")] = None,
+) -> None:
+    """Write random credentials, the router's config with its ACL, and one config per role (services/zenoh_auth.py)."""
+    from services.zenoh_auth import write_auth_configs
+
+    paths = write_auth_configs(out_dir, mount_dir=mount)
+    console.print(f"wrote {', '.join(p.name for p in paths.values())} in {out_dir}")
+    console.print(f"router: lesc router --listen tcp/0.0.0.0:7447 --zenoh-config {paths['router']}")
+    console.print(f"roles:  lesc <role> --zenoh-config {out_dir}/<role>.json5 ...  or  lesc train --zenoh-config-dir "
+                  f"{out_dir}")
 
 
 @app.command()
@@ -281,8 +328,10 @@ def status(
     connect: ConnectOpt = "tcp/127.0.0.1:7447",
     run: Annotated[str, typer.Option("--run", help="Run id.")] = "run",
     seconds: Annotated[float, typer.Option("--seconds", help="How long to listen.")] = 2.0,
+    zenoh_config: ZenohOpt = None,
 ) -> None:
     """Print the live processes (liveliness tokens) and their latest status messages."""
+    _use_zenoh(zenoh_config)
     import time
 
     from rich.table import Table

@@ -29,7 +29,7 @@ from lesc_core import wire
 from lesc_core.config import RunConfig
 from services.checkpoints import guard_fresh_start
 from services.runio import write_config
-from services.zenoh_transport import ZenohTransport
+from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
 MAX_ACTOR_RESTARTS = 5
 MAX_LEARNER_RESTARTS = 3
@@ -59,13 +59,17 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
 
-def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None) -> list[str]:
-    """The command line of one role (the same one docker-compose runs)."""
+def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None,
+              auth_dir: Path | None = None) -> list[str]:
+    """The command line of one role (the same one docker-compose runs); with ``auth_dir`` (from
+    ``lesc auth init``) each role authenticates as its own user."""
     argv = [sys.executable, "-m", "services.cli", role]
+    user = {"low-learner": "lowlearner", "actor": "evaluator" if "--eval" in (extra or []) else "actor"}.get(role, role)
+    auth = ["--zenoh-config", str(Path(auth_dir) / f"{user}.json5")] if auth_dir else []
     if role == "router":
-        return argv + ["--listen", endpoint]
+        return argv + ["--listen", endpoint, *auth]
     return argv + ["--connect", endpoint, "--run-dir", str(run_dir), "--config", str(run_dir / "config.yaml"),
-                   *(extra or [])]
+                   *auth, *(extra or [])]
 
 
 def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child], cfg: RunConfig,
@@ -133,7 +137,7 @@ class ProgressWatch:
 def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
                 resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
                 stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False,
-                save_buffer: bool = False) -> dict[str, Any]:
+                save_buffer: bool = False, auth_dir: Path | None = None) -> dict[str, Any]:
     """Launch and supervise the cluster; returns the learner's last status.
 
     ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
@@ -144,22 +148,21 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     write_config(run_dir, cfg)
     endpoint = router or f"tcp/127.0.0.1:{free_port()}"
     logs = run_dir / "logs"
-    children: dict[str, Child] = {
-        "router": Child("router", role_argv("router", endpoint, run_dir), logs / "router.out")}
+    def argv(role: str, extra: list[str] | None = None) -> list[str]:
+        return role_argv(role, endpoint, run_dir, extra, auth_dir)
+
+    children: dict[str, Child] = {"router": Child("router", argv("router"), logs / "router.out")}
     learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else []) + (
         ["--save-buffer"] if save_buffer else [])
-    children["learner"] = Child("learner", role_argv("learner", endpoint, run_dir, learner_extra), logs / "learner.out")
+    children["learner"] = Child("learner", argv("learner", learner_extra), logs / "learner.out")
     if cfg.algo != "flat":
-        children["planner"] = Child("planner", role_argv("planner", endpoint, run_dir), logs / "planner.out")
+        children["planner"] = Child("planner", argv("planner"), logs / "planner.out")
     if cfg.system.learner_split and cfg.algo != "flat":
         low_extra = ["--resume", resume] if resume else []
-        children["lowlearner"] = Child("lowlearner", role_argv("low-learner", endpoint, run_dir, low_extra),
-                                       logs / "lowlearner.out")
+        children["lowlearner"] = Child("lowlearner", argv("low-learner", low_extra), logs / "lowlearner.out")
     for k in range(n_actors):
-        children[f"actor-{k}"] = Child(f"actor-{k}", role_argv("actor", endpoint, run_dir, ["--actor-id", str(k)]),
-                                       logs / f"actor-{k}.out")
-    children["evaluator"] = Child("evaluator", role_argv("actor", endpoint, run_dir, ["--actor-id", "0", "--eval"]),
-                                  logs / "evaluator.out")
+        children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)]), logs / f"actor-{k}.out")
+    children["evaluator"] = Child("evaluator", argv("actor", ["--actor-id", "0", "--eval"]), logs / "evaluator.out")
     children["router"].start()
     time.sleep(0.5)
     for name, child in children.items():
@@ -168,6 +171,8 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     cluster = {"router": endpoint, "run": cfg.run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
     (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
 
+    if auth_dir is not None:
+        os.environ[CONFIG_ENV] = str((Path(auth_dir) / "monitor.json5").resolve())  # the supervisor only reads
     tx = ZenohTransport(cfg.run, endpoint)
     status_sub = tx.subscribe("status/**", maxsize=4096)
     statuses: dict[str, dict[str, Any]] = {}

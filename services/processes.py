@@ -74,20 +74,28 @@ def setup_logging(run_dir: Path, role: str, ident: str) -> logging.Logger:
 
 
 class _Control:
-    """Watches ``control`` for a stop command."""
+    """Watches ``control`` for a stop command of this run and configuration (others are counted)."""
 
-    def __init__(self, tx: ZenohTransport) -> None:
+    def __init__(self, tx: ZenohTransport, cfg: RunConfig) -> None:
         self.sub = tx.subscribe("control", maxsize=16)
+        self.run, self.config_hash = cfg.run, cfg.config_hash()
         self.counters: Any = {}  # set to the role's counters: malformed messages show in its status
+
+    def _count(self, name: str) -> None:
+        self.counters[name] = self.counters.get(name, 0) + 1
 
     def stop_requested(self) -> bool:
         for msg in self.sub.poll():
             try:
-                if wire.decode_json(msg.payload, wire.Control).cmd == "stop":
-                    return True
+                ctl = wire.decode_json(msg.payload, wire.Control)
             except wire.WireError:
-                self.counters["malformed_control"] = self.counters.get("malformed_control", 0) + 1
+                self._count("malformed_control")
                 continue
+            if (ctl.run, ctl.config_hash) != (self.run, self.config_hash):
+                self._count("foreign_control")
+                continue
+            if ctl.cmd == "stop":
+                return True
         return False
 
 
@@ -101,7 +109,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
         write_config(run_dir, cfg)
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive("learner", "0")
-    control = _Control(tx)
+    control = _Control(tx, cfg)
     metrics = MetricsWriter(run_dir / "metrics.jsonl")
 
     def on_alive(kind: str, key: str) -> None:  # liveliness: a SIGKILLed process shows up as a DELETE
@@ -126,6 +134,10 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     control.counters = learner.counters
 
     def checkpoint() -> None:
+        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+            log.error("non-finite weights at %d env steps; checkpoint skipped", learner.env_steps)
+            learner.counters["nonfinite_checkpoint"] += 1
+            return
         extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
         save_checkpoint(run_dir, *learner.state_dict(), extra=extra, config=cfg.model_dump(mode="json"))
 
@@ -135,7 +147,8 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
         t0 = time.perf_counter()
         learner.pump(max_slices=1)
         if learner.done:
-            tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps")))
+            tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps", run=cfg.run,
+                                                                config_hash=cfg.config_hash())))
             learner.publish_status()
             break
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
@@ -159,7 +172,7 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
     torch.set_num_threads(cfg.torch_threads)
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive("lowlearner", "0")
-    control = _Control(tx)
+    control = _Control(tx, cfg)
     metrics = MetricsWriter(run_dir / "metrics.jsonl", role="lowlearner")
     low = LowLearner(cfg, tx, metrics=metrics)
     ckpt_dir = run_dir / "low"
@@ -195,7 +208,7 @@ def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Eve
     torch.set_num_threads(cfg.torch_threads)
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive("planner", "0")
-    control = _Control(tx)
+    control = _Control(tx, cfg)
     planner = Planner(cfg, tx)
     planner.refresh_on_query = False
     planner.serve()
@@ -289,7 +302,7 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
     torch.set_num_threads(1)
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive(role, ident)
-    control = _Control(tx)
+    control = _Control(tx, cfg)
     boot = uuid.uuid4().hex[:8]
     observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
     t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None

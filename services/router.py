@@ -17,10 +17,13 @@ import zenoh
 from services.zenoh_transport import close_with_timeout, zenoh_config
 
 
-def run_router(listen: str, stop_event: threading.Event, close_timeout: float = 3.0) -> None:
-    """Open a router-mode session listening on ``listen`` and block until ``stop_event`` is set."""
+def run_router(listen: str, stop_event: threading.Event, close_timeout: float = 3.0,
+               config_file: str | None = None) -> None:
+    """Open a router-mode session listening on ``listen`` and block until ``stop_event`` is set.
+    ``config_file`` (JSON5) adds credentials (``transport/auth/usrpwd/dictionary_file``), TLS and an
+    ``access_control`` block (deploy/auth/)."""
     t0 = time.perf_counter()
-    session = zenoh.open(zenoh_config("router", listen=[listen]))
+    session = zenoh.open(zenoh_config("router", listen=[listen], config_file=config_file))
     print(f"router ready {listen} ({time.perf_counter() - t0:.2f} s)", flush=True)
     try:
         while not stop_event.wait(0.2):
@@ -29,7 +32,7 @@ def run_router(listen: str, stop_event: threading.Event, close_timeout: float = 
         close_with_timeout(session.close, close_timeout, "router")
 
 
-def main(listen: str) -> int:
+def main(listen: str, config_file: str | None = None) -> int:
     """Run the router until SIGTERM/SIGINT; returns the exit status."""
     stop = threading.Event()
 
@@ -39,7 +42,7 @@ def main(listen: str) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     zenoh.init_log_from_env_or("warn")
-    run_router(listen, stop)
+    run_router(listen, stop, config_file=config_file)
     return 0
 
 

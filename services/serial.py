@@ -81,7 +81,11 @@ def run_serial(
     t_start, steps_start = time.monotonic(), learner.env_steps
     last_eval = float("nan")
 
-    def checkpoint() -> Path:
+    def checkpoint() -> Path | None:
+        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+            metrics({"event": "alarm", "counter": "nonfinite_checkpoint", "env_steps": learner.env_steps,
+                     "message": "non-finite weights; checkpoint skipped"})
+            return None
         tensors, state = learner.state_dict()
         extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
         return save_checkpoint(run_dir, tensors, state, extra=extra, config=cfg.model_dump(mode="json"))

@@ -17,9 +17,11 @@ from __future__ import annotations
 import collections
 import json
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Literal
 
 import zenoh
@@ -39,27 +41,61 @@ DATA_PREFIXES: tuple[str, ...] = ("transitions/", "pool/")
 """Bulk keys published at priority DATA."""
 
 
+CONFIG_ENV = "LESC_ZENOH_CONFIG"
+"""A JSON5 Zenoh config file every session of this process merges over lesc's defaults (credentials,
+TLS, ACL); ``--zenoh-config FILE`` on any role sets it."""
+
+
+def _has_key(tree: dict[str, Any], path: str) -> bool:
+    node: Any = tree
+    for part in path.split("/"):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
 def zenoh_config(
     mode: Mode,
     connect: list[str] | None = None,
     listen: list[str] | None = None,
     shared_memory: bool = False,
+    config_file: str | os.PathLike[str] | None = None,
 ) -> zenoh.Config:
-    """Build a session configuration per SPEC §5.2.
+    """Build a session configuration per SPEC §5.2, merged under a user's JSON5 file (issue 10).
 
     Multicast scouting is off, endpoints are explicit, shared memory is off unless asked for, and a
     client waits for its router forever (``connect/timeout_ms`` −1) instead of failing after 2 ms.
+    ``config_file`` (default: ``$LESC_ZENOH_CONFIG``) is loaded first and wins over those defaults,
+    e.g. ``transport/auth/usrpwd`` credentials, ``transport/link/tls`` certificates or, for the router,
+    ``access_control``; the mode and the endpoints given on the command line always apply.
     """
-    conf = zenoh.Config()
+    import json5
+
+    path = config_file if config_file is not None else os.environ.get(CONFIG_ENV) or None
+    user: dict[str, Any] = {}
+    if path:
+        try:
+            user = json5.loads(Path(path).read_text())
+            conf = zenoh.Config.from_file(str(path))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"cannot use zenoh config {path}: {exc}") from None
+    else:
+        conf = zenoh.Config()
+
+    def default(key: str, value: Any) -> None:
+        if not _has_key(user, key):
+            conf.insert_json5(key, json.dumps(value))
+
     conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("transport/shared_memory/enabled", json.dumps(bool(shared_memory)))
+    default("scouting/multicast/enabled", False)
+    default("transport/shared_memory/enabled", bool(shared_memory))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if mode == "client":
-        conf.insert_json5("connect/timeout_ms", "-1")
+        default("connect/timeout_ms", -1)
     return conf
 
 
@@ -98,11 +134,12 @@ class ZenohTransport(Transport):
         listen: list[str] | None = None,
         shared_memory: bool = False,
         drop_keys: Callable[[str], bool] | None = None,
+        config_file: str | os.PathLike[str] | None = None,
     ) -> None:
         self.run = run
         self.prefix = f"lesc/{run}/"
         self._drop_keys = drop_keys or (lambda key: key.startswith(DROP_PREFIXES))
-        conf = zenoh_config(mode, [connect] if connect else None, listen, shared_memory)
+        conf = zenoh_config(mode, [connect] if connect else None, listen, shared_memory, config_file)
         self.session = zenoh.open(conf)
         self._lock = threading.Lock()
         self._closed = False

@@ -284,3 +284,16 @@ def test_zenoh_config_files_match_zenoh_config(name: str, mode: str) -> None:
     from_file = zenoh.Config.from_file(str(path))
     for key in ZENOH_KEYS:
         assert json.loads(from_file.get_json(key)) == json.loads(built.get_json(key)), key
+
+
+def test_every_role_authenticates_as_its_own_user(services: dict[str, dict[str, Any]]) -> None:
+    """issue 10: compose uses the files of `lesc auth init deploy/secrets --mount /secrets` by default."""
+    from services.zenoh_auth import ROLES
+
+    want = {"router": "router", "learner": "learner", "planner": "planner", "actor": "actor",
+            "evaluator": "evaluator"}
+    for name, user in want.items():
+        svc = services[name]
+        assert svc["environment"]["LESC_ZENOH_CONFIG"] == f"/secrets/{user}.json5", name
+        assert "./deploy/secrets:/secrets:ro" in svc["volumes"], name
+        assert user == "router" or user in ROLES

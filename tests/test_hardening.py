@@ -11,6 +11,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lesc_core import wire
@@ -89,3 +90,56 @@ def test_a_role_that_raises_exits_nonzero_at_once() -> None:
     finally:
         router.terminate()
         router.wait(timeout=10)
+
+
+def _forge(arrays_update: dict, header_kw: dict | None = None) -> bytes:
+    """A batch of actor-0 encoded with safetensors directly, so encode_batch's own casting is bypassed."""
+    from tests.test_wire import batch_arrays, batch_header
+
+    arrays = {**batch_arrays(), **arrays_update}
+    return wire.encode_arrays(arrays, batch_header(**(header_kw or {})))
+
+
+@pytest.mark.parametrize(("update", "match"), [
+    ({"obs": np.full((10, 6), 1e30, np.float32)}, "absurd magnitudes in TransitionBatch field"),
+    ({"reward": np.full(10, -1e6, np.float32)}, "absurd magnitudes"),
+    ({"obs": np.zeros((10, 6), np.float64)}, "obs is float64"),
+    ({"hl_source": np.full(10, 200, np.uint8)}, "hl_source outside"),
+])
+def test_batches_with_absurd_values_or_wrong_dtypes_are_refused(update: dict, match: str) -> None:
+    with pytest.raises(wire.WireError, match=match):
+        wire.decode_batch(_forge(update), 6, 2)
+
+
+def test_a_batch_under_another_actors_key_is_counted() -> None:
+    from tests.test_wire import batch_arrays, batch_header
+
+    learner = Learner(make_cfg(), tx := InMemoryTransport(), serial=True)
+    tx.publish("transitions/actor-7", wire.encode_batch(batch_header(t0=0), batch_arrays()))
+    learner.pump()
+    assert learner.counters["malformed_transitions"] == 1 and learner.env_steps_received == 0
+
+
+def test_non_finite_losses_are_skipped_and_poisoned_weights_never_published() -> None:
+    import torch
+
+    from lesc_core.sac import SAC, SACConfig
+
+    sac = SAC(4, -np.ones(2), np.ones(2), SACConfig(hidden=(8,), batch_size=4))
+    batch = {"obs": np.zeros((4, 4), np.float32), "action": np.zeros((4, 2), np.float32),
+             "reward": np.full(4, np.nan, np.float32), "next_obs": np.zeros((4, 4), np.float32),
+             "mask": np.ones(4, np.float32)}
+    before = {k: v.clone() for k, v in sac.critic.state_dict().items()}
+    assert sac.update(batch) == {"skipped_nonfinite": 1.0} and sac.skipped_nonfinite == 1
+    for k, v in sac.critic.state_dict().items():
+        assert torch.equal(v, before[k])
+
+    cfg = make_cfg("explore.hl_warmup_episodes=0")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True)
+    sub = tx.subscribe("weights/actor")
+    with torch.no_grad():
+        learner.high.actor.net[0].weight[0, 0] = float("nan")
+    learner._publish_weights(force=True)  # noqa: SLF001 - the publish path itself is under test
+    assert not sub.poll() and learner.counters["nonfinite_bundle_actor"] == 1
+    assert not learner.weights_finite()

@@ -1,0 +1,97 @@
+"""An authenticated wire (issue 10, part 5): `lesc auth init` credentials and ACL on a real router.
+
+A cluster started with ``lesc train --zenoh-config-dir`` trains to its budget while (a) a client without
+credentials cannot open a session, and (b) a client holding the *actor* credentials keeps forging what
+only the learner may publish — a weights bundle of version 10⁹ with a zeroed π_l, ``control`` stop and a
+LearnerStatus saying stop at 10⁹ steps — and none of it reaches a role."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from lesc_core import wire
+from services.cluster import free_port
+from services.recording import read_messages
+from services.zenoh_auth import ROLES, access_control, write_auth_configs
+from services.zenoh_transport import ZenohTransport, zenoh_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_generated_acl_denies_by_default_and_names_every_role(tmp_path: Path) -> None:
+    acl = access_control()
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    assert {s["id"] for s in acl["subjects"]} == set(ROLES)
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert rules["learner-publish"]["key_exprs"] == ["lesc/*/weights/actor", "lesc/*/weights/planner",
+                                                      "lesc/*/status/learner/**", "lesc/*/control", "lesc/*/pool/new"]
+    assert all(set(p["subjects"]) <= set(ROLES) and set(p["rules"]) <= set(rules) for p in acl["policies"])
+    paths = write_auth_configs(tmp_path)
+    assert oct(paths["credentials"].stat().st_mode & 0o777) == "0o600"
+    users = dict(line.split(":", 1) for line in paths["credentials"].read_text().splitlines())
+    assert set(users) == set(ROLES) and len(set(users.values())) == len(ROLES)
+    zenoh_config("router", listen=["tcp/127.0.0.1:0"], config_file=paths["router"])  # zenoh accepts the files
+    for role in ROLES:
+        zenoh_config("client", connect=["tcp/127.0.0.1:1"], config_file=paths[role])
+
+
+def _forge_loop(run: str, endpoint: str, actor_cfg: Path, stop: threading.Event, sent: list[str]) -> None:
+    tx = ZenohTransport(run, endpoint, config_file=actor_cfg)
+    header = wire.WeightsHeader(run=run, bundle="actor", version=10**9, phi_version=10**6, env_steps=0, updates=0,
+                                created_ns=0, config_hash="000000000000", obs_dim=6, act_dim=2)
+    bundle = wire.encode_weights(header, {"lo_actor.net.0.weight": np.zeros((2, 2), np.float32)})
+    status = wire.LearnerStatus(run=run, phase="done", env_steps=10**9, env_steps_allowed=0, episodes_train=0,
+                                p=0.0, p_mode="off", stop=True)
+    while not stop.wait(0.2):
+        tx.publish("weights/actor", bundle)
+        tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="forged", run=run)))
+        tx.publish("status/learner/0", wire.encode_json(status))
+        sent.append("x")
+    tx.close(timeout=3.0)
+
+
+def test_authenticated_cluster_trains_on_through_forgeries(tmp_path: Path) -> None:
+    auth = tmp_path / "auth"
+    paths = write_auth_configs(auth)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run_dir = tmp_path / "secure"
+    sets = ["pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "phi.round_interval=4",
+            "phi.steps_per_round=100", "value.catchup_steps=50", "explore.hl_warmup_episodes=2",
+            "plan.min_pool_episodes=2", "utd.rate_slack=300", "env_kwargs.max_episode_steps=100", "eval.every=100000"]
+    argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
+            "--max-env-steps", "2500", "--router", endpoint, "--run-dir", str(run_dir), "--no-progress",
+            "--zenoh-config-dir", str(auth), "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    stop, sent = threading.Event(), []
+    try:
+        time.sleep(3.0)  # the router is up
+        conf = zenoh_config("client", [endpoint], config_file=None)  # no credentials
+        conf.insert_json5("connect/timeout_ms", "3000")
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(conf)
+        forger = threading.Thread(target=_forge_loop, args=(run_dir.name, endpoint, paths["actor"], stop, sent),
+                                  daemon=True)
+        forger.start()
+        out_s, err_s = proc.communicate(timeout=500)
+    finally:
+        stop.set()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out_s[-2000:] + err_s[-2000:]
+    out = json.loads(out_s[out_s.index("{"):])
+    assert out["reason"] == "budget" and 2500 <= out["learner"]["env_steps"] < 10**6
+    assert len(sent) > 10
+    versions = [m["weights_version"] for f in sorted((run_dir / "recordings" / "actor-0").glob("*.mcap"))
+                for topic, m, _t in read_messages(f) if topic == "/lesc/episode"]
+    assert versions and max(versions) < 10**6  # the forged bundle never reached the actor
+    assert os.environ.get("LESC_ZENOH_CONFIG") in (None, "")  # the test process itself stayed unauthenticated
