@@ -116,11 +116,11 @@ def bench_planner_latency(cfg: RunConfig, n_cov: list[int], queries: int) -> lis
         for k in n_cov:
             c = cfg.model_copy(update={"task": cfg.task.model_copy(update={"n_cov": k})})
             planner = Planner(c, server)
-            planner.load_weights(learner._latest["planner"])
-            for blob in learner._pool_blobs.values():
-                planner.add_pool_episode(blob)
+            planner.load_weights(learner.latest("planner") or b"")
+            for eid in learner.pool_ids:
+                planner.add_pool_episode(learner.pool_blob(eid.encode()) or b"")
             planner.refresh_on_query = False
-            planner._rebuild_caches()
+            planner.rebuild_caches()
             key = f"planner/select/n{k}"
             server.serve(key, planner.handle)
             time.sleep(0.3)
@@ -138,7 +138,7 @@ def bench_planner_latency(cfg: RunConfig, n_cov: list[int], queries: int) -> lis
                 reply = client.query(key, payload, timeout=2.0)
                 remote.append((time.perf_counter() - t0) * 1e3)
                 assert reply is not None
-            rows.append({"n_cov": k, "pool_states": int(len(planner._pool_obs)),
+            rows.append({"n_cov": k, "pool_states": planner.pool_size,
                          "compute_p50_ms": float(np.percentile(local, 50)),
                          "compute_p99_ms": float(np.percentile(local, 99)),
                          "e2e_p50_ms": float(np.percentile(remote, 50)), "e2e_p99_ms": float(np.percentile(remote, 99)),

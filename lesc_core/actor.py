@@ -1,4 +1,5 @@
 """The actor role: one environment, the high-level decisions of Algorithm 2, and transition batches.
+(Past 400 lines: the training episode, its diagnostics and the evaluation loop share one env and policy.)
 
 Per training episode (SPEC §3.10)::
 
@@ -26,6 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
@@ -121,7 +123,7 @@ class Actor:
         """Install an actor bundle; returns False (and counts it) when it is malformed or old."""
         try:
             header, tensors = wire.decode_weights(payload)
-            if header.bundle != "actor" or header.obs_dim != self.obs_dim:
+            if header.bundle != B.ACTOR or header.obs_dim != self.obs_dim:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
             if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
                 self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
@@ -131,12 +133,12 @@ class Actor:
             if header.version <= self.weights_version and header.boot == self._weights_boot:
                 return False
             if self.flat:
-                load_into(self.flat_pi.net, tensors, "flat_actor")
+                load_into(self.flat_pi.net, tensors, B.FLAT_ACTOR)
                 self.flat_pi.sync()
             else:
-                load_into(self.hi_pi.net, tensors, "hi_actor")
-                load_into(self.lo_pi.net, tensors, "lo_actor")
-                load_into(self.phi.module, tensors, "phi")
+                load_into(self.hi_pi.net, tensors, B.HI_ACTOR)
+                load_into(self.lo_pi.net, tensors, B.LO_ACTOR)
+                load_into(self.phi.module, tensors, B.PHI)
                 for net in (self.hi_pi, self.lo_pi, self.phi):
                     net.sync()
         except Exception as exc:  # noqa: BLE001 - a bad bundle is counted; the old weights stay (issue 10)
@@ -166,6 +168,11 @@ class Actor:
     @property
     def phase(self) -> str:
         return self.status.phase if self.status else "collect"
+
+    @property
+    def planner_ms(self) -> list[float]:
+        """Planner round-trip times (ms) of the current (or last) episode's exploratory decisions."""
+        return list(self._planner_ms)
 
     # ------------------------------------------------------------------ small helpers
     def phi_of(self, obs: np.ndarray) -> np.ndarray:

@@ -13,6 +13,14 @@ import numpy as np
 import torch
 from torch import nn
 
+# The one place that names bundles and the modules inside them (issue 9); every packer and loader uses these.
+ACTOR, PLANNER, LOW = "actor", "planner", "low"
+"""Bundle names: ``weights/<name>`` and ``WeightsHeader.bundle``."""
+HI_ACTOR, LO_ACTOR, FLAT_ACTOR = "hi_actor", "lo_actor", "flat_actor"
+PHI, VALUE, RND_PREDICTOR, RND_TARGET = "phi", "v", "rnd_predictor", "rnd_target"
+MODULES = {ACTOR: (HI_ACTOR, LO_ACTOR, PHI), PLANNER: (PHI, VALUE, RND_PREDICTOR, RND_TARGET), LOW: (LO_ACTOR,)}
+"""The modules of each bundle (the flat-sac actor bundle holds ``FLAT_ACTOR`` alone)."""
+
 
 def pack(modules: Mapping[str, nn.Module | Mapping[str, torch.Tensor]]) -> dict[str, np.ndarray]:
     """``{"phi": net, ...}`` → flat ``{"phi.0.weight": array, ...}`` of float32 numpy arrays."""

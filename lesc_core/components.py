@@ -1,5 +1,5 @@
 """The three auxiliary learners: representation φ (SPEC §3.5), RND novelty (§3.6) and the goal-conditioned
-value V (§3.7).
+value V (§3.7). (Past 400 lines: three small classes that share their persistence and batching helpers.)
 
 Each learner owns its torch networks and Adam optimiser, trains from an :class:`EpisodeReplay`, and exports a
 flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, SPEC §5.6/§5.15).
@@ -345,8 +345,9 @@ class RNDLearner:
         self.updates += 1
         return {"rnd_loss": value}
 
-    def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
-        """One update on ``batch_size`` states uniform over B (all kinds)."""
+    def step(self, replay: EpisodeReplay, rng: np.random.Generator, stats: bool = True) -> dict[str, float]:
+        """One update on ``batch_size`` states uniform over B (all kinds); the component interface of
+        :class:`lesc_core.learner_core.LearnerCore` (``stats`` is accepted for uniformity)."""
         return self.update(replay.sample_states(self.batch_size, rng))
 
     @torch.no_grad()
@@ -441,8 +442,9 @@ class ValueLearner:
         self.updates += 1
         return {"v_loss": value, "v_mean": v.mean().item(), "v_reached": reached.mean().item()}
 
-    def step(self, replay: EpisodeReplay, rng: np.random.Generator) -> dict[str, float]:
-        """One update on ``batch_size`` transitions from ``replay.sample_value`` (current φ cache)."""
+    def step(self, replay: EpisodeReplay, rng: np.random.Generator, stats: bool = True) -> dict[str, float]:
+        """One update on ``batch_size`` transitions from ``replay.sample_value`` (current φ cache); the
+        component interface (``stats`` is accepted for uniformity)."""
         return self.update(replay.sample_value(self.batch_size, rng, self.future_prob, self.window))
 
     @torch.no_grad()

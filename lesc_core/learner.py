@@ -1,62 +1,32 @@
-"""The learner role: replay B, every network and optimiser, the phases, p, and update-to-data ratios.
+"""The learner role as a node on a :class:`~lesc_core.transport.Transport` (issue 9): the wire around
+:class:`~lesc_core.learner_core.LearnerCore`, which holds the algorithm.
 
-It ingests TransitionBatches from ``transitions/*``, assembles complete episodes (a ``seq`` gap
-drops the episode in progress), stores them, and runs the updates each component is owed
-(SPEC §3.11): ``owed = utd · env_steps − updates``, never ahead of its ratio. Phases (§3.1)::
+The node owns what touches the transport and nothing else:
 
-    collect  (random-start pretrain episodes)  ->  fit (φ round 0, V pre-train, RND catch-up)
-             ->  train (Algorithm 2)  ->  done (max_env_steps reached)
-
-It serves ``weights/<bundle>/latest`` and ``pool/*`` and publishes weights, pool episodes and its
-status. Long jobs (φ rounds, pre-training) run in slices so a distributed learner stays live.
+* subscriptions: ``transitions/*``, ``episode/*``, ``eval/*`` (and, for a split learner,
+  ``weights/low`` and ``status/lowlearner/0``), drained into the core's ``ingest_*`` methods;
+* served keys: ``weights/<bundle>/latest``, ``pool/manifest``, ``pool/get/<id>``, answered from the core;
+* the publish cadence: the core's ``outbox`` (pool episodes) at once, its ``urgent`` bundles at once and
+  its ``stale`` ones every ``system.actor_weights_every_s`` / ``planner_weights_every_s`` (serial runs
+  count env steps instead of seconds, so a seed gives the same run), and ``status/learner/0`` at 10 Hz.
 """
 
 from __future__ import annotations
 
-import math
 import time
-import uuid
-from collections import Counter, deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import torch
-
 from lesc_core import wire
-from lesc_core.assembly import EpisodeAssembler
-from lesc_core.bundles import load_into, pack
-from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.config import RunConfig
-from lesc_core.envs import ENV_SPECS, make_env
-from lesc_core.factory import flat_sac, high_sac, low_sac
-from lesc_core.replay import Episode, EpisodeReplay
-from lesc_core.transport import Message, Transport
+from lesc_core.learner_core import LearnerCore, MetricsSink, exploration_probability, phi_move
+from lesc_core.transport import Transport
 
-MetricsSink = Callable[[dict[str, Any]], None]
+__all__ = ["Learner", "exploration_probability", "phi_move"]
 
 
-def exploration_probability(successes: list[bool] | deque[bool], window: int) -> float:
-    """p = σ(1 − 20·f), f = success fraction of the last ``window`` training episodes (SPEC §3.10)."""
-    recent = list(successes)[-window:]
-    f = float(np.mean(recent)) if recent else 0.0
-    return 1.0 / (1.0 + math.exp(-(1.0 - 20.0 * f)))
-
-
-def phi_move(old: np.ndarray, new: np.ndarray) -> dict[str, float]:
-    """How far a φ commit moved the subgoal space (SPEC revision R3), on the same states (N, 2):
-    ``phi_rms_move`` = sqrt(mean ‖φ_new − φ_old‖²), ``phi_rms_move_rel`` = that over φ_old's RMS spread,
-    ``phi_scale_ratio`` = φ_new's RMS spread over φ_old's (spread: RMS distance from the mean)."""
-    old, new = np.asarray(old, np.float64), np.asarray(new, np.float64)
-    spread_old = float(np.sqrt(((old - old.mean(0)) ** 2).sum(1).mean()))
-    spread_new = float(np.sqrt(((new - new.mean(0)) ** 2).sum(1).mean()))
-    rms = float(np.sqrt(((new - old) ** 2).sum(1).mean()))
-    return {"phi_rms_move": rms, "phi_rms_move_rel": rms / max(spread_old, 1e-12),
-            "phi_scale_ratio": spread_new / max(spread_old, 1e-12)}
-
-
-class Learner:
-    """Holds B and all learners; ``pump()`` does one round of ingestion and owed work."""
+class Learner(LearnerCore):
+    """The learner node; ``pump()`` does one round of ingestion, owed work and publishing."""
 
     def __init__(
         self,
@@ -66,287 +36,48 @@ class Learner:
         serial: bool = True,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.cfg, self.tx, self.serial, self.clock = config, transport, serial, clock
-        self.boot = uuid.uuid4().hex[:8]  # actors reset their in-flight count when it changes
-        self.emit = metrics or (lambda record: None)
-        spec = ENV_SPECS[config.env]
-        env = make_env(config.env, **config.env_kwargs)
-        self.act_low = env.action_space.low.astype(np.float32)
-        self.act_high = env.action_space.high.astype(np.float32)
-        env.close()
-        self.T, self.D, self.A, self.c = config.horizon(), spec.obs_dim, spec.act_dim, config.task.c
-        self.flat = config.algo == "flat"
-        torch.manual_seed(config.seed)
-        self.rng = np.random.default_rng(config.seed)
-        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed)
-        self._build_learners()
-        self.phase = "train" if self.flat or config.pretrain.episodes == 0 else "collect"
-        self.env_steps = 0
-        self.env_steps_pretrain = 0
-        self.env_steps_received = 0  # steps in batches ingested, complete episode or not (rate limit)
-        self.received_by_actor: Counter[str] = Counter()  # lets an actor add its own steps in flight
-        self.episodes_train = 0
-        self.train_start = 0
-        self.updates: Counter[str] = Counter()
-        self.base_steps = 0  # ratio bases, moved on resume without a buffer
-        self.base_updates: Counter[str] = Counter()
-        self.counters: Counter[str] = Counter()
-        self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
-        self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
-        self.pool_ids: deque[str] = deque(maxlen=config.plan.pool_episodes)
-        self._pool_blobs: dict[str, bytes] = {}
-        self._latest: dict[str, bytes] = {}
-        self.assembler = EpisodeAssembler(self.T, self.counters)
-        self._job: Iterator[None] | None = None
-        self.max_updates_per_pump = 25
+        super().__init__(config, metrics, clock, split=config.system.learner_split and not serial)
+        self.tx, self.serial = transport, serial
+        self.max_updates_per_pump = 25  # distributed: keep ingesting and publishing status between updates
         self.status_every_s = 0.1  # distributed: actors poll it for the rate limit
         self._last_status = -1e9
-        self._phi_round_due = False
         self._last_publish = {"actor": -1e9, "planner": -1e9}
-        self._dirty = {"actor": True, "planner": True}
-        self._sub_tx = transport.subscribe("transitions/*", maxsize=1024)
-        self._sub_ep = transport.subscribe("episode/*", maxsize=1024)
-        self._sub_eval = transport.subscribe("eval/*", maxsize=64)
-        # split learner (issue 9): the low SAC runs in a LowLearner process; this one folds its π_l into
-        # the actor bundle and its update count into the rate limit
-        self.split = config.system.learner_split and not serial and not self.flat
-        self.low_status: wire.LowLearnerStatus | None = None
-        self._low_version = 0
+        self._subs: list[tuple[Any, Callable[[str, bytes], None]]] = [
+            (transport.subscribe("transitions/*", maxsize=1024), self.ingest_batch),
+            (transport.subscribe("episode/*", maxsize=1024), self.ingest_json),
+            (transport.subscribe("eval/*", maxsize=64), self.ingest_json),
+        ]
         if self.split:
-            self._sub_low_w = transport.subscribe("weights/low", newest_only=True)
-            self._sub_low_st = transport.subscribe("status/lowlearner/0", newest_only=True)
-        transport.serve("weights/actor/latest", lambda _q: self._latest.get("actor"))
-        transport.serve("weights/planner/latest", lambda _q: self._latest.get("planner"))
-        transport.serve("pool/manifest", lambda _q: wire.json.dumps(list(self.pool_ids)).encode())
-        transport.serve("pool/get/*", self._serve_pool)
-        if self.phase == "train":
-            self._publish_weights(force=True)
+            self._subs += [(transport.subscribe("weights/low", newest_only=True), self.ingest_low),
+                           (transport.subscribe("status/lowlearner/0", newest_only=True), self.ingest_low)]
+        transport.serve("weights/actor/latest", lambda _q: self.latest("actor"))
+        transport.serve("weights/planner/latest", lambda _q: self.latest("planner"))
+        transport.serve("pool/manifest", lambda _q: self.pool_manifest())
+        transport.serve("pool/get/*", self.pool_blob)
+        if self.urgent:  # a learner that starts in train (flat-sac, no pretraining) ships its policy at once
+            self._publish_weights()
 
-    # ------------------------------------------------------------------ construction
-    def _build_learners(self) -> None:
-        cfg, D = self.cfg, self.D
-        if self.flat:
-            self.flat_sac = flat_sac(cfg, D, self.act_low, self.act_high)
-            return
-        self.high = high_sac(cfg, D)
-        self.low = low_sac(cfg, D, self.act_low, self.act_high)
-        self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
-                              batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed,
-                              device=cfg.device)
-        self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
-                              seed=cfg.seed + 1, device=cfg.device)
-        self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
-                                  batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
-                                  delta=cfg.value.delta, gamma=cfg.gamma, device=cfg.device)
-        self.replay.set_phi(self.phi.committed_numpy)
-
-    # ------------------------------------------------------------------ ingestion
-    def _ingest_batch(self, msg: Message) -> None:
-        try:
-            h, arrays = wire.decode_batch(msg.payload, self.D, self.A)
-            if msg.key.rsplit("/", 1)[-1] != h.actor:
-                raise wire.WireError(f"key {msg.key} carries a batch of actor {h.actor!r}")
-        except wire.WireError as exc:
-            self._malformed(msg.key, str(exc))
-            return
-        self.env_steps_received += h.n
-        self.received_by_actor[h.actor] += h.n
-        episode = self.assembler.feed(h, arrays, self.clock())
-        if episode is not None:
-            self._insert(h.episode, episode)
-
-    def _insert(self, episode_id: str, ep: Episode) -> None:
-        self.replay.add(ep)
-        self.env_steps += self.T
-        if ep.kind == "pretrain":
-            self.env_steps_pretrain += self.T
-        else:
-            self.episodes_train += 1
-            self.successes.append(bool(ep.success.any()))
-            if not self.flat and self.episodes_train % self.cfg.phi.round_interval == 0:
-                self._phi_round_due = True
-        if not self.flat:
-            self._add_to_pool(episode_id, ep)
-
-    def _add_to_pool(self, episode_id: str, ep: Episode) -> None:
-        header = wire.PoolHeader(run=self.cfg.run, episode=episode_id, kind=ep.kind,
-                                 insert_seq=self.replay.insert_count - 1)
-        blob = wire.encode_arrays({"obs": ep.obs, "xy": ep.xy}, header)
-        if len(self.pool_ids) == self.pool_ids.maxlen:
-            self._pool_blobs.pop(self.pool_ids[0], None)
-        self.pool_ids.append(episode_id)
-        self._pool_blobs[episode_id] = blob
-        self.tx.publish("pool/new", blob)
-
-    def _serve_pool(self, payload: bytes) -> bytes | None:
-        """``pool/get/<id>``: the query payload carries the episode id."""
-        return self._pool_blobs.get(payload.decode(errors="replace"))
-
-    def _alarm(self, counter: str, message: str) -> None:
-        """Count a numerical fault; the first of each kind goes to the metrics as an ``alarm`` event."""
-        self.counters[counter] += 1
-        if self.counters[counter] == 1:
-            self.emit({"role": "learner", "event": "alarm", "counter": counter, "message": message,
-                       "env_steps": self.env_steps})
-
-    def weights_finite(self) -> bool:
-        """True when every network weight is finite (checkpoints are only written then)."""
-        return all(bool(torch.isfinite(t).all()) for name, t in self.state_dict()[0].items()
-                   if t.is_floating_point() and "optim" not in name and "_opt." not in name)
-
-    def _malformed(self, key: str, reason: str) -> None:
-        kind = key.split("/", 1)[0]
-        self.counters[f"malformed_{kind}"] += 1
-        if self.counters[f"malformed_{kind}"] == 1:
-            self.emit({"role": "learner", "event": "malformed", "key": key, "reason": reason})
-
-    def _decoded(self, sub: Any, model: Any) -> Iterator[Any]:
-        """The queued JSON messages of ``sub`` that validate as ``model``; the rest are counted."""
-        for msg in sub.poll():
-            try:
-                yield wire.decode_json(msg.payload, model)
-            except wire.WireError as exc:
-                self._malformed(msg.key, str(exc))
-
-    def _drain(self) -> int:
-        n = 0
-        for msg in self._sub_tx.poll():
-            try:
-                self._ingest_batch(msg)
-            except Exception as exc:  # noqa: BLE001 - one bad message must never stop the learner (issue 10)
-                self._malformed(msg.key, f"{type(exc).__name__}: {exc}")
-            n += 1
-        for s in self._decoded(self._sub_ep, wire.EpisodeSummary):
-            self._log_episode(s)
-        for r in self._decoded(self._sub_eval, wire.EvalResult):
-            self.emit({"role": "evaluator", "id": r.evaluator, "env_steps": r.env_steps,
-                       "updates": sum(self.updates.values()), "eval_success_rate": r.success_rate,
-                       "eval_steps_mean": float(np.mean(r.steps)), "eval_final_dist": float(np.mean(r.final_dist)),
-                       "weights_version": r.weights_version})
+    def _drain(self) -> None:
+        for sub, ingest in self._subs:
+            if sub.newest_only:
+                msg = sub.latest()
+                if msg is not None:
+                    ingest(msg.key, msg.payload)
+            else:
+                for msg in sub.poll():
+                    ingest(msg.key, msg.payload)
         self.assembler.drop_stale(self.clock())
-        self.counters["tx_dropped"] = self._sub_tx.dropped  # full queues never drop silently
-        self.counters["episode_dropped"] = self._sub_ep.dropped
-        self.counters["eval_dropped"] = self._sub_eval.dropped
-        if self.split:
-            self._drain_low()
-        return n
+        # full queues never drop silently
+        for (sub, _), name in zip(self._subs[:3], ("tx_dropped", "episode_dropped", "eval_dropped"), strict=True):
+            self.counters[name] = sub.dropped
 
-    def _drain_low(self) -> None:
-        """The low learner's status (its update count) and π_l (into ``self.low.actor``)."""
-        msg = self._sub_low_st.latest()
-        if msg is not None:
-            try:
-                self.low_status = wire.decode_json(msg.payload, wire.LowLearnerStatus)
-                self.updates["low"] = self.low_status.updates_low
-            except wire.WireError as exc:
-                self._malformed(msg.key, str(exc))
-        msg = self._sub_low_w.latest()
-        if msg is not None:
-            try:
-                header, tensors = wire.decode_weights(msg.payload)
-                if header.bundle != "low" or header.obs_dim != self.D:
-                    raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-                load_into(self.low.actor, tensors, "lo_actor")
-            except (wire.WireError, KeyError, RuntimeError) as exc:
-                self._malformed(msg.key, str(exc))
-                return
-            self._low_version = header.version
-            self._dirty["actor"] = True
-
-    def _log_episode(self, s: wire.EpisodeSummary) -> None:
-        rec: dict[str, Any] = {"role": "actor", "id": s.actor, "env_steps": self.env_steps,
-                               "updates": sum(self.updates.values()), "kind": s.kind, "return": s.ret,
-                               "success": s.success, "p": self.p, "episodes_train": self.episodes_train,
-                               "fallbacks": sum(s.fallbacks.values()), "explore": s.sources.get("explore", 0),
-                               "env_steps_per_s": s.env_steps_per_s}
-        if s.alpha_mean is not None:
-            rec["alpha"] = s.alpha_mean
-            rec["landmark_reachable"] = rec["path_found"] = s.landmark_reachable
-        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel", "outward_step",
-                  "hl_action_norm"):
-            if getattr(s, k) is not None:
-                rec[k] = getattr(s, k)
-        self.emit(rec)
-
-    # ------------------------------------------------------------------ p, allowance, status
-    @property
-    def p(self) -> float:
-        mode = self.cfg.explore.p_mode
-        if mode == "off" or self.flat:
-            return 0.0
-        if mode == "fixed":
-            return self.cfg.explore.p_fixed
-        return exploration_probability(self.successes, self.cfg.explore.p_window)
-
-    def env_steps_allowed(self) -> int:
-        """Rate limit (SPEC §5.5): an actor waits while ``env_steps`` + its own steps in flight ≥ this.
-
-        ``env_steps`` counts complete, stored episodes only, so steps of an episode that was dropped
-        (stale, seq gap) never hold the limit shut. Liveness: whenever the learner owes no update it
-        is able to run, at least ``max(rate_slack, T)`` more steps are allowed, so the limit can stop
-        growing only while the learner is working (issue 13: pretrain episodes that completed after
-        the fit left the train phase with owed low updates but no training episode to run them on).
-        """
-        if self.phase == "collect":  # + T: a learner resumed without its buffer re-collects its episodes
-            return max(self.cfg.pretrain.episodes * self.T, self.env_steps + self.T)
-        if self.phase == "fit":
-            return self.env_steps
-        if self.phase == "done":
-            return self.env_steps
-        utd = max(self.cfg.utd.low, 1e-9)
-        key = "flat" if self.flat else "low"
-        done = self.updates[key] - self.base_updates[key]
-        allowed = max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
-        if self.split:  # the low learner keeps its own ratio base (it may have restarted)
-            covered = self.low_status.env_steps_covered if self.low_status else self.train_start
-            allowed = max(covered, self.train_start) + self.cfg.utd.rate_slack
-        if self.idle_reason() is not None:
-            allowed = max(allowed, self.env_steps + max(self.cfg.utd.rate_slack, self.T))
-        return allowed
-
-    def idle_reason(self) -> str | None:
-        """Why the learner cannot make progress on its own now, or None while it has work it can do."""
-        if self.phase == "collect":
-            return f"waiting for pretrain episodes ({self.replay.n_episodes}/{self.cfg.pretrain.episodes})"
-        if self.phase in ("fit", "done"):
-            return None if self.phase == "fit" else "done"
-        if self._job is not None or self._phi_round_due:
-            return None
-        if self.replay.n_train_episodes == 0:
-            return "waiting for the first training episode"
-        if self.split:
-            return None if self.low_status is not None else "waiting for the low learner"
-        key = "flat" if self.flat else "low"
-        if self._owed(key, self.cfg.utd.low, self.train_start) == 0:
-            return "waiting for env steps (no update owed)"
-        return None
-
-    def status(self) -> wire.LearnerStatus:
-        return wire.LearnerStatus(
-            run=self.cfg.run, boot=self.boot, phase=self.phase, env_steps=self.env_steps,
-            env_steps_pretrain=self.env_steps_pretrain,
-            env_steps_received=self.env_steps_received, received_by_actor=dict(self.received_by_actor),
-            env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
-            p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
-            buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
-            idle_reason=self.idle_reason(), train_start=self.train_start,
-        )
-
-    def publish_status(self) -> None:
-        self.tx.publish("status/learner/0", wire.encode_json(self.status()))
-
-    # ------------------------------------------------------------------ weights
-    def actor_bundle(self) -> dict[str, np.ndarray]:
-        if self.flat:
-            return pack({"flat_actor": self.flat_sac.actor})
-        return pack({"hi_actor": self.high.actor, "lo_actor": self.low.actor, "phi": self.phi.committed})
-
-    def planner_bundle(self) -> dict[str, np.ndarray]:
-        return pack({"phi": self.phi.committed, "v": self.value.net, "rnd_predictor": self.rnd.predictor,
-                     "rnd_target": self.rnd.target})
+    def _publish_outbox(self) -> None:
+        while self.outbox:
+            key, payload = self.outbox.pop(0)
+            self.tx.publish(key, payload)
 
     def _publish_weights(self, force: bool = False, bundles: tuple[str, ...] = ("actor", "planner")) -> None:
-        # Serial runs count env steps instead of seconds, so the same seed gives the same run.
+        """Publish the bundles the core marked ``urgent`` now, and ``stale`` ones at their cadence."""
         now = float(self.env_steps) if self.serial else self.clock()
         for bundle in bundles:
             if bundle == "planner" and self.flat:
@@ -356,227 +87,27 @@ class Learner:
             else:
                 every = (self.cfg.system.actor_weights_every_s if bundle == "actor"
                          else self.cfg.system.planner_weights_every_s)
-            if not force and (not self._dirty[bundle] or now - self._last_publish[bundle] < every):
+            due = bundle in self.stale and now - self._last_publish[bundle] >= every
+            if not (force or bundle in self.urgent or due):
                 continue
-            self.versions[bundle] += 1
-            self.versions["v"] = self.updates["v"] + self.updates["v_offline"]
-            self.versions["rnd"] = self.updates["rnd"]
-            tensors = self.actor_bundle() if bundle == "actor" else self.planner_bundle()
-            if not all(np.isfinite(t).all() for t in tensors.values()):  # never ship poisoned weights
-                self._alarm(f"nonfinite_bundle_{bundle}", f"the {bundle} bundle has non-finite weights; not published")
-                self._dirty[bundle] = False
-                continue
-            header = wire.WeightsHeader(
-                run=self.cfg.run, bundle=bundle, version=self.versions[bundle], boot=self.boot,
-                phi_version=self.versions["phi"],
-                rnd_version=self.versions["rnd"], v_version=self.versions["v"], env_steps=self.env_steps,
-                updates=sum(self.updates.values()), created_ns=time.time_ns(), config_hash=self.cfg.config_hash(),
-                obs_dim=self.D, act_dim=self.A,
-            )
-            blob = wire.encode_weights(header, tensors)
-            self._latest[bundle] = blob
-            self.tx.publish(f"weights/{bundle}", blob)
+            blob = self.pack_bundle(bundle)
+            if blob is not None:
+                self.tx.publish(f"weights/{bundle}", blob)
             self._last_publish[bundle] = now
-            self._dirty[bundle] = False
 
-    # ------------------------------------------------------------------ work
-    def _owed(self, key: str, utd: float, since: int) -> int:
-        """Updates component ``key`` is owed; a distributed learner does at most
-        ``max_updates_per_pump`` per call so it keeps ingesting and publishing status."""
-        steps = self.env_steps - max(since, self.base_steps)
-        owed = max(0, int(utd * steps) - (self.updates[key] - self.base_updates[key]))
-        return owed if self.serial else min(owed, self.max_updates_per_pump)
-
-    def _update(self, key: str, n: int, count_as: str | None = None) -> dict[str, float]:
-        """Run ``n`` gradient steps of component ``key``, counted under ``count_as`` (default ``key``)."""
-        info: dict[str, float] = {}
-        cfg = self.cfg
-        for i in range(n):
-            last = i == n - 1  # metrics of the last step only: no device-to-host copy per update
-            if key == "low":
-                info = self.low.update(self.replay.sample_low(cfg.low.batch_size, self.rng, cfg.low.relative_goal),
-                                       stats=last)
-            elif key == "high":
-                info = self.high.update(self.replay.sample_high(cfg.high.batch_size, self.c, self.rng), stats=last)
-            elif key == "flat":
-                info = self.flat_sac.update(self.replay.sample_flat(cfg.flat.batch_size, self.rng), stats=last)
-            elif key == "rnd":
-                info = self.rnd.step(self.replay, self.rng)
-            elif key == "v":
-                info = self.value.step(self.replay, self.rng)
-            if info.get("skipped_nonfinite"):
-                self._alarm(f"nonfinite_{key}", f"{key}: a non-finite loss; the update was skipped")
-            self.updates[count_as or key] += 1
-        if n:
-            self._dirty["actor" if key in ("low", "high", "flat") else "planner"] = True
-        return info
-
-    def _fit_job(self) -> Iterator[None]:
-        """Phase ``fit``: φ round 0 → V pre-training → RND catch-up, in slices; then publish."""
-        cfg = self.cfg
-        yield from self._phi_round(cfg.phi.round0_steps, lam=0.0, catchup=0)
-        left = cfg.value.pretrain_steps
-        while left > 0:
-            n = min(left, cfg.phi.slice_steps)
-            self._update("v", n, count_as="v_offline")
-            left -= n
-            yield
-        while (owed := self._owed("rnd", cfg.rnd.utd, 0)) > 0:
-            self._update("rnd", min(owed, cfg.phi.slice_steps))
-            yield
-        self.phase = "train"
-        self.train_start = self.env_steps
-        self.emit({"role": "learner", "event": "fit_done", "env_steps": self.env_steps,
-                   "updates": sum(self.updates.values())})
-        self._publish_weights(force=True)
-
-    def _phi_round(self, steps: int, lam: float, catchup: int) -> Iterator[None]:
-        """One φ round in slices (SPEC §3.5), then V catch-up on the new φ and the commit."""
-        cfg = self.cfg
-        self.phi.begin_round(self.replay, lam)
-        left, info = steps, {}
-        while left > 0:
-            n = min(left, cfg.phi.slice_steps)
-            info = self.phi.train_steps(n, self.replay, self.rng)
-            self.updates["phi"] += n
-            left -= n
-            yield
-        self.phi.end_round()
-        if self.phi.round_index > 1:  # not round 0: the cache held a random φ
-            slots = self.replay.all_slots()
-            n = min(20_000, len(self.replay))
-            s, t = self.rng.choice(slots, n), self.rng.integers(0, self.T + 1, n)
-            obs, old = self.replay.obs[s, t], self.replay.phi[s, t]
-            if cfg.phi.align_on_commit:
-                info = {**info, **self.phi.align_to(obs, old)}
-            info = {**info, **phi_move(old, self.phi.phi_numpy(obs))}
-        # V and the φ cache move together: the buffer's cache switches to the new φ first.
-        self.phi.commit()  # bundles carry the committed φ, labelled with its version, from here on
-        self.versions["phi"] += 1
-        self.replay.set_phi(self.phi.committed_numpy)
-        left = catchup
-        while left > 0:
-            n = min(left, cfg.phi.slice_steps)
-            self._update("v", n, count_as="v_offline")
-            left -= n
-            yield
-        self._dirty["actor"] = self._dirty["planner"] = True
-        self.emit({"role": "learner", "event": "phi_commit", "phi_version": self.versions["phi"],
-                   "env_steps": self.env_steps, "updates": sum(self.updates.values()),
-                   **info})
-        if self.phase == "train":
-            self._publish_weights(force=True)
-
-    def _advance_job(self, slices: int) -> None:
-        for _ in range(slices):
-            if self._job is None:
-                return
-            try:
-                next(self._job)
-            except StopIteration:
-                self._job = None
+    def publish_status(self) -> None:
+        self.tx.publish("status/learner/0", wire.encode_json(self.status()))
+        self._last_status = self.clock()
 
     def pump(self, max_slices: int | None = None) -> None:
-        """Ingest what arrived, advance phases, run owed updates, publish status and weights.
+        """Ingest what arrived, advance phases, run owed updates, publish pool episodes, weights, status.
 
         ``max_slices`` bounds long jobs per call (None: run them to completion, the serial mode).
         """
         self._drain()
-        cfg = self.cfg
-        if self.phase == "collect" and self.replay.n_episodes >= cfg.pretrain.episodes:
-            self.phase = "fit"
-            self._job = self._fit_job()
-        budget = max_slices if max_slices is not None else 1_000_000_000
-        if self.phase == "fit":
-            self._advance_job(budget)
-        elif self.phase == "train":
-            self._train_work(budget)
-        if self.env_steps >= cfg.max_env_steps and self.phase in ("collect", "train"):  # R7: a hard budget
-            self.phase = "done"
-            self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
-                       "updates": sum(self.updates.values())})
+        self.work(max_slices, None if self.serial else self.max_updates_per_pump)
+        self._publish_outbox()
         self._publish_weights(force=self.serial and self.phase in ("train", "done"), bundles=("actor",))
-        self._publish_weights(force=False, bundles=("planner",))
-        now = self.clock()
-        if self.serial or now - self._last_status >= self.status_every_s or self.phase == "done":
+        self._publish_weights(bundles=("planner",))
+        if self.serial or self.clock() - self._last_status >= self.status_every_s or self.phase == "done":
             self.publish_status()
-            self._last_status = now
-
-    def _train_work(self, budget: int) -> None:
-        cfg = self.cfg
-        if self._job is not None:
-            self._advance_job(budget if self.serial else 1)
-        elif self._phi_round_due:
-            self._phi_round_due = False
-            lam = cfg.phi.lam_early if self.episodes_train < cfg.phi.lam_switch_episodes else cfg.phi.lam_late
-            self._job = self._phi_round(cfg.phi.steps_per_round, lam, cfg.value.catchup_steps)
-            self._advance_job(budget if self.serial else 1)
-        if self.replay.n_train_episodes == 0:
-            return
-        low_info: dict[str, float] = {}
-        if self.flat:
-            low_info = self._update("flat", self._owed("flat", cfg.utd.low, self.train_start))
-        else:
-            if not self.split:
-                low_info = self._update("low", self._owed("low", cfg.utd.low, self.train_start))
-            if self.replay.n_high_transitions(self.c) >= cfg.high.min_transitions:
-                self._update("high", self._owed("high", 1.0 / self.c, self.train_start))
-            self._update("rnd", self._owed("rnd", cfg.rnd.utd, 0))
-            self._update("v", self._owed("v", cfg.value.utd, self.train_start))
-        if low_info and self.updates["low" if not self.flat else "flat"] % 1000 < max(1, int(cfg.utd.low * self.T)):
-            self.emit({"role": "learner", "env_steps": self.env_steps, "updates": sum(self.updates.values()),
-                       "p": self.p, "buffer_transitions": len(self.replay),
-                       **{f"updates_{k}": v for k, v in self.updates.items()}, **dict(self.counters),
-                       **{f"{'flat' if self.flat else 'low'}_{k}": v for k, v in low_info.items()}})
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "done"
-
-    # ------------------------------------------------------------------ checkpoints
-    def _components(self) -> dict[str, Any]:
-        if self.flat:
-            return {"flat": self.flat_sac}
-        return {"high": self.high, "low": self.low, "phi": self.phi, "rnd": self.rnd, "value": self.value}
-
-    def state_dict(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-        """(tensors for safetensors, JSON-able counters) — everything but the replay buffer."""
-        tensors: dict[str, torch.Tensor] = {"torch_rng": torch.get_rng_state()}
-        for name, comp in self._components().items():
-            tensors.update({f"{name}/{k}": v.detach().cpu().contiguous() for k, v in comp.state_dict().items()})
-        state = {
-            "phase": self.phase, "env_steps": self.env_steps, "env_steps_pretrain": self.env_steps_pretrain,
-            "episodes_train": self.episodes_train, "train_start": self.train_start, "updates": dict(self.updates),
-            "counters": dict(self.counters), "successes": list(self.successes), "versions": dict(self.versions),
-            "phi_round_due": self._phi_round_due, "numpy_rng": self.rng.bit_generator.state,
-            "config_hash": self.cfg.config_hash(), "buffer_episodes": self.replay.n_episodes,
-        }
-        return tensors, state
-
-    def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any], with_buffer: bool) -> None:
-        """Restore from :meth:`state_dict`. Without the buffer the UTD bases move to now, so the
-        learner does not try to catch up on updates for data it no longer holds."""
-        for name, comp in self._components().items():
-            p = name + "/"
-            comp.load_state_dict({k[len(p):]: v for k, v in tensors.items() if k.startswith(p)})
-        torch.set_rng_state(tensors["torch_rng"])
-        self.phase = {"fit": "collect", "done": "train"}.get(state["phase"], state["phase"])
-        self.env_steps, self.env_steps_pretrain = state["env_steps"], state["env_steps_pretrain"]
-        self.episodes_train, self.train_start = state["episodes_train"], state["train_start"]
-        self.updates = Counter(state["updates"])
-        self.counters.clear()
-        self.counters.update(state["counters"])  # the assembler shares this Counter
-        self.successes.extend(bool(s) for s in state["successes"])
-        self.versions.update(state["versions"])
-        self._phi_round_due = bool(state.get("phi_round_due", False))
-        self.rng.bit_generator.state = state["numpy_rng"]
-        if not self.flat:
-            self.replay.set_phi(self.phi.committed_numpy)
-        if not with_buffer:
-            self.base_steps, self.base_updates = self.env_steps, Counter(self.updates)
-        elif not self.flat:  # re-offer the reloaded episodes to the planner's pool
-            for slot in self.replay.pool_slots(self.cfg.plan.pool_episodes):
-                ep = self.replay.episode(int(slot))
-                self._add_to_pool(f"resumed-{int(self.replay.insert_seq[slot])}", ep)
-        if self.phase in ("train", "done"):
-            self._publish_weights(force=True)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.assembly import EpisodeAssembler
 from lesc_core.bundles import load_into, pack
@@ -116,7 +117,7 @@ class LowLearner:
                 self.counters["foreign_weights"] += 1
                 return
             self._main_boot = header.boot
-            load_into(self.phi.module, tensors, "phi")
+            load_into(self.phi.module, tensors, B.PHI)
         except (wire.WireError, KeyError, RuntimeError):
             self.counters["malformed_weights"] += 1
             return
@@ -163,10 +164,10 @@ class LowLearner:
     def publish_weights(self) -> None:
         self.version += 1
         header = wire.WeightsHeader(
-            run=self.cfg.run, bundle="low", version=self.version, phi_version=self.phi_version,
+            run=self.cfg.run, bundle=B.LOW, version=self.version, phi_version=self.phi_version,
             env_steps=self.env_steps, updates=self.updates_low, created_ns=time.time_ns(),
             config_hash=self.cfg.config_hash(), obs_dim=self.D, act_dim=self.A)
-        self._latest = wire.encode_weights(header, pack({"lo_actor": self.low.actor}))
+        self._latest = wire.encode_weights(header, pack({B.LO_ACTOR: self.low.actor}))
         self.tx.publish("weights/low", self._latest)
         self._last_publish = self.clock()
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
@@ -72,7 +73,7 @@ class Planner:
         phi, rnd, value = models
         try:
             header, tensors = wire.decode_weights(payload)
-            if header.bundle != "planner" or header.obs_dim != self.D:
+            if header.bundle != B.PLANNER or header.obs_dim != self.D:
                 raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
             if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
                 self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
@@ -80,10 +81,10 @@ class Planner:
             if header.version <= self.versions["bundle"] and header.boot == self._bundle_boot:
                 return None  # old; a restarted learner (new boot) restarts its versions lower
             self._bundle_boot = header.boot
-            load_into(phi.net, tensors, "phi")
-            load_into(value.net, tensors, "v")
-            load_into(rnd.predictor, tensors, "rnd_predictor")
-            load_into(rnd.target, tensors, "rnd_target")
+            load_into(phi.net, tensors, B.PHI)
+            load_into(value.net, tensors, B.VALUE)
+            load_into(rnd.predictor, tensors, B.RND_PREDICTOR)
+            load_into(rnd.target, tensors, B.RND_TARGET)
         except Exception:  # noqa: BLE001 - counted as malformed; the old bundle stays in use
             self.counters["malformed_weights"] += 1
             return None
@@ -180,6 +181,27 @@ class Planner:
         return (np.concatenate([e["obs"] for e in eps]), np.concatenate([e["xy"] for e in eps]).astype(np.float32),
                 np.concatenate([e["phi"] for e in eps]).astype(np.float32),
                 np.concatenate([e["nov"] for e in eps]).astype(np.float32))
+
+    def rebuild_caches(self) -> None:
+        """Rebuild φ and N of every pool state now, with the current networks: for tools and tests that
+        fill ``pool`` directly (the running planner rebuilds off the query lock in :meth:`refresh`)."""
+        self._dirty = True
+        self._rebuild_caches()
+
+    @property
+    def pool_xy(self) -> np.ndarray:
+        """xy of every cached pool state, (P, 2), in the order of the decision's indices."""
+        return self._pool_xy
+
+    @property
+    def pool_phi(self) -> np.ndarray:
+        """φ of every cached pool state, (P, 2)."""
+        return self._pool_phi
+
+    @property
+    def pool_size(self) -> int:
+        """Number of cached pool states."""
+        return int(len(self._pool_obs))
 
     def _rebuild_caches(self) -> None:
         """Synchronous cache rebuild with the current networks (tools and tests that fill the pool directly)."""

@@ -1,5 +1,8 @@
 """Messages that cross role boundaries and their byte encodings (SPEC §5.4, docs/protocol.md).
 
+(Past 400 lines on purpose: this is the one module that names every message, field and bound on the wire,
+so that a wire change touches this file and the node adapters only.)
+
 Bulk payloads (transition batches, weight bundles, pool episodes) are safetensors buffers whose
 ``__metadata__`` carries a pydantic-validated header; control-plane messages are pydantic JSON.
 Nothing is pickled. Every ``decode_*`` raises :class:`WireError` on any malformed input, so a

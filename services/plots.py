@@ -227,14 +227,13 @@ def planner_from_checkpoint(
         source = f"{len(episodes)} random-start random-action episodes"
     for k, (obs, xy) in enumerate(episodes):
         planner.pool[str(k)] = {"obs": np.asarray(obs, np.float32), "xy": np.asarray(xy, np.float32), "ver": -1}
-    planner._dirty = True
-    planner._rebuild_caches()
+    planner.rebuild_caches()
     return planner, state, source
 
 
 def _overlay(ax: Axes, planner: Planner, d: SubgoalDecision, s_xy: np.ndarray, goal: np.ndarray) -> None:
     """Landmarks, planned path, s_t, goal, l_sel (nearest pool state in φ) and the chosen subgoal."""
-    pxy = planner._pool_xy
+    pxy = planner.pool_xy
     if d.landmark_index.size:
         lm = pxy[d.landmark_index]
         ax.scatter(lm[:, 0], lm[:, 1], marker="s", s=28, facecolor="none", edgecolor="k", linewidth=1.0,
@@ -242,7 +241,7 @@ def _overlay(ax: Axes, planner: Planner, d: SubgoalDecision, s_xy: np.ndarray, g
     if d.path:
         chain = np.array([s_xy] + [pxy[n.index] if n.index >= 0 else goal for n in d.path])
         ax.plot(chain[:, 0], chain[:, 1], "-", color="tab:orange", linewidth=1.6, zorder=6, label="planned path")
-    l_idx = int(np.argmin(np.linalg.norm(planner._pool_phi - d.l_sel, axis=1)))
+    l_idx = int(np.argmin(np.linalg.norm(planner.pool_phi - d.l_sel, axis=1)))
     ax.plot(*pxy[l_idx], marker="X", color="magenta", markeredgecolor="k", markersize=11, zorder=8, label="l_sel")
     ax.plot(*s_xy, marker="o", color="tab:blue", markeredgecolor="k", markersize=9, zorder=8, label="s_t")
     if d.chosen is not None:
@@ -283,7 +282,7 @@ def plot_measures(
     for ax, (name, cmap, values) in zip(axes, panels, strict=True):
         draw_maze(ax, cfg.env, goal=tuple(goal), show_start=False, title=name)
         if cs is not None and cs.index.size:
-            cxy = planner._pool_xy[cs.index]
+            cxy = planner.pool_xy[cs.index]
             sc = ax.scatter(cxy[:, 0], cxy[:, 1], c=values, cmap=cmap, s=10, alpha=0.85, zorder=4,
                             edgecolors="none")
             fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.03)

@@ -281,7 +281,7 @@ class McapObserver:
 def _actor_status(actor: Actor, t_start: float, steps_start: int, eval_success: float | None) -> bytes:
     st = actor.status
     latest = st.versions.get("actor", 0) if st else 0
-    pm = np.array(actor._planner_ms) if actor._planner_ms else None
+    pm = np.array(actor.planner_ms) if actor.planner_ms else None
     return wire.encode_json(wire.ActorStatus(
         run=actor.cfg.run, actor=actor.id, boot=actor.boot, env_steps=actor.env_steps, episodes=actor.episodes_run,
         env_steps_per_s=(actor.env_steps - steps_start) / max(time.monotonic() - t_start, 1e-9),

@@ -1,5 +1,5 @@
 """The distributed system end to end: real processes, real Zenoh sessions on loopback, free ports
-(SPEC §5, issue 4).
+(SPEC §5, issue 4). (Past 400 lines: the scenarios share one cluster, started once, to stay fast.)
 
 One ``lesc train`` cluster (router, learner, planner, 2 actors, evaluator) on Point Maze with a
 tiny schedule is shared by the module's first tests, which run in file order:
