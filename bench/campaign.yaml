@@ -19,3 +19,35 @@ runs:
      seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
      args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum,
             --set, high.action_scale=8, --set, task.r_g=8]}
+  # R3 and R4 apart on Point seed 2 (the R3 + R4 row above: no success by 200k where the baseline had 1.0)
+  - {group: learn_PointMaze_s2_R3, dir: ab/r3/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
+     args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum]}
+  - {group: learn_PointMaze_s2_R4, dir: ab/r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
+     args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum,
+            --set, phi.lam_early=0.001, --set, phi.align_on_commit=false, --set, high.action_scale=8,
+            --set, task.r_g=8]}
+
+  # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 on the
+  # Ant tasks), 50-episode evaluations every 25k (R6)
+  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, args: [--set, eval.every=25000]}
+  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, args: [--set, eval.every=25000]}
+  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s1, env: lesc/AntMaze-v0, preset: lesc, seed: 1,
+     steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s2, env: lesc/AntMaze-v0, preset: lesc, seed: 2,
+     steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_ablations, dir: long/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+     preset: novelty-only, seed: 0, steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_ablations, dir: long/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0, preset: no-explore,
+     seed: 0, steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntPush_final, dir: long/AntPush-v0-lesc-s0, env: lesc/AntPush-v0, preset: lesc, seed: 0,
+     steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_AntFourRooms_final, dir: long/AntFourRooms-v0-lesc-s0, env: lesc/AntFourRooms-v0, preset: lesc,
+     seed: 0, steps: 3000000, args: [--set, eval.every=50000]}

@@ -1,5 +1,7 @@
 # A small run for the quick start: every phase and role runs within a few minutes on 2 cores.
 # The paper-scale defaults (200 pretrain episodes, 50k-step φ rounds, ...) are in lesc_core/config.py.
+utd:
+  profile: default   # low UTD 0.4 (the paper's 1.0 is the default since R5): a quick start, not a result
 pretrain:
   episodes: 6
 phi:

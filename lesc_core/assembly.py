@@ -1,7 +1,8 @@
 """Episode assembly: TransitionBatches in, complete :class:`~lesc_core.replay.Episode` s out (SPEC §5.5).
 
 Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap drops the
-episode in progress (``episodes_dropped_gap``); an episode silent for ``stale_s`` is dropped
+episode in progress (``episodes_dropped_gap``) and counts the batches that never came
+(``batches_lost``); an episode silent for ``stale_s`` is dropped
 (``episodes_dropped_stale``); only complete episodes of exactly T steps come out.
 """
 
@@ -50,6 +51,8 @@ class EpisodeAssembler:
         part = self._partials.get(h.episode)
         if last is not None and h.seq != last + 1:
             self.counters["seq_gaps"] += 1
+            if h.seq > last + 1:  # the batches that never arrived (a router restart loses them silently)
+                self.counters["batches_lost"] += h.seq - last - 1
             self._drop_stream(stream)
             part = None
             if h.t0 != 0:  # the batch after a gap belongs to the dropped episode

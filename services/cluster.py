@@ -223,6 +223,15 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                     learner.start()
                     cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
                     (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+                router_child = children["router"]
+                if not router_child.alive() and router_child.proc is not None:  # issue 10: supervise it too
+                    router_child.exit_codes.append(router_child.proc.returncode)
+                    if router_child.restarts >= MAX_ACTOR_RESTARTS:
+                        reason = f"router exited {router_child.restarts + 1} times; see {router_child.log}"
+                        break
+                    router_child.restarts += 1
+                    router_child.start()  # same endpoint: clients reconnect by themselves
+                    cluster["pids"]["router"] = router_child.proc.pid if router_child.proc else None
                 for name, child in children.items():
                     if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
                         if not child.alive() and child.proc is not None:

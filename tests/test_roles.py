@@ -128,7 +128,7 @@ def test_seq_gap_drops_the_episode_in_progress() -> None:
 
     assert fwd.episode(drop_seqs=frozenset({2})) == [0, 1, 3, 4]  # a batch lost mid-episode
     learner.pump()
-    assert learner.counters["seq_gaps"] == 1
+    assert learner.counters["seq_gaps"] == 1 and learner.counters["batches_lost"] == 1
     assert learner.counters["episodes_dropped_gap"] == 1
     assert learner.counters["batches_orphaned"] == 1  # the final batch of the dropped episode
     assert learner.replay.n_episodes == 0 and learner.env_steps == 0

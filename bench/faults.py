@@ -1,0 +1,112 @@
+"""Fault scenarios of issue 10, as figures (the bounded versions are tests):
+
+    python bench/faults.py quickstart --repeats 20      # the two-actor quick start, each run to its budget
+    python bench/faults.py checkpoint-kills --kills 50  # kill -9 while checkpoints are written back to back
+
+* ``quickstart``: ``lesc train`` with ``configs/quickstart.yaml`` and two actors, ``--max-env-steps``
+  (default 6,000) per run, ``--stall-timeout 120``; counts runs that reach the budget, that stall (exit
+  3) and that fail otherwise, with each run's wall time. Before issue 13's fix 1 start in 2 stalled.
+* ``checkpoint-kills``: a process writes checkpoints (a 3 MB buffer each) in a loop and is SIGKILLed
+  at a random moment, ``--kills`` times; after each kill the newest valid checkpoint must load and be at
+  least as new as the last one the writer reported complete.
+
+Writes bench/results/faults_<scenario>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.machine import machine_info  # noqa: E402
+from services.checkpoints import find_checkpoint, load_checkpoint, verify_checkpoint  # noqa: E402
+from services.cluster import free_port  # noqa: E402
+
+WRITER = """
+import sys, numpy as np, torch
+from services.checkpoints import find_checkpoint, load_checkpoint, save_checkpoint
+run_dir, big = sys.argv[1], np.random.default_rng(0).random(400_000)
+try:
+    start = load_checkpoint(find_checkpoint(run_dir))[1]["env_steps"] + 1
+except FileNotFoundError:
+    start = 1
+for i in range(start, start + 10_000):
+    save_checkpoint(run_dir, {"w": torch.full((256, 256), float(i))}, {"env_steps": i},
+                    extra={"buffer.npz": lambda p: np.savez(p, x=big + i)})
+    print(i, flush=True)
+"""
+
+
+def quickstart(repeats: int, steps: int) -> dict[str, object]:
+    runs = []
+    for k in range(repeats):
+        with tempfile.TemporaryDirectory() as td:
+            argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--preset", "lesc",
+                    "--actors", "2", "--max-env-steps", str(steps), "--seed", str(k), "--run-dir", f"{td}/qs",
+                    "--config", str(ROOT / "configs" / "quickstart.yaml"), "--router",
+                    f"tcp/127.0.0.1:{free_port()}", "--no-progress", "--stall-timeout", "120"]
+            t0 = time.monotonic()
+            proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+            wall = time.monotonic() - t0
+            outcome = {0: "budget", 3: "stalled"}.get(proc.returncode, f"exit {proc.returncode}")
+            runs.append({"seed": k, "outcome": outcome, "wall_s": wall})
+            print(f"run {k}: {outcome} in {wall:.0f} s", flush=True)
+    return {"repeats": repeats, "steps": steps, "runs": runs,
+            "reached_budget": sum(r["outcome"] == "budget" for r in runs),
+            "stalled": sum(r["outcome"] == "stalled" for r in runs)}
+
+
+def checkpoint_kills(kills: int, seed: int) -> dict[str, object]:
+    rng = np.random.default_rng(seed)
+    results = []
+    with tempfile.TemporaryDirectory() as td:
+        for k in range(kills):
+            proc = subprocess.Popen([sys.executable, "-c", WRITER, td], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+            time.sleep(float(rng.uniform(1.5, 3.5)))
+            os.kill(proc.pid, signal.SIGKILL)
+            out, _ = proc.communicate(timeout=10)
+            done = [int(x) for x in out.split()]
+            if not done:
+                results.append({"kill": k, "completed": 0, "resumed_at": None, "ok": True})
+                continue
+            ckpt = find_checkpoint(Path(td))
+            state = load_checkpoint(ckpt)[1]
+            ok = verify_checkpoint(ckpt) is None and state["env_steps"] >= done[-1]
+            results.append({"kill": k, "completed": done[-1], "resumed_at": state["env_steps"], "ok": ok})
+            print(f"kill {k}: last complete {done[-1]}, newest valid {state['env_steps']}, ok={ok}", flush=True)
+    return {"kills": kills, "ok": sum(r["ok"] for r in results), "results": results}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario", choices=["quickstart", "checkpoint-kills"])
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--kills", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if args.scenario == "quickstart":
+        out = quickstart(args.repeats, args.steps)
+    else:
+        out = checkpoint_kills(args.kills, args.seed)
+    out["machine"] = machine_info()
+    dest = ROOT / "bench" / "results" / f"faults_{args.scenario.replace('-', '_')}.json"
+    dest.write_text(json.dumps(out, indent=2))
+    print(json.dumps({k: v for k, v in out.items() if k not in ("runs", "results", "machine")}))
+    print(f"wrote {dest}")
+
+
+if __name__ == "__main__":
+    main()
