@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -18,7 +18,10 @@ import torch
 from torch import nn
 
 from lesc_core.measures import discounted_novelty
-from lesc_core.networks import mlp, polyak_update
+from lesc_core.nets import PhiNet, RNDNets, ValueNet
+from lesc_core.nets import batched_numpy as _batched_numpy
+from lesc_core.nets import to_tensor as _to_tensor
+from lesc_core.networks import polyak_update
 from lesc_core.replay import EpisodeReplay
 from lesc_core.representation import stability_regulariser, triplet_loss
 
@@ -28,13 +31,6 @@ Tensors = dict[str, torch.Tensor]
 
 
 # ---------------------------------------------------------------------------------------------- helpers
-def _seeded_mlp(sizes: Sequence[int], seed: int) -> nn.Sequential:
-    """``mlp(sizes)`` with PyTorch default init drawn from ``seed`` (global RNG left untouched)."""
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        return mlp(list(sizes))
-
-
 def _module_tensors(prefix: str, module: nn.Module) -> Tensors:
     return {f"{prefix}.{k}": v.detach().clone().contiguous() for k, v in module.state_dict().items()}
 
@@ -66,19 +62,8 @@ def _load_optim(prefix: str, opt: torch.optim.Optimizer, sd: Tensors) -> None:
         opt.load_state_dict({"state": state, "param_groups": full["param_groups"]})
 
 
-def _to_tensor(x: np.ndarray, device: torch.device) -> torch.Tensor:
-    return torch.as_tensor(np.asarray(x, dtype=np.float32), device=device)
-
-
-@torch.no_grad()
-def _batched_numpy(net: nn.Module, x: np.ndarray, device: torch.device, chunk: int = 4096) -> np.ndarray:
-    """Run ``net`` on (N, ·) numpy in chunks; returns (N, out) float32 numpy."""
-    outs = [net(_to_tensor(x[i : i + chunk], device)).cpu().numpy() for i in range(0, len(x), chunk)]
-    return np.concatenate(outs) if outs else np.zeros((0, net[-1].out_features), np.float32)
-
-
 # ---------------------------------------------------------------------------------------------- φ
-class PhiLearner:
+class PhiLearner(PhiNet):
     """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (SPEC §3.5, paper Eq. 9).
 
     A round is ``begin_round`` → ``train_steps`` (any number of slices) → ``end_round``. Anchors are
@@ -109,8 +94,7 @@ class PhiLearner:
         self.margin = margin if margin is not None else (1.0 if form == "hess" else math.sqrt(2.0))
         self.batch_size, self.reg_batch_size = batch_size, reg_batch_size
         self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
-        self.device = torch.device(device)
-        self.net = _seeded_mlp([obs_dim, *hidden, 2], seed).to(self.device)
+        super().__init__(obs_dim, hidden, seed, device)
         # the φ everything outside the round sees (bundles, the replay's cache): ``net`` changes during a
         # round, which runs in slices between other updates; ``commit()`` copies it here
         self.committed = copy.deepcopy(self.net).requires_grad_(False)
@@ -258,10 +242,6 @@ class PhiLearner:
             "phi_dist_c": float((p[0] - p[2]).norm(dim=1).mean()),
         }
 
-    def phi_numpy(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
-        """φ(obs) of the network being trained: (N, D) → (N, 2) float32, batched, no grad."""
-        return _batched_numpy(self.net, obs, self.device, chunk)
-
     @torch.no_grad()
     def commit(self) -> None:
         """Make the trained network the committed φ (end of a round, after any alignment)."""
@@ -307,7 +287,7 @@ class PhiLearner:
 
 
 # ---------------------------------------------------------------------------------------------- RND
-class RNDLearner:
+class RNDLearner(RNDNets):
     """Random network distillation (SPEC §3.6, paper Eq. 5/6): fixed random target f̄ and trained
     predictor f̂, both obs → 128 → 128 → 128 (ReLU, linear output, PyTorch default init, seeded).
 
@@ -323,10 +303,8 @@ class RNDLearner:
         seed: int = 0,
         device: str | torch.device = "cpu",
     ):
-        self.device = torch.device(device)
+        super().__init__(obs_dim, hidden, seed, device)
         self.batch_size = batch_size
-        self.target = _seeded_mlp([obs_dim, *hidden], seed).to(self.device).requires_grad_(False)
-        self.predictor = _seeded_mlp([obs_dim, *hidden], seed + 1).to(self.device)
         self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr, fused=True)
         self.updates = 0
 
@@ -349,15 +327,6 @@ class RNDLearner:
         """One update on ``batch_size`` states uniform over B (all kinds); the component interface of
         :class:`lesc_core.learner_core.LearnerCore` (``stats`` is accepted for uniformity)."""
         return self.update(replay.sample_states(self.batch_size, rng))
-
-    @torch.no_grad()
-    def errors(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
-        """e(s) = ‖f̄(s) − f̂(s)‖₂ for obs (N, D) → (N,) float32."""
-        out = []
-        for i in range(0, len(obs), chunk):
-            x = _to_tensor(obs[i : i + chunk], self.device)
-            out.append(torch.linalg.vector_norm(self.target(x) - self.predictor(x), dim=1).cpu().numpy())
-        return np.concatenate(out) if out else np.zeros(0, np.float32)
 
     def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float,
                         normalized: bool = False) -> np.ndarray:
@@ -388,7 +357,7 @@ class RNDLearner:
 
 
 # ---------------------------------------------------------------------------------------------- V
-class ValueLearner:
+class ValueLearner(ValueNet):
     """Goal-conditioned value V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1 (SPEC §3.7, paper Eq. 3).
 
     Reward R(s′, g) = 0 if ‖φ(s′) − g‖₂ < δ else −1; reaching is terminal; TD(0) target
@@ -409,11 +378,9 @@ class ValueLearner:
         seed: int = 0,
         device: str | torch.device = "cpu",
     ):
-        self.device = torch.device(device)
-        self.batch_size, self.polyak, self.delta, self.gamma = batch_size, polyak, delta, gamma
+        super().__init__(obs_dim, hidden, delta, gamma, seed, device)
+        self.batch_size, self.polyak = batch_size, polyak
         self.future_prob, self.window = future_prob, window
-        self.v_min = -1.0 / (1.0 - gamma)
-        self.net = _seeded_mlp([obs_dim + 4, *hidden, 1], seed).to(self.device)
         self.target = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self.updates = 0
@@ -446,23 +413,6 @@ class ValueLearner:
         """One update on ``batch_size`` transitions from ``replay.sample_value`` (current φ cache); the
         component interface (``stats`` is accepted for uniformity)."""
         return self.update(replay.sample_value(self.batch_size, rng, self.future_prob, self.window))
-
-    @torch.no_grad()
-    def value(self, obs: np.ndarray, phi: np.ndarray, goal: np.ndarray, chunk: int = 8192) -> np.ndarray:
-        """V(s, g) for obs (B, D), φ(obs) (B, 2), goal (B, 2) in φ-space → (B,) float32 in [−1/(1−γ), 0]."""
-        x = np.concatenate([obs, phi, goal], axis=1).astype(np.float32)
-        return _batched_numpy(self.net, x, self.device, chunk)[:, 0].clip(self.v_min, 0.0)
-
-    def value_fn_for(
-        self, phi_fn: Callable[[np.ndarray], np.ndarray]
-    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-        """A planner-facing V: ``fn(obs (B, D), goal (B, 2)) -> (B,)`` with φ(obs) from ``phi_fn``."""
-
-        def fn(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
-            obs = np.asarray(obs, np.float32)
-            return self.value(obs, phi_fn(obs), np.asarray(goal, np.float32))
-
-        return fn
 
     def weights_state_dict(self) -> Tensors:
         """``v.*`` (planner bundle, SPEC §5.6)."""

@@ -20,12 +20,14 @@ import numpy as np
 from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
-from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.config import RunConfig
 from lesc_core.envs import ENV_SPECS
 from lesc_core.measures import discounted_novelty
+from lesc_core.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.planner_core import SubgoalDecision, plan_subgoal
 from lesc_core.transport import Transport
+
+Models = tuple[PhiNet, RNDNets, ValueNet]
 
 
 class Planner:
@@ -41,7 +43,7 @@ class Planner:
         self.rng = np.random.default_rng(config.seed + seed_offset)
         self.phi, self.rnd, self.value = self._new_models()
         self.value_fn = self.value.value_fn_for(self.phi.phi_numpy)
-        self._back: tuple[PhiLearner, RNDLearner, ValueLearner] | None = None  # staging set for refresh()
+        self._back: Models | None = None  # staging set for refresh()
         self.versions = {"phi": -1, "v": -1, "rnd": -1, "bundle": -1, "pool_episodes": 0}
         # episode id -> {"obs", "xy", and per bundle version "phi", "nov", "ver"}
         self.pool: OrderedDict[str, dict[str, Any]] = OrderedDict()
@@ -60,14 +62,14 @@ class Planner:
     def serve(self) -> None:
         self.tx.serve("planner/select", self.handle)
 
-    def _new_models(self) -> tuple[PhiLearner, RNDLearner, ValueLearner]:
+    def _new_models(self) -> Models:
+        """The planner holds networks, not learners: no optimiser, no target, no training state."""
         cfg = self.cfg
-        return (PhiLearner(self.D, c=self.c, hidden=tuple(cfg.phi.hidden)),
-                RNDLearner(self.D, hidden=tuple(cfg.rnd.hidden)),
-                ValueLearner(self.D, hidden=tuple(cfg.value.hidden), delta=cfg.value.delta, gamma=cfg.gamma))
+        return (PhiNet(self.D, hidden=tuple(cfg.phi.hidden)), RNDNets(self.D, hidden=tuple(cfg.rnd.hidden)),
+                ValueNet(self.D, hidden=tuple(cfg.value.hidden), delta=cfg.value.delta, gamma=cfg.gamma))
 
     # ------------------------------------------------------------------ inputs
-    def _decode_into(self, payload: bytes, models: tuple[PhiLearner, RNDLearner, ValueLearner]
+    def _decode_into(self, payload: bytes, models: Models
                      ) -> dict[str, int] | None:
         """Load a newer planner bundle into ``models``; its versions, or None (old, or malformed: counted)."""
         phi, rnd, value = models
@@ -163,7 +165,7 @@ class Planner:
             if arrays is not None:
                 self._install(arrays)
 
-    def _build_arrays(self, models: tuple[PhiLearner, RNDLearner, ValueLearner], ver: int
+    def _build_arrays(self, models: Models, ver: int
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """φ and N (Eq. 6) of every pool state under bundle ``ver``; episodes already computed for
         ``ver`` are reused. None while there is no bundle or no pool."""
