@@ -82,6 +82,64 @@ def time_case(obs_dim: int, act_dim: int, bound: float, cfg: SACConfig, updates:
     }
 
 
+def vs_sb3(rounds: int, updates: int, batch: int) -> dict[str, float]:
+    """lesc's low-level SAC update against Stable-Baselines3's SAC on the same shapes (obs 33, act 8, 2×256,
+    batch 128), interleaved: each round times ``updates`` steps of each, both sampling a 5,000-transition
+    numpy buffer (SB3 its own ReplayBuffer, lesc an index draw like EpisodeReplay's)."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC as SB3SAC
+    from stable_baselines3.common.logger import configure
+
+    obs_dim, act_dim, n = 33, 8, 5000
+    rng = np.random.default_rng(0)
+    space_o = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+    space_a = gym.spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
+
+    class Dummy(gym.Env):
+        observation_space, action_space = space_o, space_a
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None):  # noqa: ANN201
+            return np.zeros(obs_dim, np.float32), {}
+
+        def step(self, action):  # noqa: ANN001, ANN201
+            return np.zeros(obs_dim, np.float32), 0.0, False, False, {}
+
+    sb3 = SB3SAC("MlpPolicy", Dummy(), buffer_size=n, batch_size=batch, learning_starts=0, device="cpu",
+                 policy_kwargs={"net_arch": [256, 256]}, seed=0)
+    sb3.set_logger(configure(None, []))
+    data = {"obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+            "next_obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+            "action": rng.uniform(-1, 1, (n, act_dim)).astype(np.float32),
+            "reward": -rng.random(n).astype(np.float32), "mask": np.ones(n, np.float32)}
+    for i in range(n):
+        sb3.replay_buffer.add(data["obs"][i], data["next_obs"][i], data["action"][i], data["reward"][i:i + 1],
+                              np.zeros(1), [{}])
+    lesc = SAC(obs_dim, -np.ones(act_dim), np.ones(act_dim), SACConfig(batch_size=batch, target_clamp=(None, 0.0)))
+
+    def lesc_steps(k: int) -> None:
+        for _ in range(k):
+            idx = rng.integers(0, n, batch)
+            lesc.update({key: v[idx] for key, v in data.items()}, stats=False)
+
+    lesc_steps(20)
+    sb3.train(gradient_steps=20, batch_size=batch)
+    t_lesc, t_sb3 = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        lesc_steps(updates)
+        t_lesc.append((time.perf_counter() - t0) / updates)
+        t0 = time.perf_counter()
+        sb3.train(gradient_steps=updates, batch_size=batch)
+        t_sb3.append((time.perf_counter() - t0) / updates)
+    ratios = [b / a for a, b in zip(t_lesc, t_sb3, strict=True)]
+    out = {"lesc_ms": statistics.median(t_lesc) * 1e3, "sb3_ms": statistics.median(t_sb3) * 1e3,
+           "speedup_median": statistics.median(ratios), "speedup_min": min(ratios), "speedup_max": max(ratios),
+           "rounds": rounds, "updates_per_round": updates}
+    print(f"vs SB3 {sb3.__class__.__module__.split('.')[0]}: lesc {out['lesc_ms']:.2f} ms, SB3 {out['sb3_ms']:.2f} ms "
+          f"per update -> lesc ×{out['speedup_median']:.2f} (rounds {out['speedup_min']:.2f}–{out['speedup_max']:.2f})")
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--updates", type=int, default=300, help="updates per timed repeat")
@@ -89,6 +147,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--batch", type=int, default=128)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--vs-sb3", type=int, default=0, metavar="ROUNDS",
+                        help="also time Stable-Baselines3's SAC on the same shapes, interleaved (pip install "
+                             "stable-baselines3)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -121,6 +182,8 @@ def main() -> None:
         "machine": machine,
         "results": results,
     }
+    if args.vs_sb3:
+        payload["vs_sb3"] = vs_sb3(args.vs_sb3, 100, args.batch)
     args.out.write_text(json.dumps(payload, indent=2) + "\n")
     print(f"wrote {args.out}")
 

@@ -283,6 +283,31 @@ def replay(
         console.print(f"published {n} batches")
 
 
+export_app = typer.Typer(help="Export recordings to other tools' formats.")
+app.add_typer(export_app, name="export")
+
+
+@export_app.command("minari")
+def export_minari_cmd(
+    recordings: Annotated[list[Path], typer.Argument(help="MCAP files or directories (complete or recovered).")],
+    dataset_id: Annotated[str, typer.Option("--dataset-id", help="e.g. lesc/antmaze-u-lesc-v0")],
+    data_path: Annotated[Path | None, typer.Option(
+        "--data-path", help="Minari's local store (default $MINARI_DATASETS_PATH or ~/.minari/datasets).")] = None,
+    author: Annotated[str | None, typer.Option("--author")] = None,
+) -> None:
+    """Turn MCAP recordings into a local Minari dataset (minari.load_dataset(ID) reads it back)."""
+    if data_path is not None:
+        os.environ["MINARI_DATASETS_PATH"] = str(data_path.resolve())
+    from services.minari_export import export_minari
+
+    try:
+        out = export_minari(recordings, dataset_id, author=author)
+    except (ValueError, OSError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    console.print_json(json.dumps(out))
+
+
 auth_app = typer.Typer(help="Credentials and the access-control list of an authenticated cluster.")
 app.add_typer(auth_app, name="auth")
 

@@ -121,7 +121,8 @@ def read_lesc_metadata(path: Path) -> dict[str, str]:
     return {}
 
 
-def _env_id(episodes: list[RecordedEpisode], meta: dict[str, str]) -> str | None:
+def env_id_of(episodes: list[RecordedEpisode], meta: dict[str, str]) -> str | None:
+    """The env id of the recordings: their metadata, else the first step that names one."""
     if meta.get("env_id"):
         return meta["env_id"]
     for ep in episodes:
@@ -142,7 +143,7 @@ def plot_recordings(files: list[Path], output: Path, max_episodes: int = 200) ->
     from services.envtools import draw_maze
 
     episodes, meta = load_episodes(files)
-    env_id = _env_id(episodes, meta)
+    env_id = env_id_of(episodes, meta)
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
     if env_id in ENV_SPECS:
@@ -256,7 +257,7 @@ def publish_recordings(
     run = run or meta.get("run")
     if not run:
         raise ValueError("no run id: pass --run R (the recording has no lesc metadata)")
-    env_id = _env_id(episodes, meta) or ""
+    env_id = env_id_of(episodes, meta) or ""
     good = [ep for ep in episodes if not ep.missing()]
     bad = [ep for ep in episodes if ep.missing()]
     if bad:
