@@ -1,8 +1,9 @@
 """Episode assembly: TransitionBatches in, complete :class:`~lesc_core.replay.Episode` s out (SPEC §5.5).
 
-Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap drops the
-episode in progress (``episodes_dropped_gap``) and counts the batches that never came
-(``batches_lost``); an episode silent for ``stale_s`` is dropped
+Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap (confirmed by
+the next batch, see :meth:`EpisodeAssembler.feed`) drops the episode in progress (``episodes_dropped_gap``)
+and counts the batches that never came (``batches_lost``); a replayed or out-of-line batch is dropped
+alone; an episode silent for ``stale_s`` is dropped
 (``episodes_dropped_stale``); only complete episodes of exactly T steps come out.
 """
 
@@ -37,26 +38,55 @@ class EpisodeAssembler:
         self.T, self.counters, self.stale_s = horizon, counters, stale_s
         self._partials: dict[str, _Partial] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
+        # a batch that jumped ahead of its stream, held until the next batch says whether the jump was a
+        # real loss (the next one follows it) or an out-of-line batch (the next one follows the stream)
+        self._pending: dict[tuple[str, str], tuple[wire.BatchHeader, dict[str, np.ndarray]]] = {}
 
     def _drop_stream(self, stream: tuple[str, str]) -> None:
         for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
             del self._partials[eid]
             self.counters["episodes_dropped_gap"] += 1
 
-    def feed(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float) -> Episode | None:
-        """Add one decoded batch; returns the episode it completes, if any."""
+    def feed(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float) -> list[tuple[str, Episode]]:
+        """Add one decoded batch; returns the (episode id, episode) pairs it completes (usually none or one).
+
+        A batch at or behind its stream's last ``seq`` is a replay and is dropped alone
+        (``batches_replayed``). A batch ahead of ``last + 1`` is held: if the stream's next batch follows
+        it, the jump was a real loss (``seq_gaps``, ``batches_lost``, the episode in progress is dropped);
+        if the next batch follows the stream instead, the held one was out of line (a forgery or a stray)
+        and only it is dropped (``batches_out_of_line``), so one forged ``seq`` cannot destroy real data."""
         stream = (h.actor, h.boot)
         last = self._last_seq.get(stream)
-        self._last_seq[stream] = h.seq
-        part = self._partials.get(h.episode)
-        if last is not None and h.seq != last + 1:
+        held = self._pending.pop(stream, None)
+        if last is None or h.seq == last + 1:
+            if held is not None:
+                self.counters["batches_out_of_line"] += 1
+            self._last_seq[stream] = h.seq
+            ep = self._add(h, arrays, now, after_gap=False)
+            return [(h.episode, ep)] if ep is not None else []
+        if h.seq <= last:
+            self.counters["batches_replayed"] += 1
+            if held is not None:
+                self._pending[stream] = held
+            return []
+        if held is not None and h.seq == held[0].seq + 1:  # the jump is confirmed: batches were lost
             self.counters["seq_gaps"] += 1
-            if h.seq > last + 1:  # the batches that never arrived (a router restart loses them silently)
-                self.counters["batches_lost"] += h.seq - last - 1
+            self.counters["batches_lost"] += held[0].seq - last - 1
             self._drop_stream(stream)
-            part = None
-            if h.t0 != 0:  # the batch after a gap belongs to the dropped episode
-                return None
+            self._last_seq[stream] = h.seq
+            out = [(held[0].episode, self._add(held[0], held[1], now, after_gap=True)),
+                   (h.episode, self._add(h, arrays, now, after_gap=False))]
+            return [(eid, ep) for eid, ep in out if ep is not None]
+        if held is not None:
+            self.counters["batches_out_of_line"] += 1
+        self._pending[stream] = (h, arrays)
+        return []
+
+    def _add(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float,
+             after_gap: bool) -> Episode | None:
+        part = self._partials.get(h.episode)
+        if after_gap and h.t0 != 0:  # the batch after a gap belongs to the dropped episode
+            return None
         if part is None:
             if h.t0 != 0:
                 self.counters["batches_orphaned"] += 1

@@ -184,9 +184,8 @@ class LearnerCore:
                 raise wire.WireError(f"key {key} carries a batch of actor {h.actor!r}")
             self.env_steps_received += h.n
             self.received_by_actor[h.actor] += h.n
-            episode = self.assembler.feed(h, arrays, self.clock())
-            if episode is not None:
-                self._insert(h.episode, episode)
+            for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
+                self._insert(episode_id, episode)
         except Exception as exc:  # noqa: BLE001 - one bad message must never stop the learner (issue 10)
             self._malformed(key, f"{type(exc).__name__}: {exc}")
 

@@ -91,8 +91,7 @@ class LowLearner:
             except Exception:  # noqa: BLE001 - counted, never fatal
                 self.counters["malformed_transitions"] += 1
                 continue
-            ep = self.assembler.feed(h, arrays, self.clock())
-            if ep is not None:
+            for _episode_id, ep in self.assembler.feed(h, arrays, self.clock()):
                 self.replay.add(ep)
                 self.env_steps += self.T
         self.assembler.drop_stale(self.clock())

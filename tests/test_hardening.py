@@ -143,3 +143,28 @@ def test_non_finite_losses_are_skipped_and_poisoned_weights_never_published() ->
     learner._publish_weights(force=True)  # noqa: SLF001 - the publish path itself is under test
     assert not sub.poll() and learner.counters["nonfinite_bundle_actor"] == 1
     assert not learner.weights_finite()
+
+
+def test_forged_or_replayed_seqs_drop_only_themselves() -> None:
+    """issue 10: one forged seq per episode destroyed every real episode; now only the forgery goes."""
+    from tests.test_roles import Forwarder
+
+    cfg = make_cfg("pretrain.episodes=10", "system.batch_steps=10")  # five batches per episode
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True)
+    fwd = Forwarder(cfg, tx)
+    real = []
+    for _ in range(4):
+        fwd.actor.run_episode()
+        real.append([m.payload for m in fwd.sub.poll()])
+    forged = real[0][1]  # a genuine batch of the same stream, its seq rewritten far ahead
+    h, arrays = wire.decode_batch(forged, 6, 2)
+    far = wire.encode_batch(h.model_copy(update={"seq": 10_000}), {**arrays})
+    for k, episode in enumerate(real):
+        for j, payload in enumerate(episode):
+            tx.publish("transitions/actor-0", payload)
+            if j == 2:
+                tx.publish("transitions/actor-0", far if k % 2 == 0 else real[0][0])  # ahead, or a replay
+        learner.pump()
+    assert learner.replay.n_episodes == 4 and learner.counters["seq_gaps"] == 0
+    assert learner.counters["batches_out_of_line"] == 2 and learner.counters["batches_replayed"] == 2
