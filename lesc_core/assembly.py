@@ -34,13 +34,13 @@ class _Partial:
 class EpisodeAssembler:
     """Joins each actor's batches into episodes of ``horizon`` steps, counting what it must drop."""
 
-    def __init__(self, horizon: int, counters: Counter[str], stale_s: float = 120.0) -> None:
-        self.T, self.counters, self.stale_s = horizon, counters, stale_s
+    def __init__(self, horizon: int, counters: Counter[str], stale_s: float = 120.0, hold_s: float = 1.0) -> None:
+        self.T, self.counters, self.stale_s, self.hold_s = horizon, counters, stale_s, hold_s
         self._partials: dict[str, _Partial] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
         # a batch that jumped ahead of its stream, held until the next batch says whether the jump was a
         # real loss (the next one follows it) or an out-of-line batch (the next one follows the stream)
-        self._pending: dict[tuple[str, str], tuple[wire.BatchHeader, dict[str, np.ndarray]]] = {}
+        self._pending: dict[tuple[str, str], tuple[wire.BatchHeader, dict[str, np.ndarray], float]] = {}
 
     def _drop_stream(self, stream: tuple[str, str]) -> None:
         for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
@@ -70,17 +70,23 @@ class EpisodeAssembler:
                 self._pending[stream] = held
             return []
         if held is not None and h.seq == held[0].seq + 1:  # the jump is confirmed: batches were lost
-            self.counters["seq_gaps"] += 1
-            self.counters["batches_lost"] += held[0].seq - last - 1
-            self._drop_stream(stream)
+            out = self._confirm_gap(stream, held[0], held[1], now)
             self._last_seq[stream] = h.seq
-            out = [(held[0].episode, self._add(held[0], held[1], now, after_gap=True)),
-                   (h.episode, self._add(h, arrays, now, after_gap=False))]
-            return [(eid, ep) for eid, ep in out if ep is not None]
+            ep = self._add(h, arrays, now, after_gap=False)
+            return out + ([(h.episode, ep)] if ep is not None else [])
         if held is not None:
             self.counters["batches_out_of_line"] += 1
-        self._pending[stream] = (h, arrays)
+        self._pending[stream] = (h, arrays, now)
         return []
+
+    def _confirm_gap(self, stream: tuple[str, str], h: wire.BatchHeader, arrays: dict[str, np.ndarray],
+                     now: float) -> list[tuple[str, Episode]]:
+        self.counters["seq_gaps"] += 1
+        self.counters["batches_lost"] += h.seq - self._last_seq[stream] - 1
+        self._drop_stream(stream)
+        self._last_seq[stream] = h.seq
+        ep = self._add(h, arrays, now, after_gap=True)
+        return [(h.episode, ep)] if ep is not None else []
 
     def _add(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float,
              after_gap: bool) -> Episode | None:
@@ -114,7 +120,15 @@ class EpisodeAssembler:
             goal=arrays["goal"], actor=part.actor, weights_version=part.weights_version,
         )
 
-    def drop_stale(self, now: float) -> None:
+    def drop_stale(self, now: float) -> list[tuple[str, Episode]]:
+        """Drop episodes silent for ``stale_s``; a held batch older than ``hold_s`` is taken as a real gap
+        (its stream went quiet, e.g. rate-limited, so no next batch will confirm it). Returns the episodes
+        that such a batch completes."""
         for eid in [e for e, p in self._partials.items() if now - p.last_seen > self.stale_s]:
             del self._partials[eid]
             self.counters["episodes_dropped_stale"] += 1
+        out: list[tuple[str, Episode]] = []
+        for stream in [s for s, (_h, _a, t) in self._pending.items() if now - t > self.hold_s]:
+            h, arrays, _t = self._pending.pop(stream)
+            out += self._confirm_gap(stream, h, arrays, now)
+        return out

@@ -66,7 +66,8 @@ class Learner(LearnerCore):
             else:
                 for msg in sub.poll():
                     ingest(msg.key, msg.payload)
-        self.assembler.drop_stale(self.clock())
+        for episode_id, episode in self.assembler.drop_stale(self.clock()):
+            self._insert(episode_id, episode)
         # full queues never drop silently
         for (sub, _), name in zip(self._subs[:3], ("tx_dropped", "episode_dropped", "eval_dropped"), strict=True):
             self.counters[name] = sub.dropped

@@ -94,7 +94,9 @@ class LowLearner:
             for _episode_id, ep in self.assembler.feed(h, arrays, self.clock()):
                 self.replay.add(ep)
                 self.env_steps += self.T
-        self.assembler.drop_stale(self.clock())
+        for _episode_id, ep in self.assembler.drop_stale(self.clock()):
+            self.replay.add(ep)
+            self.env_steps += self.T
         self.counters["tx_dropped"] = self._sub_tx.dropped
         msg = self._sub_main.latest()
         if msg is not None:

@@ -168,3 +168,19 @@ def test_forged_or_replayed_seqs_drop_only_themselves() -> None:
         learner.pump()
     assert learner.replay.n_episodes == 4 and learner.counters["seq_gaps"] == 0
     assert learner.counters["batches_out_of_line"] == 2 and learner.counters["batches_replayed"] == 2
+
+
+def test_a_held_batch_of_a_quiet_stream_is_taken_as_a_gap() -> None:
+    """The jump-ahead hold must not wait forever: a rate-limited actor sends no next batch to confirm it."""
+    from collections import Counter
+
+    from lesc_core.assembly import EpisodeAssembler
+    from tests.test_wire import batch_arrays, batch_header
+
+    counters: Counter[str] = Counter()
+    asm = EpisodeAssembler(10, counters, hold_s=1.0)
+    assert asm.feed(batch_header(seq=0, t0=0, final=True, episode="e0"), batch_arrays(final=True), 0.0)
+    assert asm.feed(batch_header(seq=2, t0=0, final=True, episode="e2"), batch_arrays(final=True), 0.1) == []
+    assert asm.drop_stale(0.5) == []  # still held
+    done = asm.drop_stale(1.2)
+    assert [eid for eid, _ep in done] == ["e2"] and counters["seq_gaps"] == 1 and counters["batches_lost"] == 1
