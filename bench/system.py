@@ -49,7 +49,7 @@ def train_rates(run_dir: Path) -> dict[str, float]:
     """Train-phase env steps/s and learner updates/s from ``metrics.jsonl``."""
     rows = read_metrics(run_dir / "metrics.jsonl")
     start = next(r for r in rows if r.get("event") == "fit_done")
-    end = rows[-1]
+    end = [r for r in rows if "env_steps" in r and "updates" in r][-1]  # not a liveliness event
     dt = max(end["time"] - start["time"], 1e-9)
     return {"env_steps_per_s": (end["env_steps"] - start["env_steps"]) / dt,
             "updates_per_s": (end["updates"] - start["updates"]) / dt, "train_s": dt}
@@ -80,7 +80,7 @@ def bench_throughput(cfg: RunConfig, tmp: Path, console: Console, modes: list[st
         else:
             n, *flags = mode.split("=")[1].split(",")
             mcfg = cfg.model_copy(update={"system": cfg.system.model_copy(update={"learner_split": "split" in flags})})
-            run_cluster(mcfg, rd, n_actors=int(n), progress=False, timeout_s=3600)
+            run_cluster(mcfg, rd, n_actors=int(n), progress=False, timeout_s=3600, stall_timeout_s=120)
         rates = train_rates(rd)
         ratios = {f"ratio_{k}": v for k, v in achieved_ratios(rd, cfg).items()}
         rows.append({"mode": mode, **rates, **ratios, "wall_s": time.monotonic() - t0})

@@ -25,17 +25,23 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 """Paper ablations (SPEC §3.13) as config overrides."""
 
+ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
+"""R2 on the Ant mazes (φ spans ≈ 5.5 units/m there): δ = 3, τ = 63. Measured on Ant Maze U, seed 0, 250k steps
+(bench/results/learn_AntMaze_R2.json): exploratory decisions that found a landmark path 0 → 0.35–0.98, mean α
+1.0 → 0.60–0.82."""
+
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
-    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
-    "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
+    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
+    "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
     "lesc/AntMazeImages-v0": {
-        "task": {"c": 20, "n_cov": 20},
+        "task": {"c": 20, "n_cov": 40},
+        **ANT_REACH,
         "max_env_steps": 1_000_000,
         "phi": {"lam_switch_episodes": 1000},
     },
-    "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, "max_env_steps": 3_000_000},
-    "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, "max_env_steps": 3_000_000},
+    "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, **ANT_REACH, "max_env_steps": 3_000_000},
+    "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, **ANT_REACH, "max_env_steps": 3_000_000},
 }
 """Per-task values that belong to the task config, not the env (SPEC §2.1, §3.14)."""
 

@@ -20,9 +20,9 @@ from services.runio import build_config, load_config_file, read_run_config, writ
     ("env", "c", "n_cov", "T", "budget"),
     [
         ("lesc/PointMaze-v0", 20, 20, 500, 1_000_000),
-        ("lesc/AntMaze-v0", 20, 20, 500, 1_000_000),
-        ("lesc/AntPush-v0", 20, 20, 500, 1_000_000),
-        ("lesc/AntMazeImages-v0", 20, 20, 500, 1_000_000),
+        ("lesc/AntMaze-v0", 20, 40, 500, 1_000_000),  # R2: n_cov 40 on the Ant mazes
+        ("lesc/AntPush-v0", 20, 40, 500, 1_000_000),
+        ("lesc/AntMazeImages-v0", 20, 40, 500, 1_000_000),
         ("lesc/AntMazeW-v0", 50, 40, 500, 3_000_000),
         ("lesc/AntFourRooms-v0", 50, 60, 1000, 3_000_000),
     ],
@@ -33,6 +33,8 @@ def test_task_defaults(env: str, c: int, n_cov: int, T: int, budget: int) -> Non
     assert cfg.horizon() == T
     assert cfg.max_env_steps == budget
     assert cfg.phi.lam_switch_episodes == (1000 if env == "lesc/AntMazeImages-v0" else 500)
+    ant = env != "lesc/PointMaze-v0"  # R2: δ and τ fit φ's scale on the Ant
+    assert (cfg.value.delta, cfg.plan.tau) == ((3.0, 63.0) if ant else (1.0, 38.0))
     # a task default still yields to the user
     over = resolve_config({}, ["task.c=10", "env_kwargs.max_episode_steps=77"], env=env, max_env_steps=50_000)
     assert (over.task.c, over.task.n_cov, over.horizon(), over.max_env_steps) == (10, n_cov, 77, 50_000)
