@@ -70,6 +70,7 @@ class LowLearner:
         self.env_steps = 0
         self.updates_low = 0
         self.base_steps, self.base_updates = 0, 0  # ratio bases, moved on resume without a buffer
+        self._rebase = False
         self.version = 0
         self.main: wire.LearnerStatus | None = None
         self.max_updates_per_pump = 25
@@ -130,11 +131,16 @@ class LowLearner:
 
     # ------------------------------------------------------------------ work
     def owed(self) -> int:
-        """Low updates owed now (capped per pump), 0 before training or φ round 0."""
+        """Low updates owed now (capped per pump), 0 before training, before φ round 0 or without a training
+        episode. The ratio counts the main learner's env steps: this replay may lack episodes the main
+        learner holds (it joined late, or dropped some), and its own count would then never reach the
+        ratio's base (a deadlock seen under load)."""
         m = self.main
         if m is None or m.phase not in ("train", "done") or self.phi_version < 1 or self.replay.n_train_episodes == 0:
             return 0
-        steps = self.env_steps - max(m.train_start, self.base_steps)
+        if self._rebase:  # resumed: the ratio starts again from where the main learner is now
+            self.base_steps, self.base_updates, self._rebase = m.env_steps, self.updates_low, False
+        steps = m.env_steps - max(m.train_start, self.base_steps)
         owed = int(self.cfg.utd.low * steps) - (self.updates_low - self.base_updates)
         return max(0, min(owed, self.max_updates_per_pump))
 
@@ -199,4 +205,4 @@ class LowLearner:
         self.version = int(state["version"])
         self.counters.update(state["counters"])
         self.rng.bit_generator.state = state["numpy_rng"]
-        self.base_steps, self.base_updates = self.env_steps, self.updates_low
+        self._rebase = True  # the bases move to the main learner's count at its next status

@@ -86,3 +86,28 @@ def test_split_learner_across_processes(tmp_path: Path) -> None:
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
     follows = [r for r in rows if r.get("event") == "phi_follow"]
     assert follows and follows[-1]["phi_version"] >= 2
+
+
+def test_a_low_learner_that_joined_late_still_pays_its_updates() -> None:
+    """It missed the pretrain episodes (pub/sub keeps no history), so its own step count lags the main
+    learner's by their length; the ratio must follow the main learner's count or nothing ever moves."""
+    cfg = make_cfg("system.learner_split=true", "utd.profile=paper", "system.actor_weights_every_s=0",
+                   "system.planner_weights_every_s=0")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    while learner.phase != "train":
+        actor.run_episode()
+        learner.pump(max_slices=1000)
+    low = LowLearner(cfg, tx)  # joins now
+    for _ in range(40):
+        actor.run_episode()
+        learner.pump(max_slices=1000)
+        for _ in range(20):
+            low.pump()
+        if learner.episodes_train >= 4:
+            break
+    for _ in range(20):
+        low.pump()
+    assert low.env_steps < learner.env_steps  # it lacks the pretrain episodes
+    assert low.updates_low == int(cfg.utd.low * (learner.env_steps - learner.train_start)) > 0
