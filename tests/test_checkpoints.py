@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 
+from bench.faults import WRITER  # the same writer the 50-kill benchmark runs
 from services.checkpoints import (
     CheckpointError,
     clean_stale,
@@ -143,21 +143,6 @@ def test_fresh_start_over_checkpoints_is_refused_or_moves_them_aside(tmp_path: P
     assert dest == tmp_path / "previous-1"
     assert (dest / "checkpoints" / "ckpt-000000100").is_dir() and (dest / "metrics.jsonl").exists()
     assert not (tmp_path / "checkpoints").exists()
-
-
-WRITER = textwrap.dedent("""
-    import sys, numpy as np, torch
-    from services.checkpoints import find_checkpoint, load_checkpoint, save_checkpoint
-    run_dir, big = sys.argv[1], np.random.default_rng(0).random(400_000)
-    try:  # continue after the newest valid checkpoint, as a resumed run does
-        start = load_checkpoint(find_checkpoint(run_dir))[1]["env_steps"] + 1
-    except FileNotFoundError:
-        start = 1
-    for i in range(start, start + 10_000):
-        save_checkpoint(run_dir, {"w": torch.full((256, 256), float(i))}, {"env_steps": i},
-                        extra={"buffer.npz": lambda p: np.savez(p, x=big + i)})
-        print(i, flush=True)
-""")
 
 
 def test_kill_9_at_random_moments_always_leaves_a_valid_newest_checkpoint(tmp_path: Path) -> None:
