@@ -45,6 +45,7 @@ def test_split_learner_in_memory() -> None:
             break
     for _ in range(20):  # let the low learner see the last bundle and pay what it owes
         low.pump()
+    low.publish_status()  # pump throttles its status to one per 0.1 s: send the final count now
     learner.pump(max_slices=0)
     assert learner.phase == "train" and learner.episodes_train >= 6
     assert low.updates_low > 0 and learner.low.updates == 0  # every low update ran in the low learner
