@@ -204,6 +204,7 @@ class Actor:
         req = wire.SelectRequest(
             request_id=f"{self.id}-{self.boot}-{self.seq}-{t}", actor=self.id, episode=episode, t=t,
             obs=obs.tolist(), xy=xy.tolist(), goal=goal.tolist(), phi_version=self.phi_version,
+            want_candidates=bool(getattr(self.observer, "want_candidates", False)),  # e.g. for a Foxglove scene
         )
         t0 = time.perf_counter()
         raw = self.tx.query("planner/select", wire.encode_json(req), timeout=self.cfg.system.planner_timeout_s)

@@ -12,7 +12,7 @@ import collections
 import json
 import os
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -105,6 +105,7 @@ class McapRecorder:
         self.chunk_size = chunk_size
         self._topics: dict[str, tuple[str, bytes]] = {}
         self._channels: dict[str, int] = {}
+        self._preamble: list[tuple[str, Callable[[int], Any]]] = []
         self._writer: Writer | None = None
         self._file: IO[bytes] | None = None
         self._index = 0
@@ -122,7 +123,7 @@ class McapRecorder:
     def _part_path(self, index: int) -> Path:
         return self.directory / f"{self.stem}_{index:04d}.mcap.part"
 
-    def _open(self) -> None:
+    def _open(self, log_time_ns: int | None = None) -> None:
         self._file = open(self._part_path(self._index), "wb")  # noqa: SIM115 - closed in _finish
         self._writer = Writer(
             self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD, enable_crcs=True
@@ -131,6 +132,19 @@ class McapRecorder:
         self._writer.add_metadata("lesc", {**self.metadata, "file_index": str(self._index)})
         self._channels = {}
         self._episodes_in_file = 0
+        t = time.time_ns() if log_time_ns is None else int(log_time_ns)
+        for topic, make in self._preamble:
+            self.write(topic, make(t), log_time_ns=t)
+
+    def add_preamble(self, topic: str, make: Callable[[int], Any], schema: Any = None) -> None:
+        """Write ``make(log_time_ns)`` on ``topic`` at the start of every file (the open one now), e.g. a
+        static Foxglove scene; ``schema`` (a pydantic class or jsonschema dict) registers the topic."""
+        if schema is not None:
+            self.register(topic, schema)
+        self._preamble.append((topic, make))
+        if self._writer is not None:
+            t = time.time_ns()
+            self.write(topic, make(t), log_time_ns=t)
 
     def register(self, topic: str, model_cls: Any) -> None:
         """Declare ``topic`` with a pydantic model class (or a jsonschema dict) as its schema."""
@@ -148,7 +162,7 @@ class McapRecorder:
             )
         if self._writer is None:
             self._index += 1
-            self._open()
+            self._open(log_time_ns)
         assert self._writer is not None
         channel = self._channels.get(topic)
         if channel is None:

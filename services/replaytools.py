@@ -81,6 +81,8 @@ def load_episodes(files: Iterable[Path]) -> tuple[list[RecordedEpisode], dict[st
         if not meta:
             meta = read_lesc_metadata(path)
         for topic, msg, _t in read_messages(path):
+            if topic.startswith("/foxglove/"):  # scene channels (services/foxglove_scene.py): nothing to rebuild
+                continue
             eid = str(msg.get("episode", msg.get("request", {}).get("episode", "")))
             if not eid:
                 continue

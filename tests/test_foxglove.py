@@ -1,0 +1,254 @@
+"""Foxglove scenes in the MCAP recordings (issue 11): a real actor episode (real MuJoCo Point Maze, real
+learner and planner in memory) is recorded, read back with the ``mcap`` reader, and every message on the new
+channels is validated with ``jsonschema`` against the official Foxglove JSON schema its channel declares;
+the wall cubes must be the layout grid's ``1`` cells, where MuJoCo has its wall boxes."""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+import torch
+from mcap.reader import make_reader
+
+from lesc_core.actor import Actor
+from lesc_core.config import resolve_config
+from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.learner import Learner
+from lesc_core.planner import Planner
+from lesc_core.transport import InMemoryTransport
+from services.foxglove_scene import (
+    MAZE_TOPIC,
+    PLANNER_TOPIC,
+    SCHEMA_DIR,
+    SUBGOAL_TOPIC,
+    TF_TOPIC,
+    SceneBuilder,
+    load_schema,
+)
+from services.processes import McapObserver
+from services.recording import summarise
+from services.replaytools import episode_batches, load_episodes
+from tests.test_roles import make_cfg
+
+EPISODES, ROTATE = 4, 2  # 2 pretrain + 2 train episodes, 2 per file
+
+
+@dataclass
+class Recording:
+    files: list[Path]
+    messages: list[tuple[Path, str, str, dict[str, Any], int]] = field(default_factory=list)
+    """(file, topic, schema name, decoded message, log time) in log-time order per file."""
+    schemas: dict[str, tuple[str, str, dict[str, Any]]] = field(default_factory=dict)
+    """topic -> (schema name, schema encoding, schema) as declared by the channel."""
+    encodings: dict[str, str] = field(default_factory=dict)
+
+    def on(self, topic: str) -> list[dict[str, Any]]:
+        return [m for _f, t, _s, m, _lt in self.messages if t == topic]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Recording:
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        tmp = tmp_path_factory.mktemp("fox")
+        cfg = make_cfg()
+        tx = InMemoryTransport()
+        learner = Learner(cfg, tx, serial=True)
+        planner = Planner(cfg, tx)
+        planner.serve()
+        observer = McapObserver(tmp, cfg, "actor", "0", "b00t", candidates=True)
+        observer.rec.rotate_episodes = ROTATE
+        actor = Actor(cfg, tx, "actor-0", 0, boot="b00t", observer=observer)
+        learner.publish_status()
+        kinds = []
+        for _ in range(EPISODES):
+            kinds.append(actor.run_episode().kind)
+            learner.pump()
+        observer.close()
+        actor.close()
+    finally:
+        torch.set_num_threads(n)
+    assert kinds == ["pretrain", "pretrain", "train", "train"]
+    rec = Recording(sorted((tmp / "recordings").rglob("*.mcap")))
+    for path in rec.files:
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+                assert schema is not None
+                rec.schemas.setdefault(channel.topic, (schema.name, schema.encoding, json.loads(schema.data)))
+                rec.encodings[channel.topic] = channel.message_encoding
+                rec.messages.append((path, channel.topic, schema.name, json.loads(message.data), message.log_time))
+    return rec
+
+
+FOX_TOPICS = {MAZE_TOPIC: "foxglove.SceneUpdate", TF_TOPIC: "foxglove.FrameTransform",
+              SUBGOAL_TOPIC: "foxglove.SceneUpdate", PLANNER_TOPIC: "foxglove.SceneUpdate"}
+
+
+def test_every_foxglove_message_validates_against_its_declared_schema(recording: Recording) -> None:
+    assert len(recording.files) == EPISODES // ROTATE
+    counts: collections.Counter[str] = collections.Counter()
+    validators: dict[str, Any] = {}
+    for topic, name in FOX_TOPICS.items():
+        got_name, encoding, schema = recording.schemas[topic]
+        assert (got_name, encoding, recording.encodings[topic]) == (name, "jsonschema", "json")
+        # the declared schema is the vendored official file, unchanged
+        assert schema == json.loads((SCHEMA_DIR / f"{name.split('.')[1]}.json").read_text())
+        cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+        cls.check_schema(schema)
+        validators[topic] = cls(schema)
+    for _f, topic, name, msg, _t in recording.messages:
+        if topic.startswith("/foxglove/"):
+            validators[topic].validate(msg)  # raises jsonschema.ValidationError
+            counts[name] += 1
+    by_topic = collections.Counter(t for _f, t, _s, _m, _lt in recording.messages)
+    steps = recording.on("/lesc/step")
+    decisions = [s for s in steps if s["kind"] == "train" and s["t"] % 20 == 0]
+    no_decision_starts = [s for s in steps if s["t"] == 0 and s["kind"] != "train"]
+    assert by_topic[MAZE_TOPIC] == len(recording.files)  # once per file
+    assert by_topic[TF_TOPIC] == len(steps) + EPISODES  # every step and every s_T
+    assert by_topic[SUBGOAL_TOPIC] == by_topic[PLANNER_TOPIC] == len(decisions) + len(no_decision_starts)
+    assert sum(counts.values()) == sum(by_topic[t] for t in FOX_TOPICS)
+    print(f"\nvalidated: {dict(counts)}; by topic: { {t: by_topic[t] for t in FOX_TOPICS} }")
+    # the validator is not vacuous: a scene entity without one of its required lists is refused
+    entity = json.loads(json.dumps(recording.on(MAZE_TOPIC)[0]["entities"][0]))
+    del entity["cubes"]
+    with pytest.raises(jsonschema.ValidationError):
+        validators[MAZE_TOPIC].validate({"deletions": [], "entities": [entity]})
+
+
+def test_maze_scene_comes_first_in_every_file(recording: Recording) -> None:
+    for path in recording.files:
+        msgs = [(t, lt) for f, t, _s, _m, lt in recording.messages if f == path]
+        assert msgs[0][0] == MAZE_TOPIC and [t for t, _ in msgs].count(MAZE_TOPIC) == 1
+        assert msgs[0][1] <= min(lt for _t, lt in msgs)
+
+
+def _grid_walls(env_id: str) -> tuple[set[tuple[float, float, float]], float]:
+    """Wall cell centres (x, y, s/4) straight from the printed layout: x = (j − j_r)·s, y = (i − i_r)·s."""
+    spec = ENV_SPECS[env_id]
+    rows = [r.split() for r in spec.grid]
+    i_r, j_r = next((i, row.index("r")) for i, row in enumerate(rows) if "r" in row)
+    s = spec.cell_size
+    return {((j - j_r) * s, (i - i_r) * s, s / 4) for i, row in enumerate(rows) for j, tok in enumerate(row)
+            if tok == "1"}, s
+
+
+def _cubes(update: dict[str, Any], ident: str) -> list[dict[str, Any]]:
+    return next(e for e in update["entities"] if e["id"] == ident)["cubes"]
+
+
+def test_recorded_wall_boxes_match_the_layout_grid(recording: Recording) -> None:
+    expected, s = _grid_walls("lesc/PointMaze-v0")
+    for update in recording.on(MAZE_TOPIC):
+        cubes = _cubes(update, "walls")
+        assert len(cubes) == len(expected) == 18  # the U maze: a 16-cell ring and a 2-cell bar
+        got = {(c["pose"]["position"]["x"], c["pose"]["position"]["y"], c["pose"]["position"]["z"]) for c in cubes}
+        assert got == expected
+        assert all(c["size"] == {"x": s, "y": s, "z": s / 2} for c in cubes)
+        goal = next(e for e in update["entities"] if e["id"] == "goal")
+        assert goal["cylinders"][0]["size"]["x"] == 2 * 1.5 and goal["spheres"][0]["pose"]["position"]["y"] == 8.0
+
+
+@pytest.mark.parametrize("env_id", list(ENV_SPECS))
+def test_wall_boxes_match_the_grid_and_mujoco_for_every_maze(env_id: str) -> None:
+    scene = SceneBuilder.for_config(resolve_config({}, [], env=env_id, seed=0))
+    (topic, update), = scene.static(1_000)
+    assert topic == MAZE_TOPIC
+    jsonschema.Draft202012Validator(load_schema("SceneUpdate")).validate(update)
+    expected, s = _grid_walls(env_id)
+    cubes = _cubes(update, "walls")
+    assert len(cubes) == len(expected)
+    assert {(c["pose"]["position"]["x"], c["pose"]["position"]["y"], c["pose"]["position"]["z"]) for c in cubes} \
+        == expected
+    env = make_env(env_id)
+    model = env.unwrapped.model
+    walls = [model.geom(g) for g in range(model.ngeom) if model.geom(g).name.startswith("wall_")]
+    assert len(walls) == len(cubes)
+    mj = sorted((tuple(np.round(w.pos, 6)), tuple(np.round(2 * w.size, 6))) for w in walls)
+    fox = sorted((tuple(round(c["pose"]["position"][k], 6) for k in "xyz"), tuple(round(c["size"][k], 6)
+                                                                                  for k in "xyz")) for c in cubes)
+    assert mj == fox  # same centres, full sizes (MuJoCo's are half-extents)
+    blocks = [e for e in update["entities"] if e["id"] == "blocks"]
+    assert len(blocks[0]["cubes"] if blocks else []) == sum(r.split().count("B") for r in ENV_SPECS[env_id].grid)
+    env.close()
+
+
+def test_robot_transform_follows_the_recorded_steps(recording: Recording) -> None:
+    steps = recording.on("/lesc/step")
+    tfs = recording.on(TF_TOPIC)
+    finals = recording.on("/lesc/final")
+    per_episode = 50 + 1
+    assert len(tfs) == len(steps) + len(finals)
+    for k in range(EPISODES):
+        ep_tfs = tfs[k * per_episode : (k + 1) * per_episode]
+        ep_states = steps[k * 50 : (k + 1) * 50] + [finals[k]]
+        for tf, st in zip(ep_tfs, ep_states, strict=True):
+            assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("world", "robot")
+            assert tf["translation"]["x"] == pytest.approx(st["xy"][0]) and tf["translation"]["y"] == pytest.approx(
+                st["xy"][1])
+            yaw = 2 * math.atan2(tf["rotation"]["z"], tf["rotation"]["w"])  # the Point's heading, qpos[2]
+            assert math.cos(yaw) == pytest.approx(math.cos(st["obs"][2]), abs=1e-6)
+            assert math.sin(yaw) == pytest.approx(math.sin(st["obs"][2]), abs=1e-6)
+
+
+def test_subgoals_landmarks_and_candidates_at_exploratory_decisions(recording: Recording) -> None:
+    decisions = recording.on("/lesc/planner")
+    subgoals, planners = recording.on(SUBGOAL_TOPIC), recording.on(PLANNER_TOPIC)
+    explore = [u for u in subgoals if u["entities"] and u["entities"][0]["frame_id"] == "world"]
+    ok = [d for d in decisions if (d["reply"] or {}).get("status") == "ok"]
+    assert ok and len(explore) == len(ok)
+    chosen = [(d["reply"]["chosen"]["x"], d["reply"]["chosen"]["y"]) for d in ok]
+    drawn = [(u["entities"][0]["spheres"][0]["pose"]["position"]["x"],
+              u["entities"][0]["spheres"][0]["pose"]["position"]["y"]) for u in explore]
+    np.testing.assert_allclose(drawn, chosen)
+    with_landmark = [u for u in planners if any(e["id"] == "landmark" for e in u["entities"])]
+    assert len(with_landmark) == len(ok)
+    for update, d in zip(with_landmark, ok, strict=True):
+        ents = {e["id"]: e for e in update["entities"]}
+        assert len(ents["candidates"]["spheres"]) == d["reply"]["n_candidates"] == len(d["reply"]["candidates"]["xy"])
+        lm = ents["landmark"]["spheres"][0]["pose"]["position"]
+        nodes = [n["xy"] for n in d["reply"]["path"]] or [d["request"]["goal"]]
+        assert any(lm["x"] == pytest.approx(x) and lm["y"] == pytest.approx(y) for x, y in nodes)
+    # other decisions (random, policy, fallback) have no world position: a label, and the planner scene cleared
+    others = [u for u in subgoals if u["entities"] and u["entities"][0]["frame_id"] == "robot"]
+    cleared = [u for u in planners if not u["entities"]]
+    assert len(others) + len(explore) == sum(1 for u in subgoals if u["entities"])
+    assert len(cleared) == len(planners) - len(with_landmark)
+
+
+def test_replay_skips_the_scene_channels(recording: Recording) -> None:
+    """``lesc replay`` (summary, --plot, --publish) reads the same episodes as before the new channels."""
+    episodes, meta = load_episodes(recording.files)
+    assert len(episodes) == EPISODES and meta["env_id"] == "lesc/PointMaze-v0"
+    for ep in episodes:
+        assert ep.missing() == ""
+        batches = episode_batches(ep)
+        assert sum(len(b["obs"]) for b in batches) == 50 and "final_obs" in batches[-1]
+    s = summarise(recording.files)
+    assert s["episodes"] == EPISODES and s["steps"] == EPISODES * 50
+
+
+def test_ant_pose_is_the_torso_z_and_quaternion() -> None:
+    """The Ant's transform carries qpos[2] (torso z) and qpos[3:7] (w, x, y, z) as Foxglove's (x, y, z, w)."""
+    from services.foxglove_scene import frame_transform
+
+    env = make_env("lesc/AntMaze-v0")
+    obs, info = env.reset(seed=0)
+    for _ in range(5):
+        obs, _r, _te, _tr, info = env.step(env.action_space.sample())
+    qpos = env.unwrapped.data.qpos
+    tf = frame_transform(info["xy"].tolist(), obs["observation"].tolist(), "ant", 5)
+    jsonschema.Draft202012Validator(load_schema("FrameTransform")).validate(tf)
+    assert [tf["translation"][k] for k in "xyz"] == pytest.approx(qpos[0:3].tolist())
+    w, x, y, z = (qpos[3:7] / np.linalg.norm(qpos[3:7])).tolist()
+    assert [tf["rotation"][k] for k in "xyzw"] == pytest.approx([x, y, z, w])
+    env.close()
