@@ -244,6 +244,9 @@ def actor(
     actor_id: Annotated[int, typer.Option("--actor-id", min=0, help="Actor index K (seeds, keys).")] = 0,
     eval_: Annotated[bool, typer.Option("--eval", help="Run as the evaluator.")] = False,
     record: Annotated[bool, typer.Option("--record/--no-record", help="Write MCAP recordings.")] = True,
+    foxglove_port: Annotated[int | None, typer.Option(
+        "--foxglove-port", min=0, max=65535, help="Stream the Foxglove scene live on this WebSocket port.")] = None,
+    foxglove_host: Annotated[str, typer.Option("--foxglove-host", help="Address the WebSocket binds.")] = "127.0.0.1",
 ) -> None:
     """An environment actor (or, with --eval, the evaluator)."""
     from services.processes import exit_on_error, run_actor
@@ -251,7 +254,8 @@ def actor(
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
     raise typer.Exit(exit_on_error("evaluator" if eval_ else "actor", run_actor, cfg, connect, rd, actor_id,
-                                   eval_mode=eval_, record=record))
+                                   eval_mode=eval_, record=record, foxglove_port=foxglove_port,
+                                   foxglove_host=foxglove_host))
 
 
 @app.command()

@@ -320,8 +320,10 @@ def _actor_status(actor: Actor, t_start: float, steps_start: int, eval_success: 
 
 
 def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eval_mode: bool = False,
-              record: bool = True, stop: threading.Event | None = None) -> int:
-    """An actor process (or, with ``eval_mode``, the evaluator)."""
+              record: bool = True, stop: threading.Event | None = None, foxglove_port: int | None = None,
+              foxglove_host: str = "127.0.0.1") -> int:
+    """An actor process (or, with ``eval_mode``, the evaluator); ``foxglove_port`` also streams the Foxglove
+    scene channels live on a Foxglove SDK WebSocket server (actors only)."""
     stop = stop or install_stop_handlers()
     role, ident = ("evaluator", str(actor_index)) if eval_mode else ("actor", str(actor_index))
     log = setup_logging(run_dir, role, ident)
@@ -331,6 +333,12 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
     control = _Control(tx, cfg)
     boot = uuid.uuid4().hex[:8]
     observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
+    live = None
+    if foxglove_port is not None and not eval_mode:
+        from services.foxglove_live import FoxgloveLive, TeeObserver
+
+        live = FoxgloveLive(cfg, foxglove_port, foxglove_host, os.environ.get("LESC_RECORD_CANDIDATES", "") == "1")
+        log.info("foxglove websocket server on ws://%s:%d", foxglove_host, live.port)
     t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
 
     def publish_status() -> None:
@@ -344,7 +352,8 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
         publish_status()
 
     actor = Actor(cfg, tx, f"{role}-{ident}", actor_index + (99 if eval_mode else 0), boot=boot,
-                  observer=observer, rate_limit=cfg.utd.rate_limit and not eval_mode,
+                  observer=TeeObserver(observer, live) if live else observer,
+                  rate_limit=cfg.utd.rate_limit and not eval_mode,
                   should_stop=lambda: stop.is_set(), sleep=rate_limit_sleep)
     control.counters = actor.counters
     log.info("%s-%s up (boot %s)", role, ident, boot)
@@ -370,6 +379,8 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
     finally:
         if observer:
             observer.close()
+        if live:
+            live.close()
         log.info("%s-%s stopping after %d env steps; counters %s", role, ident, actor.env_steps,
                  dict(actor.counters))
         actor.close()

@@ -252,3 +252,93 @@ def test_ant_pose_is_the_torso_z_and_quaternion() -> None:
     w, x, y, z = (qpos[3:7] / np.linalg.norm(qpos[3:7])).tolist()
     assert [tf["rotation"][k] for k in "xyzw"] == pytest.approx([x, y, z, w])
     env.close()
+
+
+def test_live_stream_over_the_foxglove_websocket(tmp_path: Path) -> None:
+    """``lesc actor --foxglove-port``: the same channels through the SDK's WebSocket server, read on loopback
+    by a plain WebSocket client (protocol ``foxglove.sdk.v1``) and validated against the advertised schemas."""
+    import struct
+    import threading
+    import time
+
+    from websockets.sync.client import connect
+
+    from services.foxglove_live import FoxgloveLive, TeeObserver
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    cfg = make_cfg()
+    live = FoxgloveLive(cfg, 0, candidates=True)
+    advertised: dict[int, dict[str, Any]] = {}
+    received: list[tuple[int, int, bytes]] = []
+    subscribed = threading.Event()
+
+    def client() -> None:
+        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10) as ws:
+            while True:
+                try:
+                    frame = ws.recv(timeout=5)
+                except Exception:  # noqa: BLE001 - timeout or the server closing: done
+                    return
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    if msg["op"] == "advertise":
+                        for ch in msg["channels"]:
+                            advertised[ch["id"]] = ch
+                        if len(advertised) == 4 and not subscribed.is_set():
+                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": cid, "channelId": cid} for cid in advertised]}))
+                            subscribed.set()
+                elif frame[0] == 0x01:  # message data: opcode, u32 subscription id, u64 log time, payload
+                    sub, log_time = struct.unpack_from("<IQ", frame, 1)
+                    received.append((sub, log_time, frame[13:]))
+
+    reader = threading.Thread(target=client, daemon=True)
+    reader.start()
+    try:
+        assert subscribed.wait(10)
+        deadline = time.monotonic() + 10
+        while not all(ch.has_sinks() for ch in live.channels.values()) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        tx = InMemoryTransport()
+        learner = Learner(cfg, tx, serial=True)
+        Planner(cfg, tx).serve()
+        recorder = McapObserver(tmp_path, cfg, "actor", "0", "b00t")
+        actor = Actor(cfg, tx, "actor-0", 0, boot="b00t", observer=TeeObserver(recorder, live))
+        learner.publish_status()
+        start = live.logged
+        for _ in range(3):  # 2 pretrain, 1 train
+            actor.run_episode()
+            learner.pump()
+        recorder.close()
+        actor.close()
+        expected = live.logged - start
+        deadline = time.monotonic() + 10
+        while len(received) < expected and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        live.close()
+        torch.set_num_threads(n)
+        reader.join(10)
+    assert expected > 3 * 50 and len(received) == expected
+    counts: collections.Counter[str] = collections.Counter()
+    for sub, _t, payload in received:
+        ch = advertised[sub]
+        assert (ch["encoding"], ch["schemaEncoding"]) == ("json", "jsonschema")
+        schema = json.loads(ch["schema"])
+        assert schema == load_schema(ch["schemaName"].split(".")[1])
+        jsonschema.Draft202012Validator(schema).validate(json.loads(payload))
+        counts[ch["schemaName"]] += 1
+    by_topic = collections.Counter(advertised[sub]["topic"] for sub, _t, _p in received)
+    assert by_topic[TF_TOPIC] == 3 * 51 and by_topic[MAZE_TOPIC] >= 3  # every episode start re-sends the maze
+    print(f"\nlive validated: {dict(counts)}; by topic: {dict(by_topic)}")
+    assert live.want_candidates and actor.observer.want_candidates
+
+
+def test_actor_cli_has_the_foxglove_port_option() -> None:
+    from typer.testing import CliRunner
+
+    from services.cli import app
+
+    out = CliRunner().invoke(app, ["actor", "--help"], env={"COLUMNS": "200"})
+    assert out.exit_code == 0 and "--foxglove-port" in out.output
