@@ -51,3 +51,8 @@ runs:
      steps: 1000000, args: [--set, eval.every=25000]}
   - {group: learn_AntFourRooms_final, dir: long/AntFourRooms-v0-lesc-s0, env: lesc/AntFourRooms-v0, preset: lesc,
      seed: 0, steps: 3000000, args: [--set, eval.every=50000]}
+
+  # --- issue 11: the Point Maze curve on gymnasium-robotics' PointMaze_UMaze-v3 (lesc_core/envs/robotics.py),
+  # the budget and evaluations of learn_PointMaze_final (its T is gymnasium-robotics' 300, r_succ its 0.45)
+  - {group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
+     seed: 0, steps: 300000, args: [--set, eval.every=25000]}

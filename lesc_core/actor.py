@@ -31,7 +31,7 @@ from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
-from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.envs import env_spec, make_env
 from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP
 from lesc_core.networks import mlp
 from lesc_core.replay import low_level_input
@@ -78,7 +78,7 @@ class Actor:
         self.sleep = sleep
         self.should_stop = should_stop or (lambda: False)
         self.fallbacks_total: Counter[str] = Counter()
-        self.spec = ENV_SPECS[config.env]
+        self.spec = env_spec(config.env)
         self.env = make_env(config.env, **config.env_kwargs)
         self.seed = actor_seed(config.seed, actor_index)
         self.rng = np.random.default_rng(self.seed)

@@ -45,6 +45,19 @@ TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """Per-task values that belong to the task config, not the env (SPEC §2.1, §3.14)."""
 
+ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
+    "PointMaze_UMaze-v3": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
+    "PointMaze_Medium-v3": {"task": {"c": 20, "n_cov": 40}, "max_env_steps": 3_000_000},
+    "PointMaze_Large-v3": {"task": {"c": 20, "n_cov": 60}, "max_env_steps": 3_000_000},
+    "AntMaze_UMaze-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
+    "AntMaze_Medium-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 3_000_000},
+    "AntMaze_Large-v5": {"task": {"c": 20, "n_cov": 60}, **ANT_REACH, "max_env_steps": 3_000_000},
+}
+"""The adapted gymnasium-robotics mazes (``lesc_core/envs/robotics.py``), apart from :data:`TASK_DEFAULTS`
+(whose keys are our six ids). U mazes as our Point / Ant U maze; Medium and Large take FourRooms' n_cov and
+budget. c stays 20: a gymnasium-robotics step moves the robot less than ours (Point ≤ 0.05 m in 1 m cells,
+Ant dt 0.05 s vs 0.2 s), so longer segments are not needed. Untuned beyond the U mazes' short runs."""
+
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
@@ -203,9 +216,9 @@ class RunConfig(_Section):
 
     def horizon(self) -> int:
         """T: the env's episode length, or ``env_kwargs.max_episode_steps`` when overridden."""
-        from lesc_core.envs import ENV_SPECS
+        from lesc_core.envs import env_spec
 
-        return int(self.env_kwargs.get("max_episode_steps", ENV_SPECS[self.env].T))
+        return int(self.env_kwargs.get("max_episode_steps", env_spec(self.env).T))
 
     def config_hash(self) -> str:
         """First 12 hex digits of sha256 over the canonical resolved JSON (SPEC §5.15)."""
@@ -265,9 +278,16 @@ def resolve_config(
     preset = user.get("preset", "lesc")
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    if env not in TASK_DEFAULTS:
-        raise ConfigError(f"unknown env {env!r}; choose one of {', '.join(TASK_DEFAULTS)}")
-    merged = _merge(_merge(TASK_DEFAULTS[env], PRESETS[preset]), user)
+    task_defaults = TASK_DEFAULTS.get(env, ROBOTICS_TASK_DEFAULTS.get(env))
+    if task_defaults is None:
+        raise ConfigError(f"unknown env {env!r}; choose one of {', '.join(TASK_DEFAULTS)}, or a gymnasium-robotics "
+                          f"maze: {', '.join(ROBOTICS_TASK_DEFAULTS)}")
+    if env in ROBOTICS_TASK_DEFAULTS:
+        from lesc_core.envs.robotics import missing_message, robotics_installed
+
+        if not robotics_installed():
+            raise ConfigError(missing_message(env))
+    merged = _merge(_merge(task_defaults, PRESETS[preset]), user)
     profile = merged.get("utd", {}).get("profile", "paper")
     if profile in UTD_PROFILES and "low" not in user.get("utd", {}):
         merged = _merge(merged, {"utd": {"low": UTD_PROFILES[profile]}})

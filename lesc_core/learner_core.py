@@ -37,7 +37,7 @@ from lesc_core.assembly import EpisodeAssembler
 from lesc_core.bundles import load_into, pack
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.config import RunConfig
-from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.envs import env_spec, make_env
 from lesc_core.factory import flat_sac, high_sac, low_sac
 from lesc_core.replay import Episode, EpisodeReplay
 from lesc_core.sac import SAC
@@ -98,7 +98,7 @@ class LearnerCore:
         self.cfg, self.clock = config, clock
         self.boot = uuid.uuid4().hex[:8]  # actors reset their in-flight count when it changes
         self.emit = metrics or (lambda record: None)
-        spec = ENV_SPECS[config.env]
+        spec = env_spec(config.env)
         env = make_env(config.env, **config.env_kwargs)
         self.act_low = env.action_space.low.astype(np.float32)
         self.act_high = env.action_space.high.astype(np.float32)

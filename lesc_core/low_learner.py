@@ -34,7 +34,7 @@ from lesc_core import wire
 from lesc_core.assembly import EpisodeAssembler
 from lesc_core.bundles import load_into, pack
 from lesc_core.config import RunConfig
-from lesc_core.envs import ENV_SPECS, make_env
+from lesc_core.envs import env_spec, make_env
 from lesc_core.factory import low_sac
 from lesc_core.inference import NumpyMLP
 from lesc_core.networks import mlp
@@ -53,7 +53,7 @@ class LowLearner:
         self.cfg, self.tx, self.clock = config, transport, clock
         self.emit = metrics or (lambda record: None)
         self.boot = uuid.uuid4().hex[:8]
-        spec = ENV_SPECS[config.env]
+        spec = env_spec(config.env)
         env = make_env(config.env, **config.env_kwargs)
         act_low, act_high = env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32)
         env.close()

@@ -21,7 +21,7 @@ from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
-from lesc_core.envs import ENV_SPECS
+from lesc_core.envs import env_spec
 from lesc_core.measures import discounted_novelty
 from lesc_core.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.planner_core import SubgoalDecision, plan_subgoal
@@ -37,7 +37,7 @@ class Planner:
         self.cfg, self.tx = config, transport
         self._config_hash = config.config_hash()
         self._bundle_boot: str | None = None  # the learner process the bundle versions come from
-        spec = ENV_SPECS[config.env]
+        spec = env_spec(config.env)
         self.D, self.T, self.c = spec.obs_dim, config.horizon(), config.task.c
         self.xy_goal_space = not spec.top_down_view  # Images zeroes obs[0:2]: use the nearest pool state
         self.rng = np.random.default_rng(config.seed + seed_offset)

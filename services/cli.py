@@ -105,12 +105,12 @@ def _run_id(name: str | None) -> str | None:
 def envs(
     plot: Annotated[Path | None, typer.Option("--plot", help="Write one PNG per layout into DIR.")] = None,
 ) -> None:
-    """List the registered maze environments and their key numbers."""
+    """List the registered maze environments and their key numbers, ours and the adapted gymnasium-robotics ones."""
     from services.envtools import env_table, plot_layouts
 
-    console.print(env_table())
+    console.print(env_table(robotics=True))
     if plot is not None:
-        for path in plot_layouts(plot):
+        for path in plot_layouts(plot, robotics=True):
             console.print(f"wrote {path}")
 
 

@@ -12,18 +12,25 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 from rich.table import Table
 
-from lesc_core.envs import ENV_SPECS, MazeGeometry, geometry_of
+from lesc_core.envs import ENV_SPECS, ROBOTICS_SPECS, MazeEnvSpec, MazeGeometry, env_spec, geometry_of
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 
-def env_table() -> Table:
-    """A rich table of the registered ids and their key numbers (SPEC §2.1)."""
+def _specs(robotics: bool) -> list[MazeEnvSpec]:
+    return [*ENV_SPECS.values(), *(ROBOTICS_SPECS.values() if robotics else ())]
+
+
+def env_table(robotics: bool = False) -> Table:
+    """A rich table of the registered ids and their key numbers (SPEC §2.1); ``robotics`` adds the adapted
+    gymnasium-robotics mazes below ours, in their own frame (``lesc_core/envs/robotics.py``)."""
     t = Table(title="lesc maze environments")
     for col in ("id", "robot", "grid", "cell", "T", "start", "goal", "r_succ", "obs", "act"):
         t.add_column(col, justify="left" if col in ("id", "robot") else "right")
-    for spec in ENV_SPECS.values():
+    for k, spec in enumerate(_specs(robotics)):
+        if k == len(ENV_SPECS):
+            t.add_section()
         rows, cols = spec.grid_shape
         t.add_row(
             spec.id,
@@ -53,18 +60,18 @@ def draw_maze(
 
     Args:
         ax: matplotlib axes.
-        env_id_or_geometry: a registered id (goal and radius from :data:`ENV_SPECS`) or a geometry
+        env_id_or_geometry: a registered id (goal and radius from its spec) or a geometry
             (goal defaults to its ``g`` cell, radius to 1.5).
         goal: override of the goal xy.
         success_radius: override of r_succ.
-        show_start: mark the fixed start (0, 0).
+        show_start: mark the fixed start ((0, 0) on our mazes).
         show_block: draw the movable blocks at their initial cells.
         title: axes title (default: the id).
     Returns:
         The geometry used (handy for further overlays).
     """
     if isinstance(env_id_or_geometry, str):
-        spec = ENV_SPECS[env_id_or_geometry]
+        spec = env_spec(env_id_or_geometry)
         geom = geometry_of(spec.id)
         goal = spec.goal if goal is None else goal
         success_radius = spec.success_radius if success_radius is None else success_radius
@@ -107,12 +114,13 @@ def draw_maze(
     return geom
 
 
-def plot_layouts(out_dir: Path) -> list[Path]:
-    """Write one PNG per registered id to ``out_dir`` (``lesc_<Name>-v0.png``); returns the paths."""
+def plot_layouts(out_dir: Path, robotics: bool = False) -> list[Path]:
+    """Write one PNG per registered id to ``out_dir`` (``lesc_<Name>-v0.png``; ``robotics`` adds the adapted
+    gymnasium-robotics mazes, ``<id>.png``); returns the paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    for spec in ENV_SPECS.values():
+    for spec in _specs(robotics):
         fig = Figure(figsize=(5, 5))  # pyplot-free: Agg canvas, no global backend switch
         ax = fig.subplots()
         draw_maze(

@@ -23,7 +23,7 @@ import torch  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from lesc_core.config import RunConfig  # noqa: E402
-from lesc_core.envs import ENV_SPECS, make_env  # noqa: E402
+from lesc_core.envs import env_spec, make_env  # noqa: E402
 from lesc_core.planner import Planner  # noqa: E402
 from lesc_core.planner_core import SubgoalDecision  # noqa: E402
 from lesc_core.replay import EpisodeReplay  # noqa: E402
@@ -96,7 +96,7 @@ def curve_rows(run_dirs: list[Path]) -> tuple[list[CurveRow], dict[str, dict[str
     for rd in run_dirs:
         cfg, steps, sr = load_eval_curve(rd)
         groups.setdefault((cfg.env, cfg.preset), []).append((steps, sr))
-        spec = ENV_SPECS[cfg.env]
+        spec = env_spec(cfg.env)
         info = env_info.setdefault(cfg.env, {"r_succ": spec.success_radius, "T": set(), "episodes": set()})
         info["T"].add(int(cfg.env_kwargs.get("max_episode_steps", spec.T)))
         info["episodes"].add(cfg.eval.episodes)

@@ -141,14 +141,14 @@ def plot_recordings(files: list[Path], output: Path, max_episodes: int = 200) ->
     import matplotlib
     from matplotlib.figure import Figure
 
-    from lesc_core.envs import ENV_SPECS
+    from lesc_core.envs import ENV_SPECS, ROBOTICS_SPECS
     from services.envtools import draw_maze
 
     episodes, meta = load_episodes(files)
     env_id = env_id_of(episodes, meta)
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
-    if env_id in ENV_SPECS:
+    if env_id in ENV_SPECS or env_id in ROBOTICS_SPECS:
         draw_maze(ax, env_id, title=f"{env_id} · {len(episodes)} episodes")
     else:
         ax.set_aspect("equal")

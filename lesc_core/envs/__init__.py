@@ -8,6 +8,10 @@ Importing this package registers the six gymnasium ids of :data:`ENV_SPECS`::
 
 Any :class:`MazeEnv` keyword (``fall_penalty``, ``random_start``, ``start_cells``, ``seed`` ...) passes
 through ``gymnasium.make``; ``max_episode_steps`` overrides T.
+
+It also registers the adapted gymnasium-robotics mazes of :data:`ROBOTICS_SPECS` as ``lesc/<their id>``
+(``lesc/PointMaze_UMaze-v3`` ...; :mod:`lesc_core.envs.robotics`). :func:`env_spec`, :func:`make_env` and
+:func:`geometry_of` take either kind of id, so ``make_env("AntMaze_UMaze-v5")`` is the adapted Ant maze.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from gymnasium.envs.registration import register, registry
 from .layouts import ENV_SPECS, LAYOUTS, W_START_CELLS, MazeEnvSpec
 from .maze import MazeGeometry, build_mjcf, parse_layout
 from .maze_env import MazeEnv, make_maze_env
+from .robotics import ROBOTICS_SPECS, RoboticsGeometry, RoboticsMazeEnv, RoboticsMazeSpec, robotics_geometry
 from .robots import RobotModel, robot_model
 from .view import VIEW_DIM, TopDownView, top_down_view
 
@@ -33,11 +38,16 @@ __all__ = [
     "MazeEnv",
     "MazeEnvSpec",
     "MazeGeometry",
+    "ROBOTICS_SPECS",
+    "RoboticsGeometry",
+    "RoboticsMazeEnv",
+    "RoboticsMazeSpec",
     "RobotModel",
     "TopDownView",
     "VIEW_DIM",
     "W_START_CELLS",
     "build_mjcf",
+    "env_spec",
     "geometry_of",
     "make_env",
     "make_maze_env",
@@ -58,20 +68,39 @@ def _register_all() -> None:
             disable_env_checker=True,
             kwargs=spec.env_kwargs(),
         )
+    for rspec in ROBOTICS_SPECS.values():
+        if rspec.gym_id not in registry:
+            register(
+                id=rspec.gym_id,
+                entry_point="lesc_core.envs.robotics:RoboticsMazeEnv",
+                max_episode_steps=rspec.max_episode_steps,
+                disable_env_checker=True,
+                kwargs=rspec.env_kwargs(),
+            )
+
+
+def env_spec(env_id: str) -> MazeEnvSpec:
+    """The spec of one of our ids or of an adapted gymnasium-robotics id (``lesc/`` prefix optional)."""
+    for key in (env_id, f"lesc/{env_id}"):
+        if key in ENV_SPECS:
+            return ENV_SPECS[key]
+    name = env_id.removeprefix("lesc/")
+    if name in ROBOTICS_SPECS:
+        return ROBOTICS_SPECS[name]
+    raise KeyError(f"unknown env id {env_id!r}; known: {sorted(ENV_SPECS)} and the gymnasium-robotics mazes "
+                   f"{sorted(ROBOTICS_SPECS)}")
 
 
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gymnasium.make(env_id, **kwargs)`` for a registered id (``lesc/`` prefix optional)."""
-    if env_id not in ENV_SPECS and f"lesc/{env_id}" in ENV_SPECS:
-        env_id = f"lesc/{env_id}"
-    if env_id not in ENV_SPECS:
-        raise KeyError(f"unknown env id {env_id!r}; known: {sorted(ENV_SPECS)}")
-    return gym.make(env_id, **kwargs)
+    """``gymnasium.make`` of the registered id behind ``env_id`` (:func:`env_spec`'s ids)."""
+    return gym.make(env_spec(env_id).gym_id, **kwargs)
 
 
 def geometry_of(env_id: str) -> MazeGeometry:
     """The :class:`MazeGeometry` of a registered id, without building MuJoCo."""
-    spec = ENV_SPECS[env_id]
+    spec = env_spec(env_id)
+    if isinstance(spec, RoboticsMazeSpec):
+        return robotics_geometry(spec.id)
     return MazeGeometry(spec.grid, spec.cell_size)
 
 

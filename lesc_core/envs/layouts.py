@@ -113,6 +113,11 @@ class MazeEnvSpec:
     start_cells: tuple[tuple[int, int], ...] | None = field(default=None, repr=False)
 
     @property
+    def gym_id(self) -> str:
+        """The gymnasium id :func:`lesc_core.envs.make_env` builds (the id itself)."""
+        return self.id
+
+    @property
     def T(self) -> int:
         """Episode length (alias of ``max_episode_steps``)."""
         return self.max_episode_steps
