@@ -5,7 +5,8 @@ schemas vendored unchanged in ``services/foxglove_schemas/``).
 Channels (all in frame ``world``; the robot is frame ``robot``):
 
 * ``/foxglove/maze`` (``foxglove.SceneUpdate``, once per file): floor, wall cubes (one per ``1`` cell,
-  s × s × s/2 like the MuJoCo boxes), movable blocks at their start, the goal and its success disc, and
+  s × s × the geometry's ``wall_height`` like the MuJoCo boxes: s/2 for our mazes, gymnasium-robotics'
+  maze_height·s for the adapted ones), movable blocks at their start, the goal and its success disc, and
   the robot's body, locked to frame ``robot``.
 * ``/foxglove/tf`` (``foxglove.FrameTransform``, per step and for s_T): ``world`` → ``robot`` from the
   recorded xy, the Ant's torso z and quaternion or the Point's heading (identity for other robots).
@@ -111,9 +112,10 @@ def scene_update(ns: int, entities: Sequence[Message] = (), delete_ids: Sequence
 def maze_update(geometry: Any, goal: Sequence[float], success_radius: float, robot: str | None, ns: int) -> Message:
     """The static scene of a :class:`~lesc_core.envs.maze.MazeGeometry`: floor, walls, blocks, goal, robot."""
     s = geometry.cell_size
+    h = float(geometry.wall_height)
     x0, x1, y0, y1 = geometry.extent
-    walls = [_box(x, y, s / 4, s, s, s / 2, WALL) for x, y in geometry.centers(geometry.wall_cells())]
-    blocks = [_box(x, y, s / 4, s, s, s / 2, (0.9, 0.1, 0.1, 0.6)) for x, y in geometry.centers(geometry.block_cells())]
+    walls = [_box(x, y, h / 2, s, s, h, WALL) for x, y in geometry.centers(geometry.wall_cells())]
+    blocks = [_box(x, y, h / 2, s, s, h, (0.9, 0.1, 0.1, 0.6)) for x, y in geometry.centers(geometry.block_cells())]
     gx, gy = float(goal[0]), float(goal[1])
     r = float(success_radius)
     disc = {**_box(gx, gy, 0.01, 2 * r, 2 * r, 0.02, (GOAL[0], GOAL[1], GOAL[2], 0.35)),

@@ -10,8 +10,10 @@ one Minari episode with:
 * infos: ``xy`` and ``success`` (T + 1 entries), ``subgoal`` (the φ-space subgoal in force at each step,
   repeated for s_T) and ``hl_source`` (the codes of ``lesc_core.wire.SOURCE_CODES``).
 
-The dataset's env spec is the lesc maze's gymnasium id, so ``dataset.recover_environment()`` rebuilds it
-(``import lesc_core.envs`` registers the ids).
+The dataset's env spec is the gymnasium registration that built the recorded env (:func:`gym_id_of`), so
+``dataset.recover_environment()`` rebuilds it (``import lesc_core.envs`` registers the ids): our own ids as
+they are, an adapted gymnasium-robotics id (``PointMaze_UMaze-v3`` ...) as the adapter's ``lesc/<id>``
+(entry point ``lesc_core.envs.robotics:RoboticsMazeEnv``), not gymnasium-robotics' raw env of the bare id.
 """
 
 from __future__ import annotations
@@ -52,6 +54,18 @@ def episode_buffer(ep: RecordedEpisode, index: int) -> Any:
     )
 
 
+def gym_id_of(env_id: str) -> str:
+    """The gymnasium id whose env the actor ran for the recorded ``env_id``: :func:`lesc_core.envs.env_spec`'s
+    ``gym_id`` (the id itself for ours, ``lesc/<id>`` for an adapted gymnasium-robotics id); an id lesc does
+    not know is kept as it is."""
+    from lesc_core.envs import env_spec
+
+    try:
+        return env_spec(env_id).gym_id
+    except KeyError:
+        return env_id
+
+
 def export_minari(files: Iterable[Path], dataset_id: str, author: str | None = None,
                   description: str | None = None) -> dict[str, Any]:
     """Write ``dataset_id`` into Minari's local store (``$MINARI_DATASETS_PATH`` or ``~/.minari``) and return
@@ -68,7 +82,7 @@ def export_minari(files: Iterable[Path], dataset_id: str, author: str | None = N
     env_id = env_id_of(good, meta)
     if env_id is None:
         raise ValueError("the recordings name no env id")
-    env = gym.make(env_id)
+    env = gym.make(gym_id_of(env_id))  # the adapter for adapted ids: its spec is what recover_environment makes
     buffers = [episode_buffer(ep, k) for k, ep in enumerate(good)]
     ds = minari.create_dataset_from_buffers(
         dataset_id=dataset_id, buffer=buffers, env=env, algorithm_name=f"lesc ({meta.get('preset', '?')})",

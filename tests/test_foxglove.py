@@ -182,6 +182,59 @@ def test_wall_boxes_match_the_grid_and_mujoco_for_every_maze(env_id: str) -> Non
     env.close()
 
 
+def test_wall_boxes_match_gymnasium_robotics_for_an_adapted_maze() -> None:
+    """``--env PointMaze_UMaze-v3`` (the adapter): the scene draws gymnasium-robotics' own maze: one cube per
+    MuJoCo wall box of the real env (``block_<i>_<j>``), same centres and full sizes (its walls are 0.4·s
+    tall, not our s/2), in its frame (map centred on the origin); the goal is the adapter's."""
+    pytest.importorskip("gymnasium_robotics")
+    from lesc_core.envs import env_spec
+
+    env_id = "PointMaze_UMaze-v3"
+    spec = env_spec(env_id)
+    scene = SceneBuilder.for_config(resolve_config({}, [], env=env_id, seed=0))
+    assert scene.maze is not None and scene.robot == "point"
+    (topic, update), = scene.static(1_000)
+    assert topic == MAZE_TOPIC
+    validator = jsonschema.Draft202012Validator(load_schema("SceneUpdate"))
+    validator.validate(update)
+    cubes = _cubes(update, "walls")
+    env = make_env(env_id)
+    try:
+        model = env.unwrapped.model
+        raw = env.unwrapped.inner  # gymnasium-robotics' PointMazeEnv behind the adapter
+        walls = [model.geom(g) for g in range(model.ngeom) if model.geom(g).name.startswith("block_")]
+        assert len(walls) == len(cubes) == sum(row.count("1") for row in spec.maze_rows) == 18
+        mj = sorted((tuple(np.round(w.pos, 6)), tuple(np.round(2 * w.size, 6))) for w in walls)
+        fox = sorted((tuple(round(c["pose"]["position"][k], 6) for k in "xyz"),
+                      tuple(round(c["size"][k], 6) for k in "xyz")) for c in cubes)
+        assert mj == fox  # same centres and full sizes (MuJoCo's are half-extents)
+        s, height = raw.maze.maze_size_scaling, raw.maze.maze_height
+        assert all(size == (s, s, round(height * s, 6)) for _pos, size in fox) and height == 0.4
+        goal = next(e for e in update["entities"] if e["id"] == "goal")
+        gpos = goal["spheres"][0]["pose"]["position"]
+        assert (gpos["x"], gpos["y"]) == pytest.approx(spec.goal)
+        assert goal["cylinders"][0]["size"]["x"] == pytest.approx(2 * spec.success_radius)
+        floor = _cubes(update, "floor")[0]
+        assert (floor["size"]["x"], floor["size"]["y"]) == (len(spec.maze_rows[0]) * s, len(spec.maze_rows) * s)
+        assert (floor["pose"]["position"]["x"], floor["pose"]["position"]["y"]) == (0.0, 0.0)
+        # the per-step messages of this env validate too (its 4-D obs carries no heading: identity rotation)
+        obs, info = env.reset(seed=0)
+        ft = jsonschema.Draft202012Validator(load_schema("FrameTransform"))
+        for t in range(3):
+            record = {"t": t, "kind": "pretrain", "hl_source": "none", "episode": "e-0",
+                      "xy": info["xy"].tolist(), "obs": obs["observation"].tolist()}
+            for topic, msg in scene.on_step(record, 2_000 + t):
+                (ft if topic == TF_TOPIC else validator).validate(msg)
+                if topic == TF_TOPIC:
+                    assert msg["translation"]["x"] == pytest.approx(float(info["xy"][0]))
+                    assert msg["rotation"] == {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+            obs, _r, _te, _tr, info = env.step(env.action_space.sample())
+        for _topic, msg in scene.on_final(info["xy"].tolist(), obs["observation"].tolist(), 3_000):
+            ft.validate(msg)
+    finally:
+        env.close()
+
+
 def test_robot_transform_follows_the_recorded_steps(recording: Recording) -> None:
     steps = recording.on("/lesc/step")
     tfs = recording.on(TF_TOPIC)

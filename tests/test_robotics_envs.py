@@ -43,10 +43,12 @@ def test_specs_match_gymnasium_robotics() -> None:
         assert spec.max_episode_steps == gym.spec(gid).max_episode_steps  # 300/600/800, 700/1000/1000
         raw = gym.make(gid).unwrapped  # gymnasium-robotics' own env: its scale and cell centres
         assert spec.cell_size == raw.maze.maze_size_scaling
+        assert spec.maze_height == raw.maze.maze_height  # walls maze_height·s tall (0.4 Point, 0.5 Ant)
         np.testing.assert_allclose(spec.goal, raw.maze.cell_rowcol_to_xy(np.array(spec.goal_cell)))
         np.testing.assert_allclose(spec.start, raw.maze.cell_rowcol_to_xy(np.array(spec.reset_cell)))
         geom = geometry_of(gid)
         assert geom.start_xy == spec.start and geom.goal_xy == spec.goal
+        assert geom.wall_height == spec.maze_height * spec.cell_size
         walls = {raw.model.geom(k).name: raw.model.geom_pos[k][:2] for k in range(raw.model.ngeom)
                  if raw.model.geom(k).name.startswith("block_")}
         assert len(walls) == len(geom.wall_cells())

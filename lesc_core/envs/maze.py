@@ -130,6 +130,11 @@ class MazeGeometry:
         return ((0.5 - jr) * s, (self.n_cols - 1.5 - jr) * s, (0.5 - ir) * s, (self.n_rows - 1.5 - ir) * s)
 
     @property
+    def wall_height(self) -> float:
+        """Full height of the wall boxes: s/2 (:func:`build_mjcf`'s half-extent s/4)."""
+        return self.cell_size / 2
+
+    @property
     def extent(self) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the whole grid including the outer walls."""
         s, h = self.cell_size, self.cell_size / 2

@@ -51,8 +51,8 @@ _MAPS: dict[str, tuple[tuple[str, ...], tuple[int, int], tuple[int, int]]] = {
     "Large": (("111111111111", "100001000001", "101101010101", "100000010001", "101111011101",
                "100101000001", "110101010111", "100100010001", "111111111111"), (1, 1), (7, 9)),
 }
-_ROBOTS = {"PointMaze": ("point", "v3", 1.0, 1, 4), "AntMaze": ("ant", "v5", 4.0, 5, 29)}
-"""family → (robot, version, cell size, frame_skip, obs dim)."""
+_ROBOTS = {"PointMaze": ("point", "v3", 1.0, 1, 4, 0.4), "AntMaze": ("ant", "v5", 4.0, 5, 29, 0.5)}
+"""family → (robot, version, cell size, frame_skip, obs dim, gymnasium-robotics' maze_height)."""
 _T = {("PointMaze", "UMaze"): 300, ("PointMaze", "Medium"): 600, ("PointMaze", "Large"): 800,
       ("AntMaze", "UMaze"): 700, ("AntMaze", "Medium"): 1000, ("AntMaze", "Large"): 1000}
 """gymnasium-robotics' registered max_episode_steps."""
@@ -68,6 +68,7 @@ class RoboticsMazeSpec(MazeEnvSpec):
         goal_cell: fixed goal cell (i, j).
         point_obs: obs dim (4 Point, 29 Ant).
         skip: MuJoCo steps per env step (Point 1, Ant 5).
+        maze_height: gymnasium-robotics' ``maze_height`` (Point 0.4, Ant 0.5): walls are maze_height·s tall.
     """
 
     maze_rows: tuple[str, ...] = ()
@@ -75,6 +76,7 @@ class RoboticsMazeSpec(MazeEnvSpec):
     goal_cell: tuple[int, int] = (1, 1)
     point_obs: int = 0
     skip: int = 1
+    maze_height: float = 0.5
 
     @property
     def gym_id(self) -> str:
@@ -116,13 +118,13 @@ def _cell_xy(rows: Sequence[str], cell: tuple[int, int], s: float) -> tuple[floa
 
 def _make_specs() -> dict[str, RoboticsMazeSpec]:
     out: dict[str, RoboticsMazeSpec] = {}
-    for family, (robot, version, s, skip, obs_dim) in _ROBOTS.items():
+    for family, (robot, version, s, skip, obs_dim, height) in _ROBOTS.items():
         for name, (rows, start, goal) in _MAPS.items():
             gid = f"{family}_{name}-{version}"
             out[gid] = RoboticsMazeSpec(
                 gid, f"gr-{name}", robot, s, _T[(family, name)], _cell_xy(rows, goal, s), GR_SUCCESS_RADIUS,
                 start=_cell_xy(rows, start, s), maze_rows=rows, reset_cell=start, goal_cell=goal,
-                point_obs=obs_dim, skip=skip)
+                point_obs=obs_dim, skip=skip, maze_height=height)
     return out
 
 
@@ -131,12 +133,18 @@ ROBOTICS_SPECS: dict[str, RoboticsMazeSpec] = _make_specs()
 
 
 class RoboticsGeometry(MazeGeometry):
-    """:class:`MazeGeometry` in gymnasium-robotics' frame: the map centred on the origin (not on the start)."""
+    """:class:`MazeGeometry` in gymnasium-robotics' frame: the map centred on the origin (not on the start),
+    walls ``wall_height`` tall (gymnasium-robotics' maze_height·s; default s/2)."""
 
-    def __init__(self, layout: Sequence[str], cell_size: float) -> None:
+    def __init__(self, layout: Sequence[str], cell_size: float, wall_height: float | None = None) -> None:
         super().__init__(layout, cell_size)
         self._xr = (self.n_cols - 1) * self.cell_size / 2
         self._yr = (self.n_rows - 1) * self.cell_size / 2
+        self._wall_height = self.cell_size / 2 if wall_height is None else float(wall_height)
+
+    @property
+    def wall_height(self) -> float:
+        return self._wall_height
 
     def cell_of(self, xy: Sequence[float] | np.ndarray) -> tuple[int, int]:
         s = self.cell_size
@@ -152,7 +160,7 @@ class RoboticsGeometry(MazeGeometry):
 def robotics_geometry(env_id: str) -> RoboticsGeometry:
     """The geometry of an adapted id, without gymnasium-robotics."""
     spec = ROBOTICS_SPECS[env_id]
-    return RoboticsGeometry(spec.grid, spec.cell_size)
+    return RoboticsGeometry(spec.grid, spec.cell_size, spec.maze_height * spec.cell_size)
 
 
 def missing_message(env_id: str) -> str:
