@@ -1,9 +1,12 @@
 # The lesc cluster in containers (SPEC §5.16; docs/deployment.md).
 #
-#   docker compose up --build                     # router, learner, planner, 2 actors, evaluator
-#   docker compose up --build --scale actor=6     # more actors
-#   docker compose logs -f learner                # role logs also land in /runs/pointmaze/logs/
-#   docker compose down                           # SIGTERM every role: final checkpoint, MCAP closed
+#   deploy/build-image.sh                         # the image lesc:latest (no Docker Hub needed)
+#   docker-compose up -d                          # router, learner, planner, 2 actors, evaluator
+#   docker-compose up -d --scale actor=6          # more actors
+#   docker-compose logs -f learner                # role logs also land in /runs/pointmaze/logs/
+#   docker-compose down                           # SIGTERM every role: final checkpoint, MCAP closed
+# (`docker compose` of the v2 plugin reads the same file.) The image is made by deploy/build-image.sh, not
+# by compose: its build context is a staging directory (wheels, pinned requirements; see deploy/Dockerfile).
 #
 # Every role runs the command line `lesc train` gives its subprocess
 # (services.cluster.role_argv), with the router at tcp/router:7447, the run directory on the named
@@ -18,10 +21,7 @@
 # (deploy/secrets/ is git-ignored; each service reads /secrets/<role>.json5 through LESC_ZENOH_CONFIG).
 
 x-image: &image
-  build:
-    context: .
-    dockerfile: deploy/Dockerfile
-  image: lesc:latest
+  image: lesc:latest       # deploy/build-image.sh [--tag lesc:latest]
   init: true               # tini as PID 1: forwards SIGTERM, reaps children
   stop_grace_period: 15s   # roles exit within 10 s of SIGTERM (SPEC §5.9); docker then SIGKILLs
 
@@ -46,9 +46,11 @@ services:
   learner:
     <<: *client
     # --resume latest: a restarted learner continues from its newest checkpoint (a first start,
-    # with none yet, logs a warning and starts fresh).
+    # with none yet, logs a warning and starts fresh); --save-buffer: with its replay buffer.
+    # A crash (non-zero exit, OOM kill) restarts it; `docker kill`/`docker stop` count as a manual stop,
+    # which no restart policy undoes: `docker-compose up -d learner` brings it back, from its checkpoint.
     command: ["learner", "--connect", "tcp/router:7447", "--run-dir", "/runs/pointmaze",
-              "--config", "/app/deploy/configs/pointmaze.yaml", "--resume", "latest"]
+              "--config", "/app/deploy/configs/pointmaze.yaml", "--resume", "latest", "--save-buffer"]
     environment: {LESC_ZENOH_CONFIG: /secrets/learner.json5}
     restart: on-failure:3  # exit 0 at the step budget is final; a crash restarts it
 

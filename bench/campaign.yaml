@@ -31,16 +31,20 @@ runs:
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 on the
   # Ant tasks), 50-episode evaluations every 25k (R6)
+  # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
-     steps: 300000, args: [--set, eval.every=25000]}
-  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
-     steps: 300000, args: [--set, eval.every=25000]}
-  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, args: [--set, eval.every=25000]}
   - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 1000000, args: [--set, eval.every=25000]}
+  # issue 11: gymnasium-robotics' PointMaze_UMaze-v3 (see the note at the end)
+  - {group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
+     seed: 0, steps: 300000, args: [--set, eval.every=25000]}
+  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, args: [--set, eval.every=25000]}
   - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s1, env: lesc/AntMaze-v0, preset: lesc, seed: 1,
      steps: 1000000, args: [--set, eval.every=25000]}
+  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, args: [--set, eval.every=25000]}
   - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s2, env: lesc/AntMaze-v0, preset: lesc, seed: 2,
      steps: 1000000, args: [--set, eval.every=25000]}
   - {group: learn_AntMaze_ablations, dir: long/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
@@ -52,7 +56,5 @@ runs:
   - {group: learn_AntFourRooms_final, dir: long/AntFourRooms-v0-lesc-s0, env: lesc/AntFourRooms-v0, preset: lesc,
      seed: 0, steps: 3000000, args: [--set, eval.every=50000]}
 
-  # --- issue 11: the Point Maze curve on gymnasium-robotics' PointMaze_UMaze-v3 (lesc_core/envs/robotics.py),
+  # --- note on learn_PointMazeUMazeV3 (listed above, after the first Ant run): lesc_core/envs/robotics.py,
   # the budget and evaluations of learn_PointMaze_final (its T is gymnasium-robotics' 300, r_succ its 0.45)
-  - {group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
-     seed: 0, steps: 300000, args: [--set, eval.every=25000]}

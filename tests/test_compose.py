@@ -124,12 +124,14 @@ def _normalise(argv: list[str]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- compose
-def test_services_and_build(services: dict[str, dict[str, Any]]) -> None:
+def test_services_and_image(services: dict[str, dict[str, Any]]) -> None:
+    """Every role runs the one image deploy/build-image.sh makes (compose builds nothing itself)."""
     assert set(ROLES) <= set(services)
+    script = (ROOT / "deploy" / "build-image.sh").read_text()
+    default_tag = re.search(r'TAG="([^"]+)"', script).group(1)
     for name in ROLES:
-        build = services[name]["build"]
-        assert build["context"] == "."
-        assert (ROOT / build["dockerfile"]).resolve() == DOCKERFILE
+        assert services[name]["image"] == default_tag, name
+        assert "build" not in services[name], name
 
 
 def test_every_command_parses_against_the_cli(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
@@ -161,7 +163,7 @@ def test_commands_match_role_argv(services: dict[str, dict[str, Any]], tmp_path:
     actor_id = _value(argvs["actor"], "--actor-id")
     expected = {
         "router": role_argv("router", _value(argvs["router"], "--listen"), run_dir)[strip:],
-        "learner": role_argv("learner", ROUTER, run_dir, ["--resume", "latest"])[strip:],
+        "learner": role_argv("learner", ROUTER, run_dir, ["--resume", "latest", "--save-buffer"])[strip:],
         "planner": role_argv("planner", ROUTER, run_dir)[strip:],
         "actor": role_argv("actor", ROUTER, run_dir, ["--actor-id", actor_id])[strip:],
         "evaluator": role_argv("actor", ROUTER, run_dir, ["--actor-id", "0", "--eval"])[strip:],
@@ -201,7 +203,7 @@ def test_run_dir_and_config(compose: dict[str, Any], services: dict[str, dict[st
     # The image copies deploy/ to WORKDIR/deploy: map the container path back into the repository.
     workdir = _workdir().rstrip("/") + "/"
     assert config.startswith(workdir)
-    assert any(c.split()[0] == "deploy" for c in _dockerfile_instr("COPY"))
+    assert "project/ /app/" in _dockerfile_instr("COPY") and _workdir() == "/app"  # project/ holds deploy/
     cfg = build_config(ROOT / config[len(workdir):], None)
     assert cfg.run == Path(run_dir).name, "run id (key prefix lesc/<run>/) should name the run dir, as lesc train"
     assert cfg.algo != "flat", "a flat-sac config runs no planner (lesc train skips it)"
@@ -227,33 +229,46 @@ def test_actor_ids_are_unique_per_container_and_stable(services: dict[str, dict[
     assert "container_name" not in actor and "ports" not in actor
 
 
-@pytest.mark.skipif(shutil.which("docker") is None, reason="no docker client")
+def compose_command() -> list[str] | None:
+    """``docker compose`` (the v2 plugin) or ``docker-compose`` (v1, Debian's package), whichever answers."""
+    for cmd in (["docker", "compose"], ["docker-compose"]):
+        if shutil.which(cmd[0]) and subprocess.run([*cmd, "version"], capture_output=True).returncode == 0:
+            return cmd
+    return None
+
+
 def test_docker_compose_config_parses() -> None:
-    probe = subprocess.run(["docker", "compose", "version"], capture_output=True, text=True)
-    if probe.returncode != 0:
-        pytest.skip("docker compose plugin not installed")
-    out = subprocess.run(["docker", "compose", "-f", str(COMPOSE), "config", "--quiet"], capture_output=True,
-                         text=True, cwd=ROOT)
+    cmd = compose_command()
+    if cmd is None:
+        pytest.skip("neither docker compose nor docker-compose installed")
+    out = subprocess.run([*cmd, "-f", str(COMPOSE), "config", "--quiet"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
 
 
 # ---------------------------------------------------------------------------------------------- image
 def test_dockerfile() -> None:
-    (base,) = _dockerfile_instr("FROM")
-    assert base.startswith("python:3.11-slim")
+    froms = _dockerfile_instr("FROM")
+    assert froms == ["${BASE} AS deps", "${BASE}"], "a deps stage and a final stage, both on the chosen base"
     assert _image_entrypoint() == ["lesc"]
     runs = _dockerfile_instr("RUN")
     torch_i = next(i for i, r in enumerate(runs) if "torch==2.13.0" in r)
-    assert "--index-url https://download.pytorch.org/whl/cpu" in runs[torch_i]
-    install_i = next(i for i, r in enumerate(runs) if re.search(r"pip install \.(\s|$)", r))
-    assert torch_i < install_i, "torch (CPU wheel) must be installed before the package pulls one from PyPI"
+    # the given wheels only (never PyPI's CUDA build), else the official CPU index
+    assert "--no-index" in runs[torch_i] and "--index-url https://download.pytorch.org/whl/cpu" in runs[torch_i]
+    deps_i = next(i for i, r in enumerate(runs) if "-r /tmp/requirements.txt" in r)
+    install_i = next(i for i, r in enumerate(runs) if re.search(r"pip install [^&]*--no-deps[^&]* \.(\s|$)", r))
+    assert torch_i < deps_i < install_i, "torch, then the dependencies, then the project (its own layer)"
+    # only the finished venv leaves the deps stage: no wheels or build CA in the image
+    assert "--from=deps /opt/lesc /opt/lesc" in _dockerfile_instr("COPY")
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["lesc"] == "services.cli:app"
     deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
     assert "torch==2.13.0" in deps
     copied = {c.split()[0] for c in _dockerfile_instr("COPY")}
-    assert {"lesc_core", "services", "deploy"} <= copied
-    assert any("pyproject.toml" in c and "README.md" in c for c in _dockerfile_instr("COPY"))
+    assert {"wheels/", "project/"} <= copied
+    # build-image.sh stages what project/ holds: the package, its readme, deploy/ and configs/
+    script = (ROOT / "deploy" / "build-image.sh").read_text()
+    staged = re.search(r"cp -r ([^\n]*) \"\$ctx/project/\"", script).group(1).split()
+    assert {"pyproject.toml", "README.md", "lesc_core", "services", "deploy", "configs"} <= set(staged)
 
 
 # ---------------------------------------------------------------------------------------------- zenoh

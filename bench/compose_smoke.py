@@ -1,0 +1,294 @@
+"""The docker-compose cluster run for real (issue 12): up, train, scale, survive a learner crash and a
+``docker kill``, down; every figure measured.
+
+    deploy/build-image.sh                         # once: the image lesc:latest
+    python bench/compose_smoke.py --out bench/results/compose_smoke.json
+
+Runs ``docker-compose.yml`` as it is, but for what keeps every byte on loopback (a derived file, see
+``loopback_compose``): each service gets ``network_mode: host`` and the router listens on
+``tcp/127.0.0.1:PORT`` (a free port), so with the engine started as ``dockerd --bridge=none
+--iptables=false`` no private-range address is ever used. The derived file also mounts a fresh
+``lesc auth init`` secrets directory, a run directory on the host (read back here with the real ``mcap``
+reader) and a short schedule of deploy/configs/pointmaze.yaml.
+
+Steps, each timed: ``up -d`` (2 actors + evaluator) → learner in phase ``train`` → ``--scale actor=3``, until
+the learner logs episodes from a third actor → a checkpoint → learner crash (SIGKILL of its process from
+the host: the restart policy brings it back, ``--resume latest``) → ``docker kill`` of the learner (a
+manual stop, which Docker never restarts: ``up -d learner`` brings it back) → the step budget → ``down``
+→ every MCAP file finished. Prints a table, writes JSON. Exit 1 on the first step that fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rich.console import Console
+from rich.table import Table
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from services.cluster import free_port  # noqa: E402
+
+RUN = "pointmaze"
+SMOKE_SCHEDULE = {  # configs/quickstart.yaml's phases, so that every phase shows within minutes
+    "pretrain": {"episodes": 6}, "phi": {"round0_steps": 2000, "steps_per_round": 1000, "round_interval": 10},
+    "value": {"pretrain_steps": 1000, "catchup_steps": 200}, "explore": {"hl_warmup_episodes": 10},
+    "plan": {"min_pool_episodes": 4}, "eval": {"every": 5000, "episodes": 3}, "utd": {"profile": "default"},
+}
+
+
+class SmokeError(RuntimeError):
+    pass
+
+
+def compose_command() -> list[str]:
+    """``docker compose`` (v2 plugin) or ``docker-compose`` (v1, Debian's package)."""
+    for cmd in (["docker", "compose"], ["docker-compose"]):
+        if shutil.which(cmd[0]) and subprocess.run([*cmd, "version"], capture_output=True).returncode == 0:
+            return cmd
+    raise SmokeError("neither `docker compose` nor `docker-compose` is installed")
+
+
+def engine_answers() -> bool:
+    return shutil.which("docker") is not None and subprocess.run(
+        ["docker", "info"], capture_output=True, timeout=20).returncode == 0
+
+
+def image_exists(image: str) -> bool:
+    return subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode == 0
+
+
+def loopback_compose(compose: dict[str, Any], port: int, work: Path, image: str) -> dict[str, Any]:
+    """docker-compose.yml with, per service: host network (and so no published port), the router on
+    127.0.0.1:PORT, the smoke config and host directories. A whole derived file rather than an override
+    file: compose v1 merges ``ports`` lists, so an override cannot drop the router's, which the engine
+    refuses beside ``network_mode: host``."""
+    endpoint = f"tcp/127.0.0.1:{port}"
+    out = {k: v for k, v in compose.items() if not k.startswith("x-")}
+    out["services"] = {}
+    for name, base in compose["services"].items():
+        svc = {k: v for k, v in base.items() if k != "ports"}
+        command = [re.sub(r"tcp/(router|0\.0\.0\.0):7447", endpoint, str(a)) for a in svc["command"]]
+        command = [a.replace("/app/deploy/configs/pointmaze.yaml", "/smoke/smoke.yaml") for a in command]
+        # on the host network every container's hostname is the host's: the actor id comes from the
+        # container's cgroup path instead (it holds the container id on the cgroup v1 engine of Debian 12)
+        command = [a.replace("$$(hostname | cksum", "$$(cat /proc/self/cgroup | cksum") for a in command]
+        volumes = [f"{work / 'secrets'}:/secrets:ro"]
+        if name != "router":
+            volumes += [f"{work / 'runs'}:/runs", f"{work / 'config'}:/smoke:ro"]
+        out["services"][name] = {**svc, "image": image, "network_mode": "host", "command": command,
+                                  "volumes": volumes}
+    return out
+
+
+class Cluster:
+    """One compose project on loopback; ``run_dir`` is the learner's run directory on the host."""
+
+    def __init__(self, work: Path, port: int, image: str, steps: int) -> None:
+        self.work, self.port, self.project = work, port, f"lescsmoke{port}"
+        self.run_dir = work / "runs" / RUN
+        for d in ("secrets", "runs", "config"):
+            (work / d).mkdir(parents=True, exist_ok=True)
+        subprocess.run([sys.executable, "-m", "services.cli", "auth", "init", str(work / "secrets"), "--mount",
+                        "/secrets"], check=True, capture_output=True, cwd=ROOT)
+        os.chown(work / "runs", 1000, 1000) if os.geteuid() == 0 else os.chmod(work / "runs", 0o777)
+        cfg = yaml.safe_load((ROOT / "deploy" / "configs" / "pointmaze.yaml").read_text())
+        for k, v in SMOKE_SCHEDULE.items():
+            cfg.setdefault(k, {}).update(v)
+        cfg["max_env_steps"] = steps
+        cfg.setdefault("system", {})["checkpoint_every_s"] = 10
+        (work / "config" / "smoke.yaml").write_text(yaml.safe_dump(cfg))
+        compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+        (work / "compose.loopback.yml").write_text(yaml.safe_dump(loopback_compose(compose, port, work, image)))
+        self.cmd = [*compose_command(), "-p", self.project, "-f", str(work / "compose.loopback.yml")]
+
+    def compose(self, *args: str, timeout: float = 180) -> str:
+        out = subprocess.run([*self.cmd, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+        if out.returncode != 0:
+            raise SmokeError(f"compose {' '.join(args)}: {out.stderr.strip()[-800:]}")
+        return out.stdout
+
+    def container(self, service: str) -> str:
+        ids = self.compose("ps", "-q", service).split()
+        if not ids:
+            raise SmokeError(f"no container for {service}")
+        return ids[0]
+
+    def inspect(self, cid: str, fmt: str) -> str:
+        return subprocess.run(["docker", "inspect", "-f", fmt, cid], capture_output=True, text=True).stdout.strip()
+
+    def metrics(self) -> list[dict[str, Any]]:
+        path = self.run_dir / "metrics.jsonl"
+        if not path.exists():
+            return []
+        recs = []
+        for line in path.read_text().splitlines():
+            try:
+                recs.append(json.loads(line))
+            except json.JSONDecodeError:
+                pass  # a line being written
+        return recs
+
+    def learner_episodes(self, since: float = 0.0) -> list[dict[str, Any]]:
+        return [r for r in self.metrics() if r.get("role") == "actor" and "kind" in r and r["time"] > since]
+
+    def learner_log(self) -> str:
+        return "\n".join(p.read_text(errors="replace") for p in sorted((self.run_dir / "logs").glob("learner-*.log")))
+
+
+def wait(what: str, cond: Any, timeout: float, poll: float = 1.0) -> float:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return time.monotonic() - t0
+        time.sleep(poll)
+    raise SmokeError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def steps_per_s(eps: list[dict[str, Any]]) -> float:
+    if len(eps) < 2:
+        return float("nan")
+    return (eps[-1]["env_steps"] - eps[0]["env_steps"]) / max(eps[-1]["time"] - eps[0]["time"], 1e-9)
+
+
+def crash_and_come_back(c: Cluster, how: str, timeout: float) -> dict[str, Any]:
+    """Kill the learner (``crash``: SIGKILL of its process, ``docker-kill``: ``docker kill``), bring it
+    back as an operator would, and time until it logs training episodes again from its checkpoint."""
+    cid = c.container("learner")
+    restarts0 = int(c.inspect(cid, "{{.RestartCount}}"))
+    resumes0 = c.learner_log().count("resumed from")
+    ckpt = (c.run_dir / "checkpoints" / "latest").read_text().strip()
+    t_kill = time.time()
+    if how == "crash":
+        subprocess.run(["kill", "-9", c.inspect(cid, "{{.State.Pid}}")], check=True)
+    else:
+        subprocess.run(["docker", "kill", cid], check=True, capture_output=True)
+        time.sleep(5)
+        if c.inspect(cid, "{{.State.Status}}") != "exited" or int(c.inspect(cid, "{{.RestartCount}}")) != restarts0:
+            raise SmokeError("docker kill: expected a manual stop that no restart policy undoes")
+        c.compose("up", "-d", "--no-recreate", "learner")
+    wait("the learner to resume", lambda: c.learner_log().count("resumed from") > resumes0, timeout)
+    t_resumed = time.time()
+    wait("training episodes after the restart", lambda: any(
+        r.get("kind") == "train" for r in c.learner_episodes(since=t_resumed)), timeout)
+    back = [r for r in c.learner_episodes(since=t_resumed) if r.get("kind") == "train"][0]
+    line = [ln for ln in c.learner_log().splitlines() if "resumed from" in ln][-1]
+    at = int(re.search(r"at (\d+) env steps", line).group(1))
+    return {"how": how, "checkpoint": ckpt, "restart_count": int(c.inspect(cid, "{{.RestartCount}}")),
+            "resumed_at_env_steps": at, "resumed_s": round(t_resumed - t_kill, 1),
+            "training_again_s": round(back["time"] - t_kill, 1), "first_episode_env_steps": back["env_steps"]}
+
+
+def finished_mcap(run_dir: Path) -> dict[str, int]:
+    """Every recording read back with the ``mcap`` reader: finished (summary + footer) or not."""
+    from mcap.reader import make_reader
+
+    counts = {"files": 0, "finished": 0, "messages": 0}
+    for path in sorted((run_dir / "recordings").rglob("*.mcap")):
+        counts["files"] += 1
+        with open(path, "rb") as f:
+            try:
+                summary = make_reader(f).get_summary()
+            except Exception:  # noqa: BLE001 - a cut file has no summary section
+                summary = None
+        if summary is not None and summary.statistics is not None:
+            counts["finished"] += 1
+            counts["messages"] += summary.statistics.message_count
+    return counts
+
+
+def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, window: float = 40) -> dict[str, Any]:
+    if not engine_answers():
+        raise SmokeError("no Docker engine answers (docs/deployment.md: start dockerd)")
+    if not image_exists(image):
+        raise SmokeError(f"no image {image}: build it with deploy/build-image.sh")
+    work = Path(tempfile.mkdtemp(prefix="lesc-compose-"))
+    c = Cluster(work, free_port(), image, steps)
+    res: dict[str, Any] = {"image": image, "image_mb": round(int(subprocess.run(
+        ["docker", "image", "inspect", "-f", "{{.Size}}", image], capture_output=True, text=True).stdout) / 1e6),
+        "steps": steps, "window_s": window, "port": c.port, "work": str(work)}
+    t0 = time.time()
+    try:
+        c.compose("up", "-d")
+        n_up = len(c.compose("ps", "-q").split())
+        res["containers_up"] = n_up
+        res["train_phase_s"] = round(wait("phase train", lambda: any(
+            r.get("kind") == "train" for r in c.learner_episodes()), timeout), 1)
+        console.print(f"up: {n_up} containers, training after {res['train_phase_s']} s")
+        train = lambda since: [r for r in c.learner_episodes(since) if r.get("kind") == "train"]  # noqa: E731
+        time.sleep(window)
+        res["rate_2_actors"] = round(steps_per_s(train(time.time() - window)), 1)
+        c.compose("up", "-d", "--no-recreate", "--scale", "actor=3")
+        ids = lambda: {r["id"] for r in c.learner_episodes() if r.get("kind") != "eval"}  # noqa: E731
+        res["scale_s"] = round(wait("episodes from a third actor", lambda: len(ids()) >= 3, timeout), 1)
+        res["actor_ids"] = sorted(ids())
+        console.print(f"scaled: the learner received from {len(ids())} actors after {res['scale_s']} s")
+        time.sleep(window)
+        res["rate_3_actors"] = round(steps_per_s(train(time.time() - window)), 1)
+        console.print(f"env steps/s in phase train: {res['rate_2_actors']} (2 actors), {res['rate_3_actors']} (3)")
+        wait("a checkpoint", lambda: (c.run_dir / "checkpoints" / "latest").exists(), timeout)
+        res["crash"] = crash_and_come_back(c, "crash", timeout)
+        console.print(f"crash: {res['crash']}")
+        res["docker_kill"] = crash_and_come_back(c, "docker-kill", timeout)
+        console.print(f"docker kill: {res['docker_kill']}")
+        cid = c.container("learner")
+        wait("the step budget", lambda: c.inspect(cid, "{{.State.Status}}") == "exited", timeout * 3, poll=2)
+        res["learner_exit_code"] = int(c.inspect(cid, "{{.State.ExitCode}}"))
+        eps = c.learner_episodes()
+        res["env_steps_final"] = eps[-1]["env_steps"] if eps else 0
+        res["wall_s"] = round(time.time() - t0, 1)
+        t_down = time.time()
+        c.compose("down", timeout=120)
+        res["down_s"] = round(time.time() - t_down, 1)
+        res["mcap"] = finished_mcap(c.run_dir)
+        res["ok"] = (res["learner_exit_code"] == 0 and res["env_steps_final"] >= steps and res["mcap"]["files"] > 0
+                     and res["mcap"]["finished"] == res["mcap"]["files"])
+    finally:
+        subprocess.run([*c.cmd, "down", "-t", "5"], capture_output=True, cwd=ROOT)
+        if not keep:
+            subprocess.run(["docker", "run", "--rm", "--network", "none", "-v", f"{work}:/w", "--entrypoint", "sh",
+                            image, "-c", "rm -rf /w/runs/*"], capture_output=True)  # files owned by uid 1000
+            shutil.rmtree(work, ignore_errors=True)
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=60000, help="the learner's env-step budget")
+    ap.add_argument("--window", type=float, default=40, help="seconds over which each env steps/s is measured")
+    ap.add_argument("--image", default="lesc:latest")
+    ap.add_argument("--timeout", type=float, default=300, help="seconds per step of the smoke")
+    ap.add_argument("--keep", action="store_true", help="keep the work directory (run dir, compose file, secrets)")
+    ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    args = ap.parse_args(argv)
+    console = Console()
+    try:
+        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window)
+    except (SmokeError, subprocess.TimeoutExpired) as exc:
+        console.print(f"[red]compose smoke failed:[/red] {exc}")
+        return 1
+    table = Table(title="docker-compose cluster on loopback")
+    table.add_column("figure")
+    table.add_column("value")
+    for k, v in res.items():
+        table.add_row(k, json.dumps(v) if isinstance(v, dict | list) else str(v))
+    console.print(table)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(res, indent=2) + "\n")
+    return 0 if res.get("ok") else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
