@@ -62,14 +62,24 @@ def train(
     stall_timeout: Annotated[float, typer.Option(
         "--stall-timeout", min=0, help="Cluster: stop (exit 3) when the learner makes no progress for this "
                                        "many seconds; 0 disables.")] = 900.0,
+    learner_split: Annotated[bool | None, typer.Option(
+        "--learner-split/--no-learner-split",
+        help="Cluster: the low-level SAC in its own process (system.learner_split). Default: on for the Ant "
+             "tasks, where it is measured faster, unless the config or --set names it.")] = None,
 ) -> None:
     """Train an agent: a local cluster on loopback, or every role in one process with --serial."""
     overrides = list(set_ or [])
     if eval_episodes is not None:
         overrides.append(f"eval.episodes={eval_episodes}")
     run = run_dir.name if run_dir is not None else None
-    cfg = _config(config, overrides, env=env, preset=preset, max_env_steps=max_env_steps, seed=seed,
-                  run=_run_id(run))
+    top = {"env": env, "preset": preset, "max_env_steps": max_env_steps, "seed": seed, "run": _run_id(run)}
+    cfg = _config(config, overrides, **top)
+    if not serial:
+        from services.cluster import default_learner_split
+
+        split = learner_split if learner_split is not None else default_learner_split(cfg, config, overrides)
+        if split != cfg.system.learner_split:
+            cfg = _config(config, [*overrides, f"system.learner_split={str(split).lower()}"], **top)
     run_dir = run_dir or Path("runs") / cfg.run
     from services.checkpoints import CheckpointError
 
@@ -318,18 +328,31 @@ app.add_typer(auth_app, name="auth")
 
 @auth_app.command("init")
 def auth_init(
-    out_dir: Annotated[Path, typer.Argument(help="Directory for credentials.txt, router.json5, <role>.json5.")],
+    out_dir: Annotated[Path, typer.Argument(help="Directory for router.json5, <role>.json5 and the secrets.")],
     mount: Annotated[str | None, typer.Option(
         "--mount", help="Where containers see DIR (docker-compose: /secrets); default DIR itself.")] = None,
+    tls: Annotated[bool, typer.Option("--tls", help="mTLS instead of passwords: a CA, a cert per role.")] = False,
+    host: Annotated[list[str] | None, typer.Option("--host", help="--tls: another router name or IP.")] = None,
+    days: Annotated[int, typer.Option("--days", min=1, help="--tls: validity of the certificates.")] = 365,
 ) -> None:
-    """Write random credentials, the router's config with its ACL, and one config per role (services/zenoh_auth.py)."""
-    from services.zenoh_auth import write_auth_configs
+    """Write credentials (or --tls certificates), the router's config with its ACL, one config per role."""
+    if tls:
+        from services.zenoh_mtls import write_tls_configs
 
-    paths = write_auth_configs(out_dir, mount_dir=mount)
+        try:
+            paths = write_tls_configs(out_dir, mount_dir=mount, router_hosts=host or (), days=days)
+        except (RuntimeError, OSError) as exc:  # no openssl, an unwritable DIR
+            console.print(f"[red]error:[/red] {exc}")
+            raise typer.Exit(2) from None
+    else:
+        from services.zenoh_auth import write_auth_configs
+
+        paths = write_auth_configs(out_dir, mount_dir=mount)
+    scheme = "tls" if tls else "tcp"
     console.print(f"wrote {', '.join(p.name for p in paths.values())} in {out_dir}")
-    console.print(f"router: lesc router --listen tcp/0.0.0.0:7447 --zenoh-config {paths['router']}")
-    console.print(f"roles:  lesc <role> --zenoh-config {out_dir}/<role>.json5 ...  or  lesc train --zenoh-config-dir "
-                  f"{out_dir}")
+    console.print(f"router: lesc router --listen {scheme}/0.0.0.0:7447 --zenoh-config {paths['router']}")
+    console.print(f"roles:  lesc <role> --connect {scheme}/ROUTER_HOST:7447 --zenoh-config {out_dir}/<role>.json5 "
+                  f"...  or  lesc train --zenoh-config-dir {out_dir}")
 
 
 @app.command()

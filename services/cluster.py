@@ -21,12 +21,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
 from lesc_core import wire
 from lesc_core.config import RunConfig
+from lesc_core.envs import env_spec
 from services.checkpoints import guard_fresh_start
 from services.runio import write_config
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
@@ -57,6 +59,21 @@ class Child:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+
+def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: list[str]) -> bool:
+    """``lesc train``'s placement when neither ``--learner-split`` nor ``--no-learner-split`` is given: the
+    config's own value where the config file or a ``--set`` names ``system.learner_split``, else the split
+    learner for the Ant tasks (measured 1.44× the one-process learner's env steps/s with 2 actors on this
+    2-core machine, ``bench/system.py``; issue 9) and one learner process elsewhere. It depends on nothing
+    but the configuration, so a resumed run gets the placement it started with."""
+    if any(o.split("=", 1)[0].strip() == "system.learner_split" for o in overrides):
+        return cfg.system.learner_split
+    if config_file is not None:
+        data = yaml.safe_load(Path(config_file).read_text()) or {}
+        if isinstance(data.get("system"), dict) and "learner_split" in data["system"]:
+            return cfg.system.learner_split
+    return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"
 
 
 def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None,

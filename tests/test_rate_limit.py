@@ -15,6 +15,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+import yaml
+
 from lesc_core import wire
 from lesc_core.learner import Learner
 from lesc_core.transport import InMemoryTransport
@@ -94,19 +97,23 @@ def test_progress_watch_flags_only_a_run_without_progress() -> None:
     assert not ProgressWatch(None, clock=lambda: 1e9).stalled(st)
 
 
-def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path) -> None:
-    """The issue's command with a 4,000-step budget: it stalled at 2,500 steps before the fix."""
+@pytest.mark.parametrize("placement", ["--learner-split", "--no-learner-split"])
+def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path, placement: str) -> None:
+    """The issue's command with a 4,000-step budget: it stalled at 2,500 steps before the fix (one learner
+    process, the placement of the time; the Ant now splits its learner by default: both are run)."""
     sets = ["utd.profile=paper", "pretrain.episodes=4", "phi.round0_steps=500", "phi.steps_per_round=500",
             "value.pretrain_steps=200", "value.catchup_steps=50", "plan.min_pool_episodes=2",
             "eval.every=100000", "utd.rate_slack=500"]
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/AntMaze-v0", "--preset", "lesc",
             "--actors", "1", "--max-env-steps", "4000", "--seed", "0", "--router", f"tcp/127.0.0.1:{free_port()}",
-            "--run-dir", str(tmp_path / "run"), "--no-progress", "--stall-timeout", "120",
+            "--run-dir", str(tmp_path / "run"), "--no-progress", "--stall-timeout", "120", placement,
             *[a for s in sets for a in ("--set", s)]]
     proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     out = json.loads(proc.stdout[proc.stdout.index("{"):])
     assert out["reason"] == "budget"
+    split = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["system"]["learner_split"]
+    assert split is (placement == "--learner-split")
     assert out["learner"]["phase"] == "done" and out["learner"]["env_steps"] >= 4000
     assert out["learner"]["episodes_train"] >= 2
     assert wire.LearnerStatus.model_validate(out["learner"]).idle_reason == "done"

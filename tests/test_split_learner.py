@@ -112,3 +112,22 @@ def test_a_low_learner_that_joined_late_still_pays_its_updates() -> None:
         low.pump()
     assert low.env_steps < learner.env_steps  # it lacks the pretrain episodes
     assert low.updates_low == int(cfg.utd.low * (learner.env_steps - learner.train_start)) > 0
+
+
+def test_lesc_train_places_the_learner_by_task(tmp_path: Path) -> None:
+    """issue 9: `lesc train` splits the learner on the Ant tasks by default, keeps one process elsewhere and
+    for flat-sac, and never overrides a placement that the config file or a --set names."""
+    from services.cluster import default_learner_split
+    from services.runio import build_config
+
+    def split(env: str, overrides: list[str] | None = None, preset: str = "lesc", file: Path | None = None) -> bool:
+        cfg = build_config(file, overrides or [], env=env, preset=preset)
+        return default_learner_split(cfg, file, overrides or [])
+
+    assert split("lesc/AntMaze-v0") and split("lesc/AntFourRooms-v0") and split("AntMaze_UMaze-v5")
+    assert not split("lesc/PointMaze-v0") and not split("lesc/AntMaze-v0", preset="flat-sac")
+    assert not split("lesc/AntMaze-v0", ["system.learner_split=false"])
+    assert split("lesc/PointMaze-v0", ["system.learner_split=true"])
+    named = tmp_path / "c.yaml"
+    named.write_text("system:\n  learner_split: false\n")
+    assert not split("lesc/AntMaze-v0", file=named)
