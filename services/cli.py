@@ -82,20 +82,22 @@ def train(
             cfg = _config(config, [*overrides, f"system.learner_split={str(split).lower()}"], **top)
     run_dir = run_dir or Path("runs") / cfg.run
     from services.checkpoints import CheckpointError
+    from services.runio import run_dir_lock
 
     try:
-        if serial:
-            from services.serial import run_serial
+        with run_dir_lock(run_dir):  # one trainer per run directory
+            if serial:
+                from services.serial import run_serial
 
-            out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress, fresh=fresh,
-                             force=force)
-        else:
-            from services.cluster import run_cluster
+                out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress,
+                                 fresh=fresh, force=force)
+            else:
+                from services.cluster import run_cluster
 
-            out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
-                              stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
-                              save_buffer=save_buffer, auth_dir=zenoh_config_dir)
-    except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path
+                out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
+                                  stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
+                                  save_buffer=save_buffer, auth_dir=zenoh_config_dir)
+    except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path, a run dir in use
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
     console.print_json(json.dumps(out, default=str))

@@ -6,11 +6,13 @@ Checkpoints (``checkpoints/ckpt-<env_steps>/``) are written, verified and found 
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +25,37 @@ from services.checkpoints import (  # noqa: F401 - re-exported: the run director
     load_checkpoint,
     save_checkpoint,
 )
+
+
+class RunDirInUse(OSError):
+    """Another trainer holds the run directory's lock."""
+
+
+@contextlib.contextmanager
+def run_dir_lock(run_dir: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``<run_dir>/.lock`` (``fcntl.flock``) while training, so that two
+    trainers (a campaign started twice, a resume beside a live run) never write one run directory. The
+    kernel drops the lock when the process ends, however it ends: no stale lock survives a kill -9.
+    Raises :class:`RunDirInUse` (an ``OSError``) naming the holder's pid."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    f = (run_dir / ".lock").open("a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "pid unknown"
+        f.close()
+        raise RunDirInUse(f"{run_dir} is in use by another trainer ({holder}); stop it first, or use another "
+                          f"--run-dir") from None
+    try:
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}\n")
+        f.flush()
+        yield
+    finally:
+        f.close()  # closing the descriptor releases the lock
 
 
 def load_config_file(path: Path | None) -> dict[str, Any]:

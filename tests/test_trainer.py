@@ -196,6 +196,30 @@ def test_resume_without_checkpoint_fails(tmp_path: Path) -> None:
         train(tmp_path, make_cfg(steps=100), resume="latest")
 
 
+def test_a_run_dir_in_use_is_refused(tmp_path: Path) -> None:
+    """Two trainers never write one run directory: a second `lesc train` into a locked run dir exits 2 and
+    names the holder, in another process as in this one; the lock goes with the process that held it."""
+    import os
+    import subprocess
+    import sys
+
+    from services.runio import RunDirInUse, run_dir_lock
+
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", "lesc/PointMaze-v0",
+            "--max-env-steps", "100", "--run-dir", str(run_dir), "--no-progress", *[a for f in FAST for a in
+                                                                                    ("--set", f)]]
+    with run_dir_lock(run_dir):
+        with pytest.raises(RunDirInUse, match="in use"), run_dir_lock(run_dir):
+            pass
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
+        said = " ".join((proc.stdout + proc.stderr).split())  # rich wraps long lines
+        assert proc.returncode == 2 and f"in use by another trainer (pid {os.getpid()})" in said
+        assert not (run_dir / "metrics.jsonl").exists()  # nothing written
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+
+
 # --------------------------------------------------------------------------- CLI
 def test_cli_train_serial(tmp_path: Path) -> None:
     from typer.testing import CliRunner
