@@ -1,4 +1,5 @@
-"""The ``lesc`` command line (typer). Each command is a thin wrapper over ``services`` functions."""
+"""The ``lesc`` command line (typer). Each command is a thin wrapper over ``services`` functions. (Past 400
+lines: one short command per role and tool, with their options; splitting them would scatter the CLI.)"""
 
 from __future__ import annotations
 

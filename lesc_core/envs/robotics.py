@@ -250,6 +250,7 @@ class RoboticsMazeEnv(gym.Env[Obs, np.ndarray]):
         if opts.get("xy") is not None:
             self.inner.data.qpos[0:2] = np.asarray(opts["xy"], dtype=np.float64)
             mujoco.mj_forward(self.inner.model, self.inner.data)
+            # a private method of gymnasium-robotics (pinned ==1.4.2; tests/test_robotics_envs.py runs it)
             o = self.inner._get_obs(np.concatenate((self.inner.data.qpos, self.inner.data.qvel)))  # both robots
         obs, _, _, _, info = self._finish(o)
         return obs, info
