@@ -31,6 +31,7 @@ from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from services.checkpoints import guard_fresh_start
 from services.runio import write_config
+from services.zenoh_mtls import uses_tls
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
 MAX_ACTOR_RESTARTS = 5
@@ -163,7 +164,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     if not resume:
         guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
-    endpoint = router or f"tcp/127.0.0.1:{free_port()}"
+    endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
     logs = run_dir / "logs"
     def argv(role: str, extra: list[str] | None = None) -> list[str]:
         return role_argv(role, endpoint, run_dir, extra, auth_dir)

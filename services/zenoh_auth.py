@@ -21,7 +21,8 @@ Start the router with ``lesc router --zenoh-config DIR/router.json5`` and every 
 | monitor (``lesc train``, ``lesc status``) | — (reads ``status/**`` and ``alive/**`` only) | — |
 
 Every role user may subscribe to and query anything under ``lesc/``; a client without credentials
-cannot open a session at all. All keys are ``lesc/<run>/…``, any run.
+cannot open a session at all. All keys are ``lesc/<run>/…``, any run. ``lesc auth init DIR --tls``
+(services/zenoh_mtls.py) applies the same table with certificates instead of passwords.
 """
 
 from __future__ import annotations
@@ -53,8 +54,10 @@ def _keys(rel: tuple[str, ...] | list[str]) -> list[str]:
     return [f"lesc/*/{k}" for k in rel]
 
 
-def access_control() -> dict[str, Any]:
-    """The router's ``access_control`` block (zenoh 1.x: rules, subjects, policies)."""
+def access_control(subject_key: str = "usernames") -> dict[str, Any]:
+    """The router's ``access_control`` block (zenoh 1.x: rules, subjects, policies). Each role's subject
+    matches its name under ``subject_key``: ``usernames`` (user/password) or ``cert_common_names``
+    (mTLS, services/zenoh_mtls.py) — the same rules either way."""
     rules: list[dict[str, Any]] = [
         {"id": "members-read", "permission": "allow", "flows": ["egress"], "messages": EGRESS_ALL,
          "key_exprs": ["lesc/**"]},
@@ -82,7 +85,7 @@ def access_control() -> dict[str, Any]:
                       "messages": ["declare_queryable", "reply"], "key_exprs": _keys(keys)})
         policies.append({"rules": [f"{role}-serve"], "subjects": [role]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
-            "subjects": [{"id": r, "usernames": [r]} for r in ROLES], "policies": policies}
+            "subjects": [{"id": r, subject_key: [r]} for r in ROLES], "policies": policies}
 
 
 def write_auth_configs(out_dir: Path, passwords: dict[str, str] | None = None,
