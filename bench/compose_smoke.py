@@ -69,12 +69,13 @@ def image_exists(image: str) -> bool:
     return subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode == 0
 
 
-def loopback_compose(compose: dict[str, Any], port: int, work: Path, image: str) -> dict[str, Any]:
+def loopback_compose(compose: dict[str, Any], port: int, work: Path, image: str,
+                     scheme: str = "tcp") -> dict[str, Any]:
     """docker-compose.yml with, per service: host network (and so no published port), the router on
     127.0.0.1:PORT, the smoke config and host directories. A whole derived file rather than an override
     file: compose v1 merges ``ports`` lists, so an override cannot drop the router's, which the engine
-    refuses beside ``network_mode: host``."""
-    endpoint = f"tcp/127.0.0.1:{port}"
+    refuses beside ``network_mode: host``. ``scheme="tls"``: the same over mTLS (``lesc auth init --tls``)."""
+    endpoint = f"{scheme}/127.0.0.1:{port}"
     out = {k: v for k, v in compose.items() if not k.startswith("x-")}
     out["services"] = {}
     for name, base in compose["services"].items():
@@ -95,13 +96,13 @@ def loopback_compose(compose: dict[str, Any], port: int, work: Path, image: str)
 class Cluster:
     """One compose project on loopback; ``run_dir`` is the learner's run directory on the host."""
 
-    def __init__(self, work: Path, port: int, image: str, steps: int) -> None:
+    def __init__(self, work: Path, port: int, image: str, steps: int, tls: bool = False) -> None:
         self.work, self.port, self.project = work, port, f"lescsmoke{port}"
         self.run_dir = work / "runs" / RUN
         for d in ("secrets", "runs", "config"):
             (work / d).mkdir(parents=True, exist_ok=True)
         subprocess.run([sys.executable, "-m", "services.cli", "auth", "init", str(work / "secrets"), "--mount",
-                        "/secrets"], check=True, capture_output=True, cwd=ROOT)
+                        "/secrets", *(["--tls"] if tls else [])], check=True, capture_output=True, cwd=ROOT)
         os.chown(work / "runs", 1000, 1000) if os.geteuid() == 0 else os.chmod(work / "runs", 0o777)
         cfg = yaml.safe_load((ROOT / "deploy" / "configs" / "pointmaze.yaml").read_text())
         for k, v in SMOKE_SCHEDULE.items():
@@ -110,7 +111,8 @@ class Cluster:
         cfg.setdefault("system", {})["checkpoint_every_s"] = 10
         (work / "config" / "smoke.yaml").write_text(yaml.safe_dump(cfg))
         compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
-        (work / "compose.loopback.yml").write_text(yaml.safe_dump(loopback_compose(compose, port, work, image)))
+        derived = loopback_compose(compose, port, work, image, "tls" if tls else "tcp")
+        (work / "compose.loopback.yml").write_text(yaml.safe_dump(derived))
         self.cmd = [*compose_command(), "-p", self.project, "-f", str(work / "compose.loopback.yml")]
 
     def compose(self, *args: str, timeout: float = 180) -> str:
@@ -208,16 +210,18 @@ def finished_mcap(run_dir: Path) -> dict[str, int]:
     return counts
 
 
-def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, window: float = 40) -> dict[str, Any]:
+def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, window: float = 40,
+          tls: bool = False) -> dict[str, Any]:
     if not engine_answers():
         raise SmokeError("no Docker engine answers (docs/deployment.md: start dockerd)")
     if not image_exists(image):
         raise SmokeError(f"no image {image}: build it with deploy/build-image.sh")
     work = Path(tempfile.mkdtemp(prefix="lesc-compose-"))
-    c = Cluster(work, free_port(), image, steps)
+    c = Cluster(work, free_port(), image, steps, tls)
     res: dict[str, Any] = {"image": image, "image_mb": round(int(subprocess.run(
         ["docker", "image", "inspect", "-f", "{{.Size}}", image], capture_output=True, text=True).stdout) / 1e6),
-        "steps": steps, "window_s": window, "port": c.port, "work": str(work)}
+        "steps": steps, "window_s": window, "wire": "mTLS" if tls else "tcp + passwords", "port": c.port,
+        "work": str(work)}
     t0 = time.time()
     try:
         c.compose("up", "-d")
@@ -269,12 +273,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=40, help="seconds over which each env steps/s is measured")
     ap.add_argument("--image", default="lesc:latest")
     ap.add_argument("--timeout", type=float, default=300, help="seconds per step of the smoke")
+    ap.add_argument("--tls", action="store_true", help="mTLS certificates (lesc auth init --tls) and tls/ endpoints")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (run dir, compose file, secrets)")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = ap.parse_args(argv)
     console = Console()
     try:
-        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window)
+        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window, args.tls)
     except (SmokeError, subprocess.TimeoutExpired) as exc:
         console.print(f"[red]compose smoke failed:[/red] {exc}")
         return 1
