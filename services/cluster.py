@@ -36,6 +36,7 @@ from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
 MAX_ACTOR_RESTARTS = 5
 MAX_LEARNER_RESTARTS = 3
+RESTART_WINDOW_S = 600.0  # the budgets above count restarts in this window: a crash loop ends, a rare crash not
 
 
 def free_port() -> int:
@@ -52,6 +53,7 @@ class Child:
     proc: subprocess.Popen[bytes] | None = None
     restarts: int = 0
     exit_codes: list[int] = field(default_factory=list)
+    restart_times: list[float] = field(default_factory=list)
 
     def start(self) -> None:
         self.log.parent.mkdir(parents=True, exist_ok=True)
@@ -60,6 +62,17 @@ class Child:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+    def may_restart(self, limit: int, window_s: float = RESTART_WINDOW_S) -> bool:
+        """Within its restart budget: fewer than ``limit`` restarts in the last ``window_s`` seconds (a
+        days-long run survives a crash now and then; a process that dies at every start is given up)."""
+        now = time.monotonic()
+        return sum(now - t < window_s for t in self.restart_times) < limit
+
+    def restart(self) -> None:
+        self.restarts += 1
+        self.restart_times.append(time.monotonic())
+        self.start()
 
 
 def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: list[str]) -> bool:
@@ -229,34 +242,32 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                 learner = children["learner"]
                 if not learner.alive():
                     code = learner.proc.returncode if learner.proc else None
-                    if learner.restarts >= MAX_LEARNER_RESTARTS or code == 2:  # 2: a checkpoint it cannot use
+                    if not learner.may_restart(MAX_LEARNER_RESTARTS) or code == 2:  # 2: a checkpoint it cannot use
                         reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
                         break
                     # issue 10: a dead learner comes back from its newest valid checkpoint; the actors see
                     # its new boot id and restart their in-flight count
                     learner.exit_codes.append(code if code is not None else -1)
-                    learner.restarts += 1
                     if any((run_dir / "checkpoints").glob("ckpt-*")) and "--resume" not in learner.argv:
                         learner.argv += ["--resume", "latest"]
-                    learner.start()
+                    learner.restart()
                     cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
                     (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
                 router_child = children["router"]
                 if not router_child.alive() and router_child.proc is not None:  # issue 10: supervise it too
                     router_child.exit_codes.append(router_child.proc.returncode)
-                    if router_child.restarts >= MAX_ACTOR_RESTARTS:
-                        reason = f"router exited {router_child.restarts + 1} times; see {router_child.log}"
+                    if not router_child.may_restart(MAX_ACTOR_RESTARTS):
+                        reason = (f"router exited {MAX_ACTOR_RESTARTS + 1} times in {RESTART_WINDOW_S:.0f} s; see "
+                                  f"{router_child.log}")
                         break
-                    router_child.restarts += 1
-                    router_child.start()  # same endpoint: clients reconnect by themselves
+                    router_child.restart()  # same endpoint: clients reconnect by themselves
                     cluster["pids"]["router"] = router_child.proc.pid if router_child.proc else None
                 for name, child in children.items():
                     if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
                         if not child.alive() and child.proc is not None:
                             child.exit_codes.append(child.proc.returncode)
-                            if child.restarts < MAX_ACTOR_RESTARTS:
-                                child.restarts += 1
-                                child.start()
+                            if child.may_restart(MAX_ACTOR_RESTARTS):
+                                child.restart()
                                 cluster["pids"][name] = child.proc.pid
                                 (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
                 if timeout_s is not None and time.monotonic() - t_start > timeout_s:

@@ -676,3 +676,18 @@ def test_c_planner_absent_actors_fall_back(tmp_path: Path) -> None:
         obs.close()
         for f in logs:
             f.close()
+
+
+def test_restart_budget_counts_a_window_not_a_lifetime(tmp_path: Path) -> None:
+    """A learner that crashes now and then over a long run keeps being restarted; one that dies at every
+    start is given up after the budget (here 3 restarts within the window)."""
+    from services.cluster import RESTART_WINDOW_S, Child
+
+    child = Child("learner", ["true"], tmp_path / "x.out")
+    now = time.monotonic()
+    child.restart_times = [now - 3 * RESTART_WINDOW_S, now - 2 * RESTART_WINDOW_S, now - 1.5 * RESTART_WINDOW_S]
+    assert child.may_restart(3)  # three old crashes do not count
+    child.restart_times += [now - 10, now - 5]
+    assert child.may_restart(3)
+    child.restart_times.append(now - 1)
+    assert not child.may_restart(3)  # three in the window: a crash loop
