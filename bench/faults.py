@@ -2,7 +2,7 @@
 
     python bench/faults.py quickstart --repeats 20      # the two-actor quick start, each run to its budget
     python bench/faults.py checkpoint-kills --kills 50  # kill -9 while checkpoints are written back to back
-    python bench/faults.py learner-kills --kills 5      # kill -9 of a training learner with live actors
+    python bench/faults.py learner-kills --kills 3      # kill -9 of a training learner with live actors
 
 * ``quickstart``: ``lesc train`` with ``configs/quickstart.yaml`` and two actors, ``--max-env-steps``
   (default 6,000) per run, ``--stall-timeout 120``; counts runs that reach the budget, that stall (exit
@@ -11,7 +11,8 @@
   at a random moment, ``--kills`` times; after each kill the newest valid checkpoint must load and be at
   least as new as the last one the writer reported complete.
 * ``learner-kills``: one ``lesc train`` (quick-start config, two actors, ``--save-buffer``, a checkpoint
-  every 5 s) whose learner is SIGKILLed ``--kills`` times in phase train, 20–40 s apart; per kill, the
+  every 5 s) whose learner is SIGKILLed ``--kills`` times in phase train, 20–40 s apart (at most 3: more
+  within 10 minutes is what ``lesc train`` takes for a crash loop, and it gives up); per kill, the
   seconds until ``lesc train`` has restarted it and it has resumed from its checkpoint with its buffer,
   and until it logs training episodes again; the run must then reach its budget.
 
@@ -151,7 +152,7 @@ def main() -> None:
     ap.add_argument("scenario", choices=["quickstart", "checkpoint-kills", "learner-kills"])
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--steps", type=int, default=6000, help="quickstart: per run; learner-kills: 60,000 unless set")
-    ap.add_argument("--kills", type=int, default=None, help="checkpoint-kills: 50, learner-kills: 5")
+    ap.add_argument("--kills", type=int, default=None, help="checkpoint-kills: 50, learner-kills: 3")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if args.scenario == "quickstart":
@@ -159,7 +160,7 @@ def main() -> None:
     elif args.scenario == "checkpoint-kills":
         out = checkpoint_kills(args.kills or 50, args.seed)
     else:
-        out = learner_kills(args.kills or 5, args.seed, args.steps if args.steps != 6000 else 60000)
+        out = learner_kills(args.kills or 3, args.seed, args.steps if args.steps != 6000 else 60000)
     out["machine"] = machine_info()
     dest = ROOT / "bench" / "results" / f"faults_{args.scenario.replace('-', '_')}.json"
     dest.write_text(json.dumps(out, indent=2))
