@@ -5,8 +5,8 @@ an implementation maps them onto its own namespace (Zenoh: ``lesc/<run>/<key>``)
 always ``bytes`` (safetensors or JSON, see :mod:`lesc_core.wire`), so the in-memory transport
 exercises exactly the encoding the network carries.
 
-Receivers never block the sender: every subscription owns a bounded queue and counts what it
-had to drop (``Subscription.dropped``).
+Receivers never block the sender: every subscription owns a bounded queue, fair across keys, and
+counts what it had to drop (``Subscription.dropped``, ``dropped_by_key``).
 """
 
 from __future__ import annotations
@@ -32,51 +32,86 @@ class Message:
 
 @dataclass
 class Subscription:
-    """A bounded receive queue. ``newest_only`` keeps only the latest message (ring of 1)."""
+    """A bounded receive queue, fair across the keys it matches. ``newest_only`` keeps only the latest
+    message (ring of 1).
+
+    Messages wait in one FIFO per concrete key, at most ``maxsize`` in all. When full, the key with the
+    most waiting messages loses one (its newest; the new message itself if it is that key's): a client
+    flooding one key (``transitions/actor-99``) evicts only its own messages, never another key's.
+    ``poll`` takes round-robin across keys, oldest first within each, so a flood delays nobody else.
+    ``dropped`` counts every loss, ``dropped_by_key`` says whose."""
 
     pattern: str
     maxsize: int = 1024
     newest_only: bool = False
     dropped: int = 0
-    _queue: collections.deque[Message] = field(default_factory=collections.deque)
+    dropped_by_key: collections.Counter[str] = field(default_factory=collections.Counter)
+    _queues: dict[str, collections.deque[tuple[int, Message]]] = field(default_factory=dict)
+    _size: int = 0
+    _count: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _closed: bool = False
 
     def offer(self, message: Message) -> None:
-        """Enqueue without blocking; on overflow drop (oldest for newest_only, else the new one)."""
+        """Enqueue without blocking; when full, drop from the longest key queue (see the class doc)."""
         with self._lock:
             if self._closed:
                 return
+            self._count += 1
             if self.newest_only:
-                self._queue.clear()
-                self._queue.append(message)
-            elif len(self._queue) >= self.maxsize:
-                self.dropped += 1
-            else:
-                self._queue.append(message)
+                self._queues = {message.key: collections.deque([(self._count, message)])}
+                self._size = 1
+                return
+            if self._size >= self.maxsize:
+                longest = max(self._queues, key=lambda k: len(self._queues[k]))
+                if len(self._queues.get(message.key, ())) >= len(self._queues[longest]):
+                    self._drop(message.key)
+                    return
+                self._queues[longest].pop()
+                self._size -= 1
+                if not self._queues[longest]:
+                    del self._queues[longest]
+                self._drop(longest)
+            self._queues.setdefault(message.key, collections.deque()).append((self._count, message))
+            self._size += 1
+
+    def _drop(self, key: str) -> None:
+        self.dropped += 1
+        self.dropped_by_key[key] += 1
 
     def poll(self, limit: int | None = None) -> list[Message]:
-        """Return (and remove) up to ``limit`` queued messages, oldest first; never blocks."""
+        """Return (and remove) up to ``limit`` queued messages, one key after another (round-robin),
+        oldest first within a key; never blocks."""
         with self._lock:
-            n = len(self._queue) if limit is None else min(limit, len(self._queue))
-            return [self._queue.popleft() for _ in range(n)]
+            n = self._size if limit is None else min(limit, self._size)
+            out: list[Message] = []
+            while len(out) < n:
+                key = next(iter(self._queues))
+                q = self._queues.pop(key)
+                out.append(q.popleft()[1])
+                if q:
+                    self._queues[key] = q  # to the back of the rotation, across polls too
+            self._size -= n
+            return out
 
     def latest(self) -> Message | None:
-        """Return the newest queued message (discarding older ones), or None."""
+        """Return the newest queued message (discarding all others), or None."""
         with self._lock:
-            if not self._queue:
+            if not self._size:
                 return None
-            msg = self._queue[-1]
-            self._queue.clear()
+            _, msg = max((q[-1] for q in self._queues.values()), key=lambda e: e[0])
+            self._queues.clear()
+            self._size = 0
             return msg
 
     def __len__(self) -> int:
-        return len(self._queue)
+        return self._size
 
     def close(self) -> None:
         with self._lock:
             self._closed = True
-            self._queue.clear()
+            self._queues.clear()
+            self._size = 0
 
 
 def key_matches(pattern: str, key: str) -> bool:

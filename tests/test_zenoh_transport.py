@@ -231,3 +231,52 @@ def _server(endpoint: str) -> None:
 
 if __name__ == "__main__":
     {"publisher": _publisher, "server": _server}[sys.argv[1]](sys.argv[2])
+
+
+def test_a_flooded_key_loses_only_its_own_messages() -> None:
+    """issue 10: a client flooding one key cannot crowd another key out of a subscription's queue; the
+    losses are counted against the flooder, and polling takes the keys in turn."""
+    from lesc_core.transport import Message, Subscription
+
+    sub = Subscription("transitions/*", maxsize=64)
+    for i in range(10_000):
+        sub.offer(Message("transitions/actor-99", b"x%d" % i))
+        if i % 500 == 0:
+            sub.offer(Message("transitions/actor-0", b"h%d" % (i // 500)))
+    assert len(sub) == 64
+    assert sub.dropped == sub.dropped_by_key["transitions/actor-99"] == 10_000 + 20 - 64
+    got = sub.poll()
+    honest = [m.payload for m in got if m.key == "transitions/actor-0"]
+    assert honest == [b"h%d" % k for k in range(20)]  # every one, in order
+    flood = [int(m.payload[1:]) for m in got if m.key == "transitions/actor-99"]
+    assert flood == sorted(flood)  # the flooder's survivors keep their order
+    # round-robin: a poll of one at a time alternates between waiting keys
+    for i in range(5):
+        sub.offer(Message("a", b"a%d" % i))
+        sub.offer(Message("b", b"b%d" % i))
+    sub.offer(Message("a", b"a5"))
+    assert [sub.poll(1)[0].payload for _ in range(4)] == [b"a0", b"b0", b"a1", b"b1"]
+    assert sub.latest().payload == b"a5" and len(sub) == 0
+
+
+def test_a_flood_over_zenoh_does_not_crowd_out_an_honest_publisher(router: str) -> None:
+    """The same across real Zenoh sessions: 5,000 messages on one key and 50 on another into a 256-slot
+    subscription that is not drained meanwhile; all 50 honest ones arrive."""
+    sub_tx, flood_tx, honest_tx = (ZenohTransport(RUN, router) for _ in range(3))
+    try:
+        sub = sub_tx.subscribe("transitions/*", maxsize=256)
+        assert wait_until(lambda: flood_tx.has_subscribers("transitions/actor-99")
+                          and honest_tx.has_subscribers("transitions/actor-0"), 10.0)
+        for i in range(5000):
+            flood_tx.publish("transitions/actor-99", b"x" * 64)
+            if i % 100 == 0:
+                honest_tx.publish("transitions/actor-0", b"h%d" % (i // 100))
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and sub.dropped + len(sub) < 5050:
+            time.sleep(0.1)
+        got = [m.payload for m in sub.poll() if m.key == "transitions/actor-0"]
+        assert got == [b"h%d" % k for k in range(50)]
+        assert sub.dropped_by_key["transitions/actor-0"] == 0 and sub.dropped > 0
+    finally:
+        for tx in (sub_tx, flood_tx, honest_tx):
+            tx.close()
