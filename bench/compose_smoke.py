@@ -259,7 +259,7 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
         res["ok"] = (res["learner_exit_code"] == 0 and res["env_steps_final"] >= steps and res["mcap"]["files"] > 0
                      and res["mcap"]["finished"] == res["mcap"]["files"])
     finally:
-        subprocess.run([*c.cmd, "down", "-t", "5"], capture_output=True, cwd=ROOT)
+        subprocess.run([*c.cmd, "down", "-v", "-t", "5"], capture_output=True, cwd=ROOT)  # -v: its volume
         if not keep:
             subprocess.run(["docker", "run", "--rm", "--network", "none", "-v", f"{work}:/w", "--entrypoint", "sh",
                             image, "-c", "rm -rf /w/runs/*"], capture_output=True)  # files owned by uid 1000
