@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
@@ -30,7 +29,7 @@ from lesc_core import wire
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from services.checkpoints import guard_fresh_start
-from services.runio import write_config
+from services.runio import load_config_file, write_config
 from services.zenoh_mtls import uses_tls
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
@@ -84,7 +83,7 @@ def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: l
     if any(o.split("=", 1)[0].strip() == "system.learner_split" for o in overrides):
         return cfg.system.learner_split
     if config_file is not None:
-        data = yaml.safe_load(Path(config_file).read_text()) or {}
+        data = load_config_file(Path(config_file))  # JSON, YAML or TOML, as the config itself
         if isinstance(data.get("system"), dict) and "learner_split" in data["system"]:
             return cfg.system.learner_split
     return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"

@@ -58,25 +58,12 @@ __all__ = [
 
 
 def _register_all() -> None:
-    for spec in ENV_SPECS.values():
-        if spec.id in registry:
-            continue
-        register(
-            id=spec.id,
-            entry_point="lesc_core.envs.maze_env:MazeEnv",
-            max_episode_steps=spec.max_episode_steps,
-            disable_env_checker=True,
-            kwargs=spec.env_kwargs(),
-        )
-    for rspec in ROBOTICS_SPECS.values():
-        if rspec.gym_id not in registry:
-            register(
-                id=rspec.gym_id,
-                entry_point="lesc_core.envs.robotics:RoboticsMazeEnv",
-                max_episode_steps=rspec.max_episode_steps,
-                disable_env_checker=True,
-                kwargs=rspec.env_kwargs(),
-            )
+    ours = [(s.id, "lesc_core.envs.maze_env:MazeEnv", s) for s in ENV_SPECS.values()]
+    adapted = [(s.gym_id, "lesc_core.envs.robotics:RoboticsMazeEnv", s) for s in ROBOTICS_SPECS.values()]
+    for gym_id, entry_point, spec in ours + adapted:
+        if gym_id not in registry:
+            register(id=gym_id, entry_point=entry_point, max_episode_steps=spec.max_episode_steps,
+                     disable_env_checker=True, kwargs=spec.env_kwargs())
 
 
 def env_spec(env_id: str) -> MazeEnvSpec:
