@@ -31,7 +31,7 @@ from bench.learn import finished, launch, summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
-from services.runio import read_metrics  # noqa: E402
+from services.runio import read_metrics, run_dir_busy  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"
 
@@ -62,9 +62,12 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console)
         while queue and len(running) < jobs:
             r = queue.pop(0)
             rd = root / r["dir"]
+            if run_dir_busy(rd):
+                console.print(f"skip {r['dir']}: another trainer holds its run directory")
+                continue
             console.print(f"start {r['dir']} ({progress_of(rd)[0]:,} of {r['steps']:,} steps so far)")
             proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
-                          int(r.get("eval_episodes", 50)))
+                          int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None)
             running.append((proc, r))
         for proc, r in list(running):
             if proc.poll() is not None:

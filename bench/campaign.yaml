@@ -29,8 +29,18 @@ runs:
             --set, phi.lam_early=0.001, --set, phi.align_on_commit=false, --set, high.action_scale=8,
             --set, task.r_g=8]}
 
-  # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 on the
-  # Ant tasks), 50-episode evaluations every 25k (R6)
+  # R8 (RND on xy on the Ant tasks): both rows branch from one checkpoint of the first long Ant run (400k steps,
+  # RND on the observation, kept in archive/), the same seed and state; only rnd.input differs. 10-episode evals.
+  - {group: learn_AntMaze_R8, dir: ab/r8-obs/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
+     args: [--set, eval.every=25000, --set, rnd.input=obs]}
+  - {group: learn_AntMaze_R8, dir: ab/r8-xy/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
+     args: [--set, eval.every=25000, --set, rnd.input=xy]}
+
+  # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
+  # the Ant tasks; the first Ant s0 run, RND on the observation, was stopped at 438k and kept in archive/),
+  # 50-episode evaluations every 25k (R6)
   # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, args: [--set, eval.every=25000]}

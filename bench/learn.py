@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -40,13 +41,25 @@ def finished(run_dir: Path) -> bool:
 
 
 def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
-           eval_episodes: int = 50) -> subprocess.Popen[bytes]:
-    """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists."""
+           eval_episodes: int = 50, fork: Path | None = None) -> subprocess.Popen[bytes]:
+    """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists.
+
+    ``fork``: a checkpoint directory of another run. A run directory without checkpoints first gets a copy
+    of it (so the run no longer depends on the source), then resumes from it: an A/B that branches two
+    variants from one training state."""
+    if fork is not None and not any((run_dir / "checkpoints").glob("ckpt-*")):
+        if not (fork / "state.json").is_file():
+            raise FileNotFoundError(f"fork source {fork} is not a checkpoint directory")
+        shutil.copytree(fork, run_dir / "checkpoints" / fork.name)
+        (run_dir / "checkpoints" / "latest").write_text(fork.name)
     argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", env, "--preset", preset,
             "--seed", str(seed), "--max-env-steps", str(steps), "--run-dir", str(run_dir), "--no-progress",
             "--save-buffer", "--eval-episodes", str(eval_episodes), *extra]
     if any((run_dir / "checkpoints").glob("ckpt-*")):  # find_checkpoint falls back past a damaged latest
         argv += ["--resume", "latest"]
+        latest = run_dir / "checkpoints" / "latest"
+        if fork is not None and latest.is_file() and latest.read_text().strip() == fork.name:
+            argv += ["--force"]  # the branch's own settings differ from its source's by design
     run_dir.mkdir(parents=True, exist_ok=True)
     log = (run_dir.parent / f"{run_dir.name}.log").open("ab")
     return subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)

@@ -289,7 +289,8 @@ class PhiLearner(PhiNet):
 # ---------------------------------------------------------------------------------------------- RND
 class RNDLearner(RNDNets):
     """Random network distillation (SPEC §3.6, paper Eq. 5/6): fixed random target f̄ and trained
-    predictor f̂, both obs → 128 → 128 → 128 (ReLU, linear output, PyTorch default init, seeded).
+    predictor f̂, both x → 128 → 128 → 128 (ReLU, linear output, PyTorch default init, seeded); x is the
+    observation or, with ``input="xy"`` (R8), the achieved goal.
 
     ``hidden`` lists the widths after the input; the last one is the output. Loss = MSE (paper text; Eq. 5
     prints a norm); error e(s) = ‖f̄(s) − f̂(s)‖₂ (the norm)."""
@@ -302,8 +303,9 @@ class RNDLearner(RNDNets):
         batch_size: int = 128,
         seed: int = 0,
         device: str | torch.device = "cpu",
+        input: Literal["obs", "xy"] = "obs",
     ):
-        super().__init__(obs_dim, hidden, seed, device)
+        super().__init__(obs_dim, hidden, seed, device, input)
         self.batch_size = batch_size
         self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr, fused=True)
         self.updates = 0
@@ -326,7 +328,7 @@ class RNDLearner(RNDNets):
     def step(self, replay: EpisodeReplay, rng: np.random.Generator, stats: bool = True) -> dict[str, float]:
         """One update on ``batch_size`` states uniform over B (all kinds); the component interface of
         :class:`lesc_core.learner_core.LearnerCore` (``stats`` is accepted for uniformity)."""
-        return self.update(replay.sample_states(self.batch_size, rng))
+        return self.update(replay.sample_states(self.batch_size, rng, field=self.input))
 
     def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float,
                         normalized: bool = False) -> np.ndarray:
@@ -336,7 +338,8 @@ class RNDLearner(RNDNets):
         slots (n,) → (n, T+1) float64 (row k belongs to ``slots[k]``; use ``replay.pool_slots()`` for the
         planner pool)."""
         slots = np.asarray(slots)
-        e = self.errors(replay.obs[slots].reshape(-1, replay.obs_dim)).reshape(slots.size, replay.T + 1)
+        x = (replay.obs if self.input == "obs" else replay.xy)[slots]
+        e = self.errors(x.reshape(-1, self.in_dim)).reshape(slots.size, replay.T + 1)
         return (np.stack([discounted_novelty(row, c, gamma, normalized) for row in e]) if slots.size
                 else e.astype(float))
 

@@ -30,18 +30,27 @@ ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
 (bench/results/learn_AntMaze_R2.json): exploratory decisions that found a landmark path 0 → 0.35–0.98, mean α
 1.0 → 0.60–0.82."""
 
+ANT_NOVELTY = {"rnd": {"input": "xy"}}
+"""R8 on the Ant mazes: RND sees the achieved goal xy, not the 29-dim observation. On the observation the Ant's
+RND error is flat in position, as joint angles and velocities dominate it: over the 400-episode pool of the
+first Ant U run at 350k steps, Spearman(error, distance from the start) = 0.002, and pure-novelty choices
+step 0.12 m back toward the start; on xy it is 0.75 (``bench/rnd_input.py``,
+bench/results/rnd_input_AntMaze.json). Online A/B, two branches of one 400k checkpoint:
+bench/results/learn_AntMaze_R8.json."""
+
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
-    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
-    "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
+    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
+    "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
     "lesc/AntMazeImages-v0": {
         "task": {"c": 20, "n_cov": 40},
         **ANT_REACH,
+        **ANT_NOVELTY,
         "max_env_steps": 1_000_000,
         "phi": {"lam_switch_episodes": 1000},
     },
-    "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, **ANT_REACH, "max_env_steps": 3_000_000},
-    "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, **ANT_REACH, "max_env_steps": 3_000_000},
+    "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
+    "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
 }
 """Per-task values that belong to the task config, not the env (SPEC §2.1, §3.14)."""
 
@@ -49,9 +58,9 @@ ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "PointMaze_UMaze-v3": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
     "PointMaze_Medium-v3": {"task": {"c": 20, "n_cov": 40}, "max_env_steps": 3_000_000},
     "PointMaze_Large-v3": {"task": {"c": 20, "n_cov": 60}, "max_env_steps": 3_000_000},
-    "AntMaze_UMaze-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 1_000_000},
-    "AntMaze_Medium-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, "max_env_steps": 3_000_000},
-    "AntMaze_Large-v5": {"task": {"c": 20, "n_cov": 60}, **ANT_REACH, "max_env_steps": 3_000_000},
+    "AntMaze_UMaze-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
+    "AntMaze_Medium-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
+    "AntMaze_Large-v5": {"task": {"c": 20, "n_cov": 60}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
 }
 """The adapted gymnasium-robotics mazes (``lesc_core/envs/robotics.py``), apart from :data:`TASK_DEFAULTS`
 (whose keys are our six ids). U mazes as our Point / Ant U maze; Medium and Large take FourRooms' n_cov and
@@ -113,6 +122,8 @@ class NoveltyConfig(_Section):
 
 
 class RNDConfig(_Section):
+    input: Literal["obs", "xy"] = Field(
+        "obs", description="what f̄ and f̂ see: the full observation, or the achieved goal xy (R8, the Ant tasks)")
     hidden: tuple[int, ...] = (128, 128, 128)
     lr: float = Field(1e-3, gt=0)
     batch_size: int = 128

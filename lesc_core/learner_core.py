@@ -148,7 +148,7 @@ class LearnerCore:
                               batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed,
                               device=cfg.device)
         self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
-                              seed=cfg.seed + 1, device=cfg.device)
+                              seed=cfg.seed + 1, device=cfg.device, input=cfg.rnd.input)
         self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
                                   batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
                                   delta=cfg.value.delta, gamma=cfg.gamma, device=cfg.device)
@@ -536,7 +536,10 @@ class LearnerCore:
     def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any], with_buffer: bool) -> None:
         """Restore from :meth:`state_dict`. Without the buffer the UTD bases move to now, so the
         learner does not try to catch up on updates for data it no longer holds."""
+        rnd_reinit = not self.flat and self._rnd_input_changed(tensors)
         for name, comp in self._checkpointed().items():
+            if name == "rnd" and rnd_reinit:
+                continue
             p = name + "/"
             comp.load_state_dict({k[len(p):]: v for k, v in tensors.items() if k.startswith(p)})
         torch.set_rng_state(tensors["torch_rng"])
@@ -558,5 +561,21 @@ class LearnerCore:
             for slot in self.replay.pool_slots(self.cfg.plan.pool_episodes):
                 ep = self.replay.episode(int(slot))
                 self._add_to_pool(f"resumed-{int(self.replay.insert_seq[slot])}", ep)
+        if rnd_reinit:
+            self._rnd_catch_up(with_buffer)
         if self.phase in ("train", "done"):
             self._mark_all_urgent()
+
+    def _rnd_input_changed(self, tensors: dict[str, torch.Tensor]) -> bool:
+        """True when the checkpoint's RND was built for another input width (``rnd.input`` changed, R8)."""
+        first = tensors.get("rnd/rnd_target.0.weight")
+        return first is not None and int(first.shape[1]) != self.rnd.in_dim
+
+    def _rnd_catch_up(self, with_buffer: bool) -> None:
+        """A fresh RND for a changed ``rnd.input``: as in phase ``fit``, rnd.utd × the pretraining steps
+        updates on the reloaded buffer (none without one), counted as ``rnd_reinit``."""
+        n = int(self.cfg.rnd.utd * self.env_steps_pretrain) if with_buffer and self.replay.n_episodes else 0
+        self.emit({"role": "learner", "event": "rnd_reinit", "env_steps": self.env_steps, "input": self.cfg.rnd.input,
+                   "catch_up_updates": n})
+        self._update("rnd", n, count_as="rnd_reinit")
+        self.stale.add("planner")

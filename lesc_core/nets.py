@@ -8,6 +8,7 @@ written once. Every method takes and returns numpy, batched in chunks, with no g
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Literal
 
 import numpy as np
 import torch
@@ -50,13 +51,25 @@ class PhiNet:
 
 
 class RNDNets:
-    """Random network distillation's fixed target f̄ and predictor f̂, obs → 128 → 128 → 128 (SPEC §3.6)."""
+    """Random network distillation's fixed target f̄ and predictor f̂, x → 128 → 128 → 128 (SPEC §3.6).
+
+    ``input`` says what x is: ``"obs"``, the full observation (D), or ``"xy"``, the achieved goal (2) —
+    revision R8 on the Ant tasks, where the observation's joint terms drown the position. Callers pass
+    both and :meth:`features` picks."""
 
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (128, 128, 128), seed: int = 0,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", input: Literal["obs", "xy"] = "obs") -> None:
+        if input not in ("obs", "xy"):
+            raise ValueError(f"RND input must be 'obs' or 'xy', got {input!r}")
         self.device = torch.device(device)
-        self.target = seeded_mlp([obs_dim, *hidden], seed).to(self.device).requires_grad_(False)
-        self.predictor = seeded_mlp([obs_dim, *hidden], seed + 1).to(self.device)
+        self.input = input
+        self.in_dim = obs_dim if input == "obs" else 2
+        self.target = seeded_mlp([self.in_dim, *hidden], seed).to(self.device).requires_grad_(False)
+        self.predictor = seeded_mlp([self.in_dim, *hidden], seed + 1).to(self.device)
+
+    def features(self, obs: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """RND's input for states with observations obs (N, D) and achieved goals xy (N, 2)."""
+        return obs if self.input == "obs" else xy
 
     @torch.no_grad()
     def errors(self, obs: np.ndarray, chunk: int = 8192) -> np.ndarray:

@@ -65,7 +65,8 @@ class Planner:
     def _new_models(self) -> Models:
         """The planner holds networks, not learners: no optimiser, no target, no training state."""
         cfg = self.cfg
-        return (PhiNet(self.D, hidden=tuple(cfg.phi.hidden)), RNDNets(self.D, hidden=tuple(cfg.rnd.hidden)),
+        return (PhiNet(self.D, hidden=tuple(cfg.phi.hidden)),
+                RNDNets(self.D, hidden=tuple(cfg.rnd.hidden), input=cfg.rnd.input),
                 ValueNet(self.D, hidden=tuple(cfg.value.hidden), delta=cfg.value.delta, gamma=cfg.gamma))
 
     # ------------------------------------------------------------------ inputs
@@ -176,7 +177,7 @@ class Planner:
             if ep["ver"] != ver:
                 ep["phi"] = phi.phi_numpy(ep["obs"])
                 # Eq. 6 along the state's own episode, never past s_T; N̄ (R1) unless novelty.form = "sum"
-                ep["nov"] = discounted_novelty(rnd.errors(ep["obs"]), self.c, self.cfg.gamma,
+                ep["nov"] = discounted_novelty(rnd.errors(rnd.features(ep["obs"], ep["xy"])), self.c, self.cfg.gamma,
                                                normalized=self.cfg.novelty.form == "mean")
                 ep["ver"] = ver
         eps = list(self.pool.values())
@@ -199,6 +200,16 @@ class Planner:
     def pool_phi(self) -> np.ndarray:
         """φ of every cached pool state, (P, 2)."""
         return self._pool_phi
+
+    @property
+    def pool_novelty(self) -> np.ndarray:
+        """N (Eq. 6; N̄ under R1) of every cached pool state, (P,)."""
+        return self._pool_nov
+
+    @property
+    def pool_obs(self) -> np.ndarray:
+        """Observation of every cached pool state, (P, D)."""
+        return self._pool_obs
 
     @property
     def pool_size(self) -> int:

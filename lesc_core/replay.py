@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -273,11 +274,13 @@ class EpisodeReplay:
         """(obs_t, obs_{t+1}, obs_{t+c}), each (B, D), for anchors (slot, t)."""
         return self.obs[slot, t], self.obs[slot, t + 1], self.obs[slot, t + c]
 
-    def sample_states(self, batch: int, rng: np.random.Generator | None = None) -> np.ndarray:
-        """Observations (B, D) uniform over every stored state s_0 … s_T of every kind (RND, SPEC §3.6)."""
+    def sample_states(self, batch: int, rng: np.random.Generator | None = None,
+                      field: Literal["obs", "xy"] = "obs") -> np.ndarray:
+        """Observations (B, D), or with ``field="xy"`` achieved goals (B, 2), uniform over every stored
+        state s_0 … s_T of every kind (RND, SPEC §3.6)."""
         rng = rng or self.rng
         s = self._pick(self._all, batch, rng, "stored")
-        return self.obs[s, rng.integers(0, self.T + 1, batch)]
+        return getattr(self, field)[s, rng.integers(0, self.T + 1, batch)]
 
     def sample_value(
         self,

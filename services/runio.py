@@ -58,6 +58,20 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         f.close()  # closing the descriptor releases the lock
 
 
+def run_dir_busy(run_dir: Path) -> bool:
+    """True while a trainer holds ``run_dir``'s lock (:func:`run_dir_lock`); probes without keeping it."""
+    lock = Path(run_dir) / ".lock"
+    if not lock.exists():
+        return False
+    with lock.open("a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return False
+
+
 def load_config_file(path: Path | None) -> dict[str, Any]:
     """A JSON, YAML or TOML file as a dict (empty for None); unreadable files raise ConfigError."""
     if path is None:

@@ -1,0 +1,118 @@
+"""Does RND novelty track where the agent has been? Which input makes it (revision R8, issue 8).
+
+Offline, from one saved checkpoint with its buffer: for each candidate RND input, a fresh RND
+(SPEC §3.6: 128-128-128, Adam 1e-3, batch 128, MSE) is trained for ``--steps`` updates on states uniform
+over the whole buffer, as the learner trains it; then, over the planner pool (the most recent
+``plan.pool_episodes`` episodes):
+
+- Spearman of the error e(s) and of the novelty N̄ (Eq. 6, the discounted mean of R1) with the state's xy
+  distance from the episodes' start;
+- e by distance band, relative to its pool mean;
+- the outward step of a pure-novelty choice (α = 1): from 60 random pool states, the candidate of Eq. 8
+  among 1000 pool draws within r_g of φ(s_t), its distance from the start minus the state's own.
+
+Inputs: ``obs`` (the full observation; SPEC's default), ``obs_whitened`` (Burda et al.'s per-dimension
+standardisation with the buffer's mean and std, clipped to ±5), ``xy`` (the achieved goal) and ``phi``
+(φ(s) from the checkpoint's cache).
+
+    python bench/rnd_input.py --run-dir ~/lesc-runs/archive/AntMaze-v0-lesc-s0-rndobs \\
+        --checkpoint ckpt-000350000 --out bench/results/rnd_input_AntMaze.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from scipy.stats import spearmanr
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.machine import machine_info  # noqa: E402
+from lesc_core.components import RNDLearner  # noqa: E402
+from lesc_core.measures import discounted_novelty  # noqa: E402
+from lesc_core.replay import EpisodeReplay  # noqa: E402
+from services.checkpoints import find_checkpoint  # noqa: E402
+from services.runio import read_run_config  # noqa: E402
+
+BANDS_M = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 100.0))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run-dir", type=Path, required=True)
+    ap.add_argument("--checkpoint", default="latest", help="latest, or a checkpoint name inside the run")
+    ap.add_argument("--steps", type=int, default=20_000, help="RND updates per input")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("bench/results/rnd_input.json"))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    console = Console()
+    cfg = read_run_config(args.run_dir)
+    which = args.checkpoint if args.checkpoint == "latest" else str(args.run_dir / "checkpoints" / args.checkpoint)
+    ckpt = find_checkpoint(args.run_dir, which)
+    with np.load(ckpt / "buffer.npz", allow_pickle=False) as f:
+        cap, T, D, A, _ = (int(x) for x in f["meta"])
+    rb = EpisodeReplay(cap, T, D, A)
+    rb.load_npz(str(ckpt / "buffer.npz"))
+    slots = rb.pool_slots(cfg.plan.pool_episodes)
+    every = {k: getattr(rb, k)[rb.pool_slots(rb.n_episodes)].reshape(-1, w) for k, w in
+             (("obs", D), ("xy", 2), ("phi", 2))}
+    pool = {k: getattr(rb, k)[slots].reshape(-1, w) for k, w in (("obs", D), ("xy", 2), ("phi", 2))}
+    start = rb.xy[slots, 0].mean(0)
+    dist = np.linalg.norm(pool["xy"] - start, axis=1)
+    mu, sd = every["obs"].mean(0), every["obs"].std(0) + 1e-6
+    inputs = {
+        "obs": lambda b: b["obs"],
+        "obs_whitened": lambda b: np.clip((b["obs"] - mu) / sd, -5.0, 5.0),
+        "xy": lambda b: b["xy"],
+        "phi": lambda b: b["phi"],
+    }
+    console.print(f"{ckpt}: {rb.n_episodes} episodes, pool {len(slots)} episodes, obs dim {D}, "
+                  f"distance quantiles 50/90/99 % {np.quantile(dist, [0.5, 0.9, 0.99]).round(2).tolist()} m")
+    rng = np.random.default_rng(args.seed)
+    n_all = len(every["obs"])
+    starts = rng.choice(len(dist), 60, replace=False)
+    draws = [rng.choice(len(dist), 1000, replace=False) for _ in starts]
+    out: dict[str, object] = {}
+    for name, fx in inputs.items():
+        t0 = time.time()
+        x_pool = fx(pool).astype(np.float32)
+        rnd = RNDLearner(x_pool.shape[1], hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr,
+                         batch_size=cfg.rnd.batch_size, seed=args.seed)
+        for _ in range(args.steps):
+            i = rng.integers(0, n_all, cfg.rnd.batch_size)
+            rnd.update(fx({k: v[i] for k, v in every.items()}).astype(np.float32))
+        e = rnd.errors(x_pool).astype(np.float64)
+        nov = np.concatenate([discounted_novelty(row, cfg.task.c, cfg.gamma, normalized=True)
+                              for row in e.reshape(len(slots), T + 1)])
+        outward = []
+        for k, cand in zip(starts, draws, strict=True):
+            d_phi = np.linalg.norm(pool["phi"][cand] - pool["phi"][k], axis=1)
+            cand = cand[(d_phi > 0) & (d_phi < cfg.task.r_g)]
+            if cand.size:
+                outward.append(dist[cand[np.argmax(nov[cand])]] - dist[k])
+        out[name] = {
+            "spearman_error_distance": float(spearmanr(e, dist)[0]),
+            "spearman_novelty_distance": float(spearmanr(nov, dist)[0]),
+            "error_by_band_rel": {f"{lo:g}-{hi:g} m": float(e[(dist >= lo) & (dist < hi)].mean() / e.mean())
+                                  for lo, hi in BANDS_M if ((dist >= lo) & (dist < hi)).any()},
+            "outward_step_m": float(np.mean(outward)),
+            "decisions": len(outward),
+            "seconds": round(time.time() - t0, 1),
+        }
+        console.print(f"[bold]{name}[/bold] {json.dumps(out[name])}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"checkpoint": str(ckpt), "env": cfg.env, "steps": args.steps, "seed": args.seed,
+                                    "pool_episodes": int(len(slots)), "r_g": cfg.task.r_g,
+                                    "machine": machine_info(), "inputs": out}, indent=2))
+    console.print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
