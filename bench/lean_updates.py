@@ -8,7 +8,9 @@ is the median per-round ratio. Cases (Ant shapes, batch 128, 2×256, one torch t
 * ``sac_low``: the textbook SAC step (backward, zero_grad, critic requires_grad toggles, polyak by
   mul/add; :func:`reference_update`) vs ``SAC.update`` (autograd.grad per loss, foreach lerp);
 * ``value``: V's update with the non-fused Adam it had vs fused Adam (φ and RND changed the same way);
-* ``actor_inference``: batch-1 φ(obs) and π_l(obs ⊕ φ ⊕ g) in torch vs the numpy mirrors.
+* ``actor_inference``: batch-1 φ(obs) and π_l(obs ⊕ φ ⊕ g) in torch vs the numpy mirrors;
+* ``lean_adam_sac_low`` / ``lean_adam_value``: ``SAC.update`` / V's update with ``Adam.step()`` vs the lean
+  Adam step of :mod:`lesc_core.optim` (the same fused kernel, called directly).
 
 Writes bench/results/lean_updates.json.
 """
@@ -30,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.machine import machine_info  # noqa: E402
+from lesc_core import optim as lean_optim  # noqa: E402
 from lesc_core.components import ValueLearner  # noqa: E402
 from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP  # noqa: E402
 from lesc_core.networks import mlp  # noqa: E402
@@ -139,7 +142,22 @@ def main() -> None:
         pi.act(np.concatenate([obs, p, g]), False, rng)
 
     out["actor_inference"] = _paired(torch_step, numpy_step, 20 * args.updates, args.rounds)
-    for k in ("sac_low", "value", "actor_inference"):
+
+    def with_lean(enabled: bool, fn: Callable[[], object]) -> Callable[[], None]:
+        def run() -> None:
+            lean_optim.LEAN_ADAM = enabled
+            fn()
+        return run
+
+    other = SAC(D + 4, -box, box, cfg)
+    out["lean_adam_sac_low"] = _paired(with_lean(False, lambda: other.update(nxt(), stats=False)),
+                                       with_lean(True, lambda: lean.update(nxt(), stats=False)),
+                                       args.updates, args.rounds)
+    v_other = ValueLearner(D)
+    out["lean_adam_value"] = _paired(with_lean(False, lambda: v_other.update(vb[i[0] % 4])),
+                                     with_lean(True, lambda: v_new.update(vb[i[0] % 4])), args.updates, args.rounds)
+    lean_optim.LEAN_ADAM = True
+    for k in ("sac_low", "value", "actor_inference", "lean_adam_sac_low", "lean_adam_value"):
         r = out[k]
         assert isinstance(r, dict)
         print(f"{k:16s} old {r['old_us']:8.1f} µs  new {r['new_us']:8.1f} µs  speedup ×{r['speedup_median']:.2f} "

@@ -22,6 +22,7 @@ from lesc_core.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.nets import batched_numpy as _batched_numpy
 from lesc_core.nets import to_tensor as _to_tensor
 from lesc_core.networks import polyak_update
+from lesc_core.optim import grad_step
 from lesc_core.replay import EpisodeReplay
 from lesc_core.representation import stability_regulariser, triplet_loss
 
@@ -177,9 +178,7 @@ class PhiLearner(PhiNet):
                     old = self.phi_old(x[3 * B :])
                 l_reg = stability_regulariser(out[3 * B :], old)
                 loss = l_tri + self.lam * l_reg
-            self.opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.opt.step()
+            grad_step(self.opt, loss)
             keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
             self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
             tot += (loss.item(), l_tri.item(), l_reg.item())
@@ -319,9 +318,7 @@ class RNDLearner(RNDNets):
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"rnd_loss": value, "skipped_nonfinite": 1.0}
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+        grad_step(self.opt, loss)
         self.updates += 1
         return {"rnd_loss": value}
 
@@ -405,9 +402,7 @@ class ValueLearner(ValueNet):
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"v_loss": value, "skipped_nonfinite": 1.0}
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+        grad_step(self.opt, loss)
         polyak_update(self.target, self.net, self.polyak)
         self.updates += 1
         return {"v_loss": value, "v_mean": v.mean().item(), "v_reached": reached.mean().item()}

@@ -35,6 +35,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from lesc_core.networks import mlp
+from lesc_core.optim import grad_step
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 _LOG2 = math.log(2.0)
@@ -319,9 +320,7 @@ class SAC:
 
 def _step(optim: torch.optim.Optimizer, params: list[torch.Tensor], loss: torch.Tensor) -> None:
     """One optimiser step on ∂loss/∂params, computed for ``params`` alone (nothing else accumulates)."""
-    for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
-        p.grad = g
-    optim.step()
+    grad_step(optim, loss, params)
 
 
 def _act(
