@@ -37,6 +37,9 @@ runs:
   - {group: learn_AntMaze_R8, dir: ab/r8-xy/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=xy]}
+  - {group: learn_AntMaze_R8, dir: ab/r8-obsnorm/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
+     args: [--set, eval.every=25000, --set, rnd.input=obs_norm]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks; the first Ant s0 run, RND on the observation, was stopped at 438k and kept in archive/),

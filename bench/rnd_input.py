@@ -8,12 +8,13 @@ over the whole buffer, as the learner trains it; then, over the planner pool (th
 - Spearman of the error e(s) and of the novelty N̄ (Eq. 6, the discounted mean of R1) with the state's xy
   distance from the episodes' start;
 - e by distance band, relative to its pool mean;
-- the outward step of a pure-novelty choice (α = 1): from 60 random pool states, the candidate of Eq. 8
-  among 1000 pool draws within r_g of φ(s_t), its distance from the start minus the state's own.
+- the outward step of a pure-novelty choice (α = 1): from ``--decisions`` random pool states, the candidate
+  of Eq. 8 among 1000 pool draws within r_g of φ(s_t), its distance from the start minus the state's own
+  (mean and standard error), and how far from the start the chosen candidates lie.
 
-Inputs: ``obs`` (the full observation; SPEC's default), ``obs_whitened`` (Burda et al.'s per-dimension
-standardisation with the buffer's mean and std, clipped to ±5), ``xy`` (the achieved goal) and ``phi``
-(φ(s) from the checkpoint's cache).
+Inputs: ``obs`` (the raw observation; SPEC's default), ``obs_norm`` (Burda et al.'s per-dimension
+standardisation, clipped to ±5, with the statistics of the buffer's first ``pretrain.episodes`` episodes, as
+the learner fixes them), ``xy`` (the achieved goal) and ``phi`` (φ(s) from the checkpoint's cache).
 
     python bench/rnd_input.py --run-dir ~/lesc-runs/archive/AntMaze-v0-lesc-s0-rndobs \\
         --checkpoint ckpt-000350000 --out bench/results/rnd_input_AntMaze.json
@@ -48,6 +49,7 @@ def main() -> None:
     ap.add_argument("--run-dir", type=Path, required=True)
     ap.add_argument("--checkpoint", default="latest", help="latest, or a checkpoint name inside the run")
     ap.add_argument("--steps", type=int, default=20_000, help="RND updates per input")
+    ap.add_argument("--decisions", type=int, default=400, help="simulated pure-novelty choices per input")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("bench/results/rnd_input.json"))
     args = ap.parse_args()
@@ -66,43 +68,49 @@ def main() -> None:
     pool = {k: getattr(rb, k)[slots].reshape(-1, w) for k, w in (("obs", D), ("xy", 2), ("phi", 2))}
     start = rb.xy[slots, 0].mean(0)
     dist = np.linalg.norm(pool["xy"] - start, axis=1)
-    mu, sd = every["obs"].mean(0), every["obs"].std(0) + 1e-6
-    inputs = {
-        "obs": lambda b: b["obs"],
-        "obs_whitened": lambda b: np.clip((b["obs"] - mu) / sd, -5.0, 5.0),
-        "xy": lambda b: b["xy"],
-        "phi": lambda b: b["phi"],
+    pretrain = rb.pool_slots(rb.n_episodes)[: cfg.pretrain.episodes]
+    inputs = {  # name → (RNDLearner input, what it is fed)
+        "obs": ("obs", lambda b: b["obs"]),
+        "obs_norm": ("obs_norm", lambda b: b["obs"]),
+        "xy": ("xy", lambda b: b["xy"]),
+        "phi": ("obs", lambda b: b["phi"]),  # an RND on φ(s): the obs path fed with the φ cache
     }
     console.print(f"{ckpt}: {rb.n_episodes} episodes, pool {len(slots)} episodes, obs dim {D}, "
                   f"distance quantiles 50/90/99 % {np.quantile(dist, [0.5, 0.9, 0.99]).round(2).tolist()} m")
     rng = np.random.default_rng(args.seed)
     n_all = len(every["obs"])
-    starts = rng.choice(len(dist), 60, replace=False)
+    starts = rng.choice(len(dist), args.decisions, replace=False)
     draws = [rng.choice(len(dist), 1000, replace=False) for _ in starts]
     out: dict[str, object] = {}
-    for name, fx in inputs.items():
+    for name, (kind, fx) in inputs.items():
         t0 = time.time()
         x_pool = fx(pool).astype(np.float32)
-        rnd = RNDLearner(x_pool.shape[1], hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr,
-                         batch_size=cfg.rnd.batch_size, seed=args.seed)
+        rnd = RNDLearner(D if name == "obs_norm" else x_pool.shape[1], hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr,
+                         batch_size=cfg.rnd.batch_size, seed=args.seed, input="obs" if kind == "xy" else kind)
+        rnd.fit_input(rb.obs[pretrain].reshape(-1, D))  # obs_norm only: the pretraining episodes' statistics
         for _ in range(args.steps):
             i = rng.integers(0, n_all, cfg.rnd.batch_size)
             rnd.update(fx({k: v[i] for k, v in every.items()}).astype(np.float32))
         e = rnd.errors(x_pool).astype(np.float64)
         nov = np.concatenate([discounted_novelty(row, cfg.task.c, cfg.gamma, normalized=True)
                               for row in e.reshape(len(slots), T + 1)])
-        outward = []
+        outward, chosen = [], []
         for k, cand in zip(starts, draws, strict=True):
             d_phi = np.linalg.norm(pool["phi"][cand] - pool["phi"][k], axis=1)
             cand = cand[(d_phi > 0) & (d_phi < cfg.task.r_g)]
             if cand.size:
-                outward.append(dist[cand[np.argmax(nov[cand])]] - dist[k])
+                j = cand[np.argmax(nov[cand])]
+                outward.append(dist[j] - dist[k])
+                chosen.append(dist[j])
         out[name] = {
             "spearman_error_distance": float(spearmanr(e, dist)[0]),
             "spearman_novelty_distance": float(spearmanr(nov, dist)[0]),
             "error_by_band_rel": {f"{lo:g}-{hi:g} m": float(e[(dist >= lo) & (dist < hi)].mean() / e.mean())
                                   for lo, hi in BANDS_M if ((dist >= lo) & (dist < hi)).any()},
             "outward_step_m": float(np.mean(outward)),
+            "outward_step_se_m": float(np.std(outward) / np.sqrt(len(outward))),
+            "chosen_distance_m": float(np.mean(chosen)),
+            "pool_distance_m": float(dist.mean()),
             "decisions": len(outward),
             "seconds": round(time.time() - t0, 1),
         }

@@ -122,8 +122,9 @@ class NoveltyConfig(_Section):
 
 
 class RNDConfig(_Section):
-    input: Literal["obs", "xy"] = Field(
-        "obs", description="what f̄ and f̂ see: the full observation, or the achieved goal xy (R8, the Ant tasks)")
+    input: Literal["obs", "obs_norm", "xy"] = Field(
+        "obs", description="what f̄ and f̂ see: the raw observation, the observation standardised with the "
+                           "pretraining buffer's statistics, or the achieved goal xy (R8)")
     hidden: tuple[int, ...] = (128, 128, 128)
     lr: float = Field(1e-3, gt=0)
     batch_size: int = 128

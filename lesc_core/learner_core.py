@@ -410,6 +410,7 @@ class LearnerCore:
     def _fit_job(self) -> Iterator[None]:
         """Phase ``fit``: φ round 0 → V pre-training → RND catch-up, in slices; then publish."""
         cfg = self.cfg
+        self._fit_rnd_input()
         yield from self._phi_round(cfg.phi.round0_steps, lam=0.0, catchup=0)
         left = cfg.value.pretrain_steps
         while left > 0:
@@ -567,14 +568,27 @@ class LearnerCore:
             self._mark_all_urgent()
 
     def _rnd_input_changed(self, tensors: dict[str, torch.Tensor]) -> bool:
-        """True when the checkpoint's RND was built for another input width (``rnd.input`` changed, R8)."""
-        first = tensors.get("rnd/rnd_target.0.weight")
-        return first is not None and int(first.shape[1]) != self.rnd.in_dim
+        """True when the checkpoint's RND target has other tensors or shapes than ours (``rnd.input``
+        changed, R8)."""
+        p = "rnd/rnd_target."
+        saved = {k[len(p):]: tuple(v.shape) for k, v in tensors.items() if k.startswith(p)}
+        ours = {k: tuple(v.shape) for k, v in self.rnd.target.state_dict().items()}
+        return bool(saved) and saved != ours
+
+    def _fit_rnd_input(self) -> None:
+        """``rnd.input = "obs_norm"``: fix RND's standardisation from the pretraining episodes in B (all of
+        B on a re-init, whose first episodes are those)."""
+        slots = self.replay.pool_slots(self.replay.n_episodes)[: max(1, self.cfg.pretrain.episodes)]
+        if slots.size and self.rnd.fit_input(self.replay.obs[slots].reshape(-1, self.D)):
+            self.emit({"role": "learner", "event": "rnd_input_fit", "env_steps": self.env_steps,
+                       "episodes": int(slots.size)})
 
     def _rnd_catch_up(self, with_buffer: bool) -> None:
         """A fresh RND for a changed ``rnd.input``: as in phase ``fit``, rnd.utd × the pretraining steps
         updates on the reloaded buffer (none without one), counted as ``rnd_reinit``."""
         n = int(self.cfg.rnd.utd * self.env_steps_pretrain) if with_buffer and self.replay.n_episodes else 0
+        if n:
+            self._fit_rnd_input()
         self.emit({"role": "learner", "event": "rnd_reinit", "env_steps": self.env_steps, "input": self.cfg.rnd.input,
                    "catch_up_updates": n})
         self._update("rnd", n, count_as="rnd_reinit")

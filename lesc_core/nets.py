@@ -16,7 +16,7 @@ from torch import nn
 
 from lesc_core.networks import mlp
 
-__all__ = ["PhiNet", "RNDNets", "ValueNet", "batched_numpy", "seeded_mlp", "to_tensor"]
+__all__ = ["PhiNet", "RNDInput", "RNDNets", "Standardize", "ValueNet", "batched_numpy", "seeded_mlp", "to_tensor"]
 
 
 def seeded_mlp(sizes: Sequence[int], seed: int) -> nn.Sequential:
@@ -50,30 +50,72 @@ class PhiNet:
         return batched_numpy(self.net, obs, self.device, chunk)
 
 
+class Standardize(nn.Module):
+    """x ↦ clip((x − mean) / std, −clip, clip) with frozen buffers: RND's observation normalisation
+    (Burda et al. 2018), here fixed once from the pretraining buffer. Identity until :meth:`fit`."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    def __init__(self, dim: int, clip: float = 5.0) -> None:
+        super().__init__()
+        self.clip = clip
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+
+    @torch.no_grad()
+    def fit(self, x: np.ndarray) -> None:
+        """Set mean and std (floored at 1e-6) from samples x (N, dim)."""
+        x64 = np.asarray(x, np.float64)
+        self.mean.copy_(torch.as_tensor(x64.mean(0), dtype=torch.float32))
+        self.std.copy_(torch.as_tensor(np.maximum(x64.std(0), 1e-6), dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x - self.mean) / self.std).clamp(-self.clip, self.clip)
+
+
+RNDInput = Literal["obs", "obs_norm", "xy"]
+
+
 class RNDNets:
     """Random network distillation's fixed target f̄ and predictor f̂, x → 128 → 128 → 128 (SPEC §3.6).
 
-    ``input`` says what x is: ``"obs"``, the full observation (D), or ``"xy"``, the achieved goal (2) —
-    revision R8 on the Ant tasks, where the observation's joint terms drown the position. Callers pass
-    both and :meth:`features` picks."""
+    ``input`` says what x is (revision R8): ``"obs"``, the raw observation (D); ``"obs_norm"``, the
+    observation standardised per dimension by a :class:`Standardize` first layer of both networks, fitted
+    once on the pretraining buffer (:meth:`fit_input`), so its statistics travel in every bundle and
+    checkpoint; or ``"xy"``, the achieved goal (2). Callers pass obs and xy; :meth:`features` picks."""
 
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (128, 128, 128), seed: int = 0,
-                 device: str | torch.device = "cpu", input: Literal["obs", "xy"] = "obs") -> None:
-        if input not in ("obs", "xy"):
-            raise ValueError(f"RND input must be 'obs' or 'xy', got {input!r}")
+                 device: str | torch.device = "cpu", input: RNDInput = "obs") -> None:
+        if input not in ("obs", "obs_norm", "xy"):
+            raise ValueError(f"RND input must be 'obs', 'obs_norm' or 'xy', got {input!r}")
         self.device = torch.device(device)
         self.input = input
-        self.in_dim = obs_dim if input == "obs" else 2
-        self.target = seeded_mlp([self.in_dim, *hidden], seed).to(self.device).requires_grad_(False)
-        self.predictor = seeded_mlp([self.in_dim, *hidden], seed + 1).to(self.device)
+        self.in_dim = 2 if input == "xy" else obs_dim
+        self.target = self._net(hidden, seed).to(self.device).requires_grad_(False)
+        self.predictor = self._net(hidden, seed + 1).to(self.device)
+
+    def _net(self, hidden: Sequence[int], seed: int) -> nn.Sequential:
+        net = seeded_mlp([self.in_dim, *hidden], seed)
+        return nn.Sequential(Standardize(self.in_dim), *net) if self.input == "obs_norm" else net
 
     def features(self, obs: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """RND's input for states with observations obs (N, D) and achieved goals xy (N, 2)."""
-        return obs if self.input == "obs" else xy
+        return xy if self.input == "xy" else obs
+
+    def fit_input(self, obs: np.ndarray) -> bool:
+        """``obs_norm``: fix both networks' standardisation from observations (N, D); True if it did."""
+        if self.input != "obs_norm":
+            return False
+        for net in (self.target, self.predictor):
+            first = net[0]
+            assert isinstance(first, Standardize)
+            first.fit(obs)
+        return True
 
     @torch.no_grad()
     def errors(self, obs: np.ndarray, chunk: int = 8192) -> np.ndarray:
-        """e(s) = ‖f̄(s) − f̂(s)‖₂ for obs (N, D) → (N,) float32."""
+        """e(s) = ‖f̄(s) − f̂(s)‖₂ for inputs (N, in_dim) → (N,) float32."""
         out = []
         for i in range(0, len(obs), chunk):
             x = to_tensor(obs[i : i + chunk], self.device)

@@ -13,7 +13,7 @@ from lesc_core.components import RNDLearner
 from lesc_core.config import ConfigError, resolve_config
 from lesc_core.learner import Learner
 from lesc_core.measures import discounted_novelty
-from lesc_core.nets import RNDNets
+from lesc_core.nets import RNDNets, Standardize
 from lesc_core.planner import Planner
 from lesc_core.replay import Episode, EpisodeReplay
 from lesc_core.transport import InMemoryTransport
@@ -112,3 +112,24 @@ def test_resume_with_another_rnd_input_starts_a_fresh_rnd_and_catches_it_up() ->
     same.replay.load_state_dict(old.replay.state_dict())
     same.load_state_dict(tensors, state, with_buffer=True)
     assert not any(r.get("event") == "rnd_reinit" for r in again)
+
+
+def test_obs_norm_fixes_the_statistics_at_fit_and_ships_them_to_the_planner() -> None:
+    learner, planner, actor, records = _pretrained(("rnd.input=obs_norm",))
+    assert any(r.get("event") == "rnd_input_fit" for r in records)
+    slots = learner.replay.pool_slots(learner.replay.n_episodes)
+    obs = learner.replay.obs[slots].reshape(-1, learner.D)
+    first = learner.rnd.target[0]
+    assert isinstance(first, Standardize)
+    np.testing.assert_allclose(first.mean.numpy(), obs.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(learner.rnd.predictor[0].std.numpy(), np.maximum(obs.std(0), 1e-6), rtol=1e-4)
+    actor.run_episode()
+    learner.pump()
+    bundle = learner.pack_bundle("planner")
+    assert bundle is not None
+    planner.tx.publish("weights/planner", bundle)
+    planner.catch_up()
+    planner.refresh()
+    # the planner's RND (statistics included) came with the bundle: both compute the same errors
+    np.testing.assert_allclose(planner.rnd.errors(obs[:50]), learner.rnd.errors(obs[:50]), rtol=1e-5)
+    assert planner.rnd.target[0].std.numpy().min() > 0 and not np.allclose(planner.rnd.target[0].std.numpy(), 1.0)
