@@ -40,9 +40,15 @@ runs:
   - {group: learn_AntMaze_R8, dir: ab/r8-obsnorm/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=obs_norm]}
+  # R9 (landmarks from the whole buffer, so the pretraining episodes stay in the pool, and n_cov 100), from the
+  # same 400k checkpoint with RND on the observation as in the r8-obs row
+  - {group: learn_AntMaze_R9, dir: ab/r9-pool/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
+     args: [--set, eval.every=25000, --set, rnd.input=obs, --set, plan.pool_episodes=2000, --set, task.n_cov=100]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
-  # the Ant tasks; the first Ant s0 run, RND on the observation, was stopped at 438k and kept in archive/),
+  # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
+  # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),
   # 50-episode evaluations every 25k (R6)
   # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,

@@ -38,9 +38,18 @@ step 0.12 m back toward the start; on xy it is 0.75 (``bench/rnd_input.py``,
 bench/results/rnd_input_AntMaze.json). Online A/B, two branches of one 400k checkpoint:
 bench/results/learn_AntMaze_R8.json."""
 
+ANT_U_LANDMARKS = {"task": {"c": 20, "n_cov": 100}, "plan": {**ANT_REACH["plan"], "pool_episodes": 2000}}
+"""R9 on Ant Maze U: landmarks and candidates come from the whole buffer (2000 episodes = 10⁶ transitions at
+T = 500), so the random-start pretraining episodes, spread over the maze, stay in the pool, and n_cov = 100
+keeps FPS landmarks (≈ 2 m apart) within V's reach (−V ≤ τ = 63 up to ≈ 3 m at 400k steps). From the first
+Ant U run's 400k checkpoint, offline (100 decisions): the recent-400-episode pool never finds a landmark path
+(α ≡ 1, progress along the U −0.07 ± 0.12 m per decision); the whole buffer with n_cov 40 finds one in 9 %; with
+n_cov 100 in 100 %, α 0.23, progress +0.21 ± 0.07 m. Online A/B from that checkpoint:
+bench/results/learn_AntMaze_R9.json (``bench/branch_ab.py``)."""
+
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
-    "lesc/AntMaze-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
+    "lesc/AntMaze-v0": {**ANT_REACH, **ANT_NOVELTY, **ANT_U_LANDMARKS, "max_env_steps": 1_000_000},
     "lesc/AntPush-v0": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
     "lesc/AntMazeImages-v0": {
         "task": {"c": 20, "n_cov": 40},

@@ -20,7 +20,7 @@ from services.runio import build_config, load_config_file, read_run_config, writ
     ("env", "c", "n_cov", "T", "budget"),
     [
         ("lesc/PointMaze-v0", 20, 20, 500, 1_000_000),
-        ("lesc/AntMaze-v0", 20, 40, 500, 1_000_000),  # R2: n_cov 40 on the Ant mazes
+        ("lesc/AntMaze-v0", 20, 100, 500, 1_000_000),  # R9: n_cov 100 on Ant Maze U (R2: 40 on the others)
         ("lesc/AntPush-v0", 20, 40, 500, 1_000_000),
         ("lesc/AntMazeImages-v0", 20, 40, 500, 1_000_000),
         ("lesc/AntMazeW-v0", 50, 40, 500, 3_000_000),
