@@ -30,13 +30,14 @@ ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
 (bench/results/learn_AntMaze_R2.json): exploratory decisions that found a landmark path 0 → 0.35–0.98, mean α
 1.0 → 0.60–0.82."""
 
-ANT_NOVELTY = {"rnd": {"input": "xy"}}
-"""R8 on the Ant mazes: RND sees the achieved goal xy, not the 29-dim observation. On the observation the Ant's
-RND error is flat in position, as joint angles and velocities dominate it: over the 400-episode pool of the
-first Ant U run at 350k steps, Spearman(error, distance from the start) = 0.002, and pure-novelty choices
-step 0.12 m back toward the start; on xy it is 0.75 (``bench/rnd_input.py``,
-bench/results/rnd_input_AntMaze.json). Online A/B, two branches of one 400k checkpoint:
-bench/results/learn_AntMaze_R8.json."""
+ANT_NOVELTY = {"rnd": {"input": "obs_norm"}}
+"""R8 on the Ant mazes: RND sees the observation standardised per dimension with the pretraining episodes'
+statistics, not the raw 29-dim observation, whose joint velocities make the error flat in position.
+Offline, a fresh RND on the first Ant U run's 350k buffer (``bench/rnd_input.py``,
+bench/results/rnd_input_AntMaze.json; 400 pure-novelty choices, pool mean distance from the start 1.00 m):
+the chosen candidates lie 1.01 m from the start on the raw observation, 2.12 m standardised, 1.54 m on xy.
+Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learn_AntMaze_R8.json): mean
+max travel 3.06 m raw, 3.76 m standardised, 3.04 m on xy."""
 
 ANT_U_LANDMARKS = {"task": {"c": 20, "n_cov": 100}, "plan": {**ANT_REACH["plan"], "pool_episodes": 2000}}
 """R9 on Ant Maze U: landmarks and candidates come from the whole buffer (2000 episodes = 10⁶ transitions at

@@ -1,6 +1,7 @@
-"""Revision R8: RND on the achieved goal xy (``rnd.input = "xy"``, the Ant tasks' default) — the learner
-trains it on xy, the planner scores its pool with it, and a checkpoint whose RND saw the other input is
-resumed with a fresh RND caught up on the buffer instead of failing (issue 8)."""
+"""Revision R8: what RND sees (``rnd.input``): the raw observation, the standardised observation (the Ant
+tasks' default) or the achieved goal xy — the learner trains it on that input, the planner scores its pool
+with it, and a checkpoint whose RND saw another input is resumed with a fresh RND caught up on the buffer
+instead of failing (issue 8)."""
 
 from __future__ import annotations
 
@@ -20,10 +21,10 @@ from lesc_core.transport import InMemoryTransport
 from tests.test_roles import FAST, make_cfg
 
 
-def test_ant_tasks_default_to_xy_and_the_point_keeps_the_observation() -> None:
+def test_ant_tasks_default_to_obs_norm_and_the_point_keeps_the_observation() -> None:
     for env in ("lesc/AntMaze-v0", "lesc/AntPush-v0", "lesc/AntMazeW-v0", "lesc/AntFourRooms-v0",
                 "lesc/AntMazeImages-v0"):
-        assert resolve_config({}, [], env=env).rnd.input == "xy", env
+        assert resolve_config({}, [], env=env).rnd.input == "obs_norm", env
     assert resolve_config({}, [], env="lesc/PointMaze-v0").rnd.input == "obs"
     assert resolve_config({}, ["rnd.input=obs"], env="lesc/AntMaze-v0").rnd.input == "obs"
     with pytest.raises((ConfigError, ValidationError)):
