@@ -36,7 +36,7 @@ statistics, not the raw 29-dim observation, whose joint velocities make the erro
 Offline, a fresh RND on the first Ant U run's 350k buffer (``bench/rnd_input.py``,
 bench/results/rnd_input_AntMaze.json; 400 pure-novelty choices, pool mean distance from the start 1.00 m):
 the chosen candidates lie 1.01 m from the start on the raw observation, 2.12 m standardised, 1.54 m on xy.
-Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learn_AntMaze_R8.json): mean
+Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learn_AntMaze_R8_ab.json): mean
 max travel 3.06 m raw, 3.76 m standardised, 3.04 m on xy."""
 
 ANT_U_LANDMARKS = {"task": {"c": 20, "n_cov": 100}, "plan": {**ANT_REACH["plan"], "pool_episodes": 2000}}
@@ -46,7 +46,7 @@ keeps FPS landmarks (≈ 2 m apart) within V's reach (−V ≤ τ = 63 up to ≈
 Ant U run's 400k checkpoint, offline (100 decisions): the recent-400-episode pool never finds a landmark path
 (α ≡ 1, progress along the U −0.07 ± 0.12 m per decision); the whole buffer with n_cov 40 finds one in 9 %; with
 n_cov 100 in 100 %, α 0.23, progress +0.21 ± 0.07 m. Online A/B from that checkpoint:
-bench/results/learn_AntMaze_R9.json (``bench/branch_ab.py``)."""
+bench/results/learn_AntMaze_R9_ab.json (``bench/branch_ab.py``)."""
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
