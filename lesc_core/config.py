@@ -75,7 +75,9 @@ ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 """The adapted gymnasium-robotics mazes (``lesc_core/envs/robotics.py``), apart from :data:`TASK_DEFAULTS`
 (whose keys are our six ids). U mazes as our Point / Ant U maze; Medium and Large take FourRooms' n_cov and
 budget. c stays 20: a gymnasium-robotics step moves the robot less than ours (Point ≤ 0.05 m in 1 m cells,
-Ant dt 0.05 s vs 0.2 s), so longer segments are not needed. Untuned beyond the U mazes' short runs."""
+Ant dt 0.05 s vs 0.2 s), so longer segments are not needed. Untuned beyond the U mazes' short runs: on
+PointMaze_UMaze-v3 φ spans ≈ 19.6 units/m (ours 2.5), so δ = 1 is 5 cm, no landmark path is found and the low
+level reaches 2–7 % of its subgoals (bench/results/learn_PointMazeUMazeV3.json: 0.62 at 75k, 0.48 at 300k)."""
 
 
 class _Section(BaseModel):

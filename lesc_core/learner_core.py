@@ -581,7 +581,7 @@ class LearnerCore:
         slots = self.replay.pool_slots(self.replay.n_episodes)[: max(1, self.cfg.pretrain.episodes)]
         if slots.size and self.rnd.fit_input(self.replay.obs[slots].reshape(-1, self.D)):
             self.emit({"role": "learner", "event": "rnd_input_fit", "env_steps": self.env_steps,
-                       "episodes": int(slots.size)})
+                       "updates": sum(self.updates.values()), "episodes": int(slots.size)})
 
     def _rnd_catch_up(self, with_buffer: bool) -> None:
         """A fresh RND for a changed ``rnd.input``: as in phase ``fit``, rnd.utd × the pretraining steps
@@ -590,6 +590,6 @@ class LearnerCore:
         if n:
             self._fit_rnd_input()
         self.emit({"role": "learner", "event": "rnd_reinit", "env_steps": self.env_steps, "input": self.cfg.rnd.input,
-                   "catch_up_updates": n})
+                   "updates": sum(self.updates.values()), "catch_up_updates": n})
         self._update("rnd", n, count_as="rnd_reinit")
         self.stale.add("planner")
