@@ -45,6 +45,10 @@ runs:
   - {group: learn_AntMaze_R9, dir: ab/r9-pool/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=obs, --set, plan.pool_episodes=2000, --set, task.n_cov=100]}
+  # R8 + R9 together (the Ant Maze U defaults since session 5), from the same checkpoint
+  - {group: learn_AntMaze_R9, dir: ab/r89/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
+     args: [--set, eval.every=25000]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
