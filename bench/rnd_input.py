@@ -69,11 +69,11 @@ def main() -> None:
     start = rb.xy[slots, 0].mean(0)
     dist = np.linalg.norm(pool["xy"] - start, axis=1)
     pretrain = rb.pool_slots(rb.n_episodes)[: cfg.pretrain.episodes]
-    inputs = {  # name → (RNDLearner input, what it is fed)
-        "obs": ("obs", lambda b: b["obs"]),
-        "obs_norm": ("obs_norm", lambda b: b["obs"]),
-        "xy": ("xy", lambda b: b["xy"]),
-        "phi": ("obs", lambda b: b["phi"]),  # an RND on φ(s): the obs path fed with the φ cache
+    inputs = {  # name → what the RND is fed; obs_norm adds its Standardize layer on top
+        "obs": lambda b: b["obs"],
+        "obs_norm": lambda b: b["obs"],
+        "xy": lambda b: b["xy"],
+        "phi": lambda b: b["phi"],  # an RND on φ(s), from the checkpoint's φ cache
     }
     console.print(f"{ckpt}: {rb.n_episodes} episodes, pool {len(slots)} episodes, obs dim {D}, "
                   f"distance quantiles 50/90/99 % {np.quantile(dist, [0.5, 0.9, 0.99]).round(2).tolist()} m")
@@ -82,11 +82,11 @@ def main() -> None:
     starts = rng.choice(len(dist), args.decisions, replace=False)
     draws = [rng.choice(len(dist), 1000, replace=False) for _ in starts]
     out: dict[str, object] = {}
-    for name, (kind, fx) in inputs.items():
+    for name, fx in inputs.items():
         t0 = time.time()
         x_pool = fx(pool).astype(np.float32)
-        rnd = RNDLearner(D if name == "obs_norm" else x_pool.shape[1], hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr,
-                         batch_size=cfg.rnd.batch_size, seed=args.seed, input="obs" if kind == "xy" else kind)
+        rnd = RNDLearner(x_pool.shape[1], hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
+                         seed=args.seed, input="obs_norm" if name == "obs_norm" else "obs")
         rnd.fit_input(rb.obs[pretrain].reshape(-1, D))  # obs_norm only: the pretraining episodes' statistics
         for _ in range(args.steps):
             i = rng.integers(0, n_all, cfg.rnd.batch_size)
