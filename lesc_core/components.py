@@ -325,7 +325,7 @@ class RNDLearner(RNDNets):
     def step(self, replay: EpisodeReplay, rng: np.random.Generator, stats: bool = True) -> dict[str, float]:
         """One update on ``batch_size`` states uniform over B (all kinds); the component interface of
         :class:`lesc_core.learner_core.LearnerCore` (``stats`` is accepted for uniformity)."""
-        return self.update(replay.sample_states(self.batch_size, rng, field="xy" if self.input == "xy" else "obs"))
+        return self.update(replay.sample_states(self.batch_size, rng, field=self.field))
 
     def episode_novelty(self, replay: EpisodeReplay, slots: np.ndarray, c: int, gamma: float,
                         normalized: bool = False) -> np.ndarray:
@@ -335,7 +335,7 @@ class RNDLearner(RNDNets):
         slots (n,) → (n, T+1) float64 (row k belongs to ``slots[k]``; use ``replay.pool_slots()`` for the
         planner pool)."""
         slots = np.asarray(slots)
-        x = (replay.xy if self.input == "xy" else replay.obs)[slots]
+        x = getattr(replay, self.field)[slots]
         e = self.errors(x.reshape(-1, self.in_dim)).reshape(slots.size, replay.T + 1)
         return (np.stack([discounted_novelty(row, c, gamma, normalized) for row in e]) if slots.size
                 else e.astype(float))

@@ -99,9 +99,14 @@ class RNDNets:
         net = seeded_mlp([self.in_dim, *hidden], seed)
         return nn.Sequential(Standardize(self.in_dim), *net) if self.input == "obs_norm" else net
 
+    @property
+    def field(self) -> Literal["obs", "xy"]:
+        """The stored per-state array RND reads: ``"xy"`` for ``input="xy"``, else ``"obs"``."""
+        return "xy" if self.input == "xy" else "obs"
+
     def features(self, obs: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """RND's input for states with observations obs (N, D) and achieved goals xy (N, 2)."""
-        return xy if self.input == "xy" else obs
+        return xy if self.field == "xy" else obs
 
     def fit_input(self, obs: np.ndarray) -> bool:
         """``obs_norm``: fix both networks' standardisation from observations (N, D); True if it did."""
