@@ -10,7 +10,9 @@ is the median per-round ratio. Cases (Ant shapes, batch 128, 2×256, one torch t
 * ``value``: V's update with the non-fused Adam it had vs fused Adam (φ and RND changed the same way);
 * ``actor_inference``: batch-1 φ(obs) and π_l(obs ⊕ φ ⊕ g) in torch vs the numpy mirrors;
 * ``lean_adam_sac_low`` / ``lean_adam_value``: ``SAC.update`` / V's update with ``Adam.step()`` vs the lean
-  Adam step of :mod:`lesc_core.optim` (the same fused kernel, called directly).
+  Adam step of :mod:`lesc_core.optim` (the same fused kernel, called directly);
+* ``analytic_sac_low``: ``SAC.update`` through autograd (``analytic_grads=False``) vs the hand-derived
+  gradients of :mod:`lesc_core.sac_grads` (the default).
 
 Writes bench/results/lean_updates.json.
 """
@@ -18,6 +20,7 @@ Writes bench/results/lean_updates.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -157,7 +160,10 @@ def main() -> None:
     out["lean_adam_value"] = _paired(with_lean(False, lambda: v_other.update(vb[i[0] % 4])),
                                      with_lean(True, lambda: v_new.update(vb[i[0] % 4])), args.updates, args.rounds)
     lean_optim.LEAN_ADAM = True
-    for k in ("sac_low", "value", "actor_inference", "lean_adam_sac_low", "lean_adam_value"):
+    via_autograd = SAC(D + 4, -box, box, dataclasses.replace(cfg, analytic_grads=False))
+    out["analytic_sac_low"] = _paired(lambda: via_autograd.update(nxt(), stats=False),
+                                      lambda: lean.update(nxt(), stats=False), args.updates, args.rounds)
+    for k in ("sac_low", "value", "actor_inference", "lean_adam_sac_low", "lean_adam_value", "analytic_sac_low"):
         r = out[k]
         assert isinstance(r, dict)
         print(f"{k:16s} old {r['old_us']:8.1f} µs  new {r['new_us']:8.1f} µs  speedup ×{r['speedup_median']:.2f} "

@@ -1,4 +1,6 @@
 """Soft Actor-Critic (SPEC §3.3, §3.4, §3.13 `flat-sac`), one implementation for every level.
+(Past 400 lines: the update is written twice, with hand-derived gradients and through autograd, so that
+each checks the other.)
 
 Paper Eq. 1 (soft value loss) and Eq. 2 (policy loss), written the standard way (SPEC pitfall 29):
 
@@ -34,8 +36,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from lesc_core import sac_grads as G
 from lesc_core.networks import mlp
-from lesc_core.optim import grad_step
+from lesc_core.optim import adam_step, grad_step
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 _LOG2 = math.log(2.0)
@@ -58,6 +61,7 @@ class SACConfig:
     fixed_alpha: float = 0.2  # used when auto_entropy is False
     target_clamp: tuple[float | None, float | None] = (None, None)
     entropy_in_env_units: bool = False  # False: log π of the normalised action (see module doc)
+    analytic_grads: bool = True  # False: the same step through autograd (lesc_core/sac_grads.py, issue 9)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -119,6 +123,10 @@ class SquashedGaussianActor(nn.Module):
         log_jac = 2.0 * (_LOG2 - x - F.softplus(-2.0 * x))
         return (log_gauss - log_jac).sum(-1) - self.half.log().sum()
 
+    def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(W (out, in), b) of each ``nn.Linear`` of the network, input first (for `lesc_core.sac_grads`)."""
+        return [(m.weight, m.bias) for m in self.net if isinstance(m, nn.Linear)]
+
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
         """Evaluation action centre + half·tanh(μ) in env units (e.g. 20·tanh(μ), SPEC §3.3)."""
         return self.to_env(torch.tanh(self.dist_params(obs)[0]))
@@ -137,6 +145,10 @@ class TwinQ(nn.Module):
             bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default init, per critic
             self.weights.append(nn.Parameter(torch.empty(n, fan_in, fan_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(n, 1, fan_out).uniform_(-bound, bound)))
+
+    def layers(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """The weights (n, in, out) and biases (n, 1, out) of each layer, input first."""
+        return list(self.weights), list(self.biases)
 
     def forward(self, obs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """Returns Q of shape (2, B)."""
@@ -227,13 +239,9 @@ class SAC:
     def soft_target(self, reward: torch.Tensor, next_obs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Eq. 1 target y = r + γ·m·(min_i Q′_i(s′, a′) − α·log π(a′|s′)), a′ ~ π(·|s′), clamped to
         `target_clamp` (high level [−T, 0], low level ≤ 0). Consumes the generator (draws a′)."""
-        cfg = self.config
         next_u, next_logp = self.actor.sample(next_obs, self.generator)
         next_q = self.critic_target(next_obs, next_u).min(0).values
-        alpha = self.log_alpha.detach().exp()
-        y = reward + cfg.gamma * mask * (next_q - alpha * (next_logp + self._logp_shift))
-        lo, hi = cfg.target_clamp
-        return y if lo is None and hi is None else y.clamp(min=lo, max=hi)
+        return self._target(reward, mask, next_q, next_logp, self.log_alpha.detach().exp())
 
     def update(self, batch: Batch, stats: bool = True) -> dict[str, float]:
         """One gradient step on the critics (Eq. 1), then the actor (Eq. 2, against the updated
@@ -245,18 +253,83 @@ class SAC:
         The lean form of the step (issue 9): each loss is differentiated with ``torch.autograd.grad``
         with respect to its own parameters only, so there is no ``zero_grad``, no ``requires_grad``
         toggling of the critic for the policy loss, and no critic-weight gradients are computed in the
-        policy pass; the optimisers are fused Adam; Q′ moves by one ``_foreach_lerp_``."""
-        cfg, dev = self.config, self.device
+        policy pass; the optimisers are fused Adam; Q′ moves by one ``_foreach_lerp_``. By default
+        (``analytic_grads``) the gradients are not taken by autograd at all but written out
+        (`lesc_core.sac_grads`), the same numbers at ≈ 1.2× the speed; the random draws are the same."""
+        dev = self.device
         obs, action = _as_tensor(batch["obs"], dev), _as_tensor(batch["action"], dev)
         reward, mask = _as_tensor(batch["reward"], dev).view(-1), _as_tensor(batch["mask"], dev).view(-1)
         next_obs = _as_tensor(batch["next_obs"], dev)
+        step = self._update_analytic if self.config.analytic_grads else self._update_autograd
+        out = step(obs, action, reward, next_obs, mask)
+        if out is None:
+            self.skipped_nonfinite += 1
+            return {"skipped_nonfinite": 1.0}
+        self.updates += 1
+        if not stats:
+            return {}
+        return dict(zip(("q_loss", "pi_loss", "alpha", "entropy", "q_mean"), torch.stack(out).tolist(), strict=True))
+
+    def _target(self, reward: torch.Tensor, mask: torch.Tensor, next_q: torch.Tensor, next_logp: torch.Tensor,
+                alpha: torch.Tensor) -> torch.Tensor:
+        """Eq. 1's y from min_i Q′_i(s′, a′) and log π(a′|s′), clamped to `target_clamp`."""
+        cfg = self.config
+        y = reward + cfg.gamma * mask * (next_q - alpha * (next_logp + self._logp_shift))
+        lo, hi = cfg.target_clamp
+        return y if lo is None and hi is None else y.clamp(min=lo, max=hi)
+
+    @torch.no_grad()
+    def _update_analytic(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
+                         mask: torch.Tensor) -> list[torch.Tensor] | None:
+        """The step of `_update_autograd` with the gradients of `lesc_core.sac_grads`. The actor is not
+        changed by the critic step, so it runs once on [s′; s] for a′ and ã (ε drawn in the same order)."""
+        cfg, n = self.config, obs.shape[0]
+        alpha = self.log_alpha.exp()
+        layers = self.actor.layers()
+        acts = G.mlp_forward(layers, torch.cat([next_obs, obs]))
+        next_u, next_logp, _, _ = G.squashed_sample(acts[-1][:n], self._noise(n), LOG_STD_MIN, LOG_STD_MAX)
+        target_w, target_b = self.critic_target.layers()
+        next_q = G.twin_forward(target_w, target_b, torch.cat([next_obs, next_u], 1))[-1].squeeze(-1).min(0).values
+        y = self._target(reward, mask, next_q, next_logp, alpha)
+
+        weights, biases = self.critic.layers()
+        q_acts = G.twin_forward(weights, biases, torch.cat([obs, self.actor.to_unit(action)], 1))
+        q = q_acts[-1].squeeze(-1)  # (2, B)
+        err = q - y
+        q_loss = 0.5 * err.pow(2).mean(1).sum()
+        if not bool(torch.isfinite(q_loss)):  # never step on a non-finite loss (issue 10)
+            return None
+        adam_step(self.critic_optim, self._critic_params,
+                  G.twin_param_grads(weights, q_acts, err.mul_(1.0 / n).unsqueeze(-1)))
+
+        u, logp, std, inside = G.squashed_sample(acts[-1][n:], eps := self._noise(n), LOG_STD_MIN, LOG_STD_MAX)
+        logp = logp + self._logp_shift
+        pi_acts = G.twin_forward(weights, biases, torch.cat([obs, u], 1))
+        q_min = pi_acts[-1].squeeze(-1).min(0)
+        pi_loss = (alpha * logp - q_min.values).mean()
+        if not bool(torch.isfinite(pi_loss)):
+            return None
+        dq_du = G.twin_min_input_grad(weights, pi_acts, q_min.indices, slice(self.obs_dim, None))
+        d_out = G.policy_output_grad(u, std, eps, inside, dq_du, alpha)
+        adam_step(self.actor_optim, self._actor_params, G.mlp_backward(layers, [a[n:] for a in acts[:-1]], d_out))
+        if self.alpha_optim is not None:  # ∂/∂log α of −mean(log α · (log π + H̄))
+            adam_step(self.alpha_optim, [self.log_alpha], [-(logp + self.target_entropy).mean()])
+        torch._foreach_lerp_(self._target_params, self._critic_params, cfg.polyak)  # θ′ ← θ′ + τ(θ − θ′)
+        return [q_loss, pi_loss, alpha, -logp.mean(), q.mean()]
+
+    def _noise(self, n: int) -> torch.Tensor:
+        return torch.randn((n, self.act_dim), generator=self.generator, device=self.device)
+
+    def _update_autograd(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
+                         mask: torch.Tensor) -> list[torch.Tensor] | None:
+        """Eq. 1 and Eq. 2 differentiated by ``torch.autograd.grad``, each loss for its own parameters."""
+        cfg = self.config
         alpha = self.log_alpha.detach().exp()
         y = self.soft_target(reward, next_obs, mask)
         q = self.critic(obs, self.actor.to_unit(action))  # (2, B)
         q_loss = 0.5 * (q - y).pow(2).mean(1).sum()
         if not bool(torch.isfinite(q_loss)):  # never step on a non-finite loss (issue 10)
-            self.skipped_nonfinite += 1
-            return {"skipped_nonfinite": 1.0}
+            return None
         _step(self.critic_optim, self._critic_params, q_loss)
 
         # Eq. 2 policy loss α·log π(ã|s) − min Q(s, ã); only the actor's parameters get gradients.
@@ -264,8 +337,7 @@ class SAC:
         logp = logp + self._logp_shift
         pi_loss = (alpha * logp - self.critic(obs, u).min(0).values).mean()
         if not bool(torch.isfinite(pi_loss)):
-            self.skipped_nonfinite += 1
-            return {"skipped_nonfinite": 1.0}
+            return None
         _step(self.actor_optim, self._actor_params, pi_loss)
 
         if self.alpha_optim is not None:
@@ -274,11 +346,7 @@ class SAC:
 
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, cfg.polyak)  # θ′ ← θ′ + τ(θ − θ′)
-        self.updates += 1
-        if not stats:
-            return {}
-        out = torch.stack([q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()])
-        return dict(zip(("q_loss", "pi_loss", "alpha", "entropy", "q_mean"), out.tolist(), strict=True))
+        return [q_loss.detach(), pi_loss.detach(), alpha, -logp.detach().mean(), q.detach().mean()]
 
     # ---- persistence -------------------------------------------------------------------------------
     def actor_state_dict(self) -> dict[str, torch.Tensor]:
