@@ -11,8 +11,8 @@ is the median per-round ratio. Cases (Ant shapes, batch 128, 2×256, one torch t
 * ``actor_inference``: batch-1 φ(obs) and π_l(obs ⊕ φ ⊕ g) in torch vs the numpy mirrors;
 * ``lean_adam_sac_low`` / ``lean_adam_value``: ``SAC.update`` / V's update with ``Adam.step()`` vs the lean
   Adam step of :mod:`lesc_core.optim` (the same fused kernel, called directly);
-* ``analytic_sac_low``: ``SAC.update`` through autograd (``analytic_grads=False``) vs the hand-derived
-  gradients of :mod:`lesc_core.sac_grads` (the default).
+* ``analytic_sac_low`` / ``analytic_value`` / ``analytic_rnd``: ``SAC.update``, V's and RND's update through
+  autograd (``analytic_grads=False``) vs the hand-derived gradients of :mod:`lesc_core.grads` (the default).
 
 Writes bench/results/lean_updates.json.
 """
@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.machine import machine_info  # noqa: E402
 from lesc_core import optim as lean_optim  # noqa: E402
-from lesc_core.components import ValueLearner  # noqa: E402
+from lesc_core.components import RNDLearner, ValueLearner  # noqa: E402
 from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP  # noqa: E402
 from lesc_core.networks import mlp  # noqa: E402
 from lesc_core.sac import SAC, SACConfig  # noqa: E402
@@ -114,7 +114,7 @@ def main() -> None:
                              args.updates, args.rounds)
 
     v_new = ValueLearner(D)
-    v_old = ValueLearner(D)
+    v_old = ValueLearner(D, analytic_grads=False)
     v_old.opt = torch.optim.Adam(v_old.net.parameters(), lr=3e-4)  # the optimiser before issue 9
 
     def v_batch() -> dict[str, np.ndarray]:
@@ -163,7 +163,15 @@ def main() -> None:
     via_autograd = SAC(D + 4, -box, box, dataclasses.replace(cfg, analytic_grads=False))
     out["analytic_sac_low"] = _paired(lambda: via_autograd.update(nxt(), stats=False),
                                       lambda: lean.update(nxt(), stats=False), args.updates, args.rounds)
-    for k in ("sac_low", "value", "actor_inference", "lean_adam_sac_low", "lean_adam_value", "analytic_sac_low"):
+    v_autograd = ValueLearner(D, analytic_grads=False)
+    out["analytic_value"] = _paired(lambda: v_autograd.update(vb[i[0] % 4]), lambda: v_new.update(vb[i[0] % 4]),
+                                    args.updates, args.rounds)
+    rnd_obs = [rng.normal(size=(128, D)).astype(np.float32) for _ in range(4)]
+    rnd_new, rnd_autograd = RNDLearner(D, input="obs_norm"), RNDLearner(D, input="obs_norm", analytic_grads=False)
+    out["analytic_rnd"] = _paired(lambda: rnd_autograd.update(rnd_obs[i[0] % 4]),
+                                  lambda: rnd_new.update(rnd_obs[i[0] % 4]), args.updates, args.rounds)
+    for k in ("sac_low", "value", "actor_inference", "lean_adam_sac_low", "lean_adam_value", "analytic_sac_low",
+              "analytic_value", "analytic_rnd"):
         r = out[k]
         assert isinstance(r, dict)
         print(f"{k:16s} old {r['old_us']:8.1f} µs  new {r['new_us']:8.1f} µs  speedup ×{r['speedup_median']:.2f} "

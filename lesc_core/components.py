@@ -17,14 +17,15 @@ import numpy as np
 import torch
 from torch import nn
 
+from lesc_core import grads
 from lesc_core.measures import discounted_novelty
 from lesc_core.nets import PhiNet, RNDInput, RNDNets, ValueNet
 from lesc_core.nets import batched_numpy as _batched_numpy
 from lesc_core.nets import to_tensor as _to_tensor
 from lesc_core.networks import polyak_update
-from lesc_core.optim import grad_step
+from lesc_core.optim import adam_step, grad_step
 from lesc_core.replay import EpisodeReplay
-from lesc_core.representation import stability_regulariser, triplet_loss
+from lesc_core.representation import stability_regulariser, triplet_loss, triplet_loss_grad
 
 __all__ = ["PhiLearner", "RNDLearner", "ValueLearner"]
 
@@ -90,8 +91,9 @@ class PhiLearner(PhiNet):
         reg_pool: Literal["lowest", "hess_code"] = "lowest",
         seed: int = 0,
         device: str | torch.device = "cpu",
+        analytic_grads: bool = True,
     ):
-        self.obs_dim, self.c, self.form = obs_dim, int(c), form
+        self.obs_dim, self.c, self.form, self.analytic_grads = obs_dim, int(c), form, analytic_grads
         self.margin = margin if margin is not None else (1.0 if form == "hess" else math.sqrt(2.0))
         self.batch_size, self.reg_batch_size = batch_size, reg_batch_size
         self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
@@ -100,6 +102,7 @@ class PhiLearner(PhiNet):
         # round, which runs in slices between other updates; ``commit()`` copies it here
         self.committed = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
+        self._params = list(self.net.parameters())
         self.phi_old: nn.Module | None = None
         self.rng = np.random.default_rng(seed + 17)
         self.prio = np.ones((0, 0), np.float32)  # (n_slots, T − c + 1) last triplet loss per anchor
@@ -167,18 +170,21 @@ class PhiLearner(PhiNet):
                 j = rng.integers(0, r_s.size, R)
                 parts.append(replay.obs[r_s[j], r_t[j]])
             x = _to_tensor(np.concatenate(parts), self.device)
-            out = self.net(x)
-            per = self._loss_terms(out[:B], out[B : 2 * B], out[2 * B : 3 * B])
-            l_tri = per.mean()
-            loss = l_tri
-            l_reg = torch.zeros(())
-            if use_reg:
-                assert self.phi_old is not None
-                with torch.no_grad():
-                    old = self.phi_old(x[3 * B :])
-                l_reg = stability_regulariser(out[3 * B :], old)
-                loss = l_tri + self.lam * l_reg
-            grad_step(self.opt, loss)
+            if self.analytic_grads:
+                loss, l_tri, l_reg, per = self._analytic_step(x, use_reg)
+            else:
+                out = self.net(x)
+                per = self._loss_terms(out[:B], out[B : 2 * B], out[2 * B : 3 * B])
+                l_tri = per.mean()
+                loss = l_tri
+                l_reg = torch.zeros(())
+                if use_reg:
+                    assert self.phi_old is not None
+                    with torch.no_grad():
+                        old = self.phi_old(x[3 * B :])
+                    l_reg = stability_regulariser(out[3 * B :], old)
+                    loss = l_tri + self.lam * l_reg
+                grad_step(self.opt, loss)
             keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
             self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
             tot += (loss.item(), l_tri.item(), l_reg.item())
@@ -190,6 +196,27 @@ class PhiLearner(PhiNet):
             "phi_reg": float(tot[2]),
             "phi_round_steps": float(self.round_steps),
         }
+
+    @torch.no_grad()
+    def _analytic_step(self, x: torch.Tensor, use_reg: bool) -> tuple[torch.Tensor, ...]:
+        """`train_steps`' step with the hand-derived gradient (`lesc_core.grads`, issue 9): Eq. 9 by
+        :func:`triplet_loss_grad`, the regulariser λ·mean ½‖φ − φ_old‖² by 2λ(φ − φ_old)/(kR).
+        Returns (loss, triplet loss, regulariser, per-triplet losses (B,))."""
+        B = self.batch_size
+        layers = grads.split_mlp(self.net)[1]
+        acts = grads.mlp_forward(layers, x)
+        out = acts[-1]
+        kw = {"margin": self.margin} if self.form == "hess" else {"zeta": self.margin}
+        per, d_tri = triplet_loss_grad(out[:B], out[B : 2 * B], out[2 * B : 3 * B], form=self.form, **kw)
+        l_tri, l_reg = per.mean(), torch.zeros(())
+        d_out = torch.cat([d_tri, torch.zeros_like(out[3 * B :])]) if use_reg else d_tri
+        if use_reg:
+            assert self.phi_old is not None
+            diff = out[3 * B :] - self.phi_old(x[3 * B :])
+            l_reg = diff.pow(2).mean()
+            d_out[3 * B :] = diff * (2.0 * self.lam / diff.numel())
+        adam_step(self.opt, self._params, grads.mlp_backward(layers, acts[:-1], d_out))
+        return l_tri + self.lam * l_reg, l_tri, l_reg, per
 
     def end_round(self) -> dict[str, float]:
         """Close the round (the caller then runs the V catch-up and commits via ``replay.set_phi``)."""
@@ -303,22 +330,32 @@ class RNDLearner(RNDNets):
         seed: int = 0,
         device: str | torch.device = "cpu",
         input: RNDInput = "obs",
+        analytic_grads: bool = True,
     ):
         super().__init__(obs_dim, hidden, seed, device, input)
-        self.batch_size = batch_size
+        self.batch_size, self.analytic_grads = batch_size, analytic_grads
         self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr, fused=True)
+        self._params = list(self.predictor.parameters())
         self.updates = 0
 
     def update(self, obs: np.ndarray) -> dict[str, float]:
-        """One Adam step on MSE(f̂(obs), f̄(obs)) (Eq. 5) for a batch obs (B, D)."""
+        """One Adam step on MSE(f̂(obs), f̄(obs)) (Eq. 5) for a batch obs (B, D), with the hand-derived
+        gradient of `lesc_core.grads` (``analytic_grads``, the default) or through autograd."""
         x = _to_tensor(obs, self.device)
         with torch.no_grad():
             y = self.target(x)
-        loss = torch.nn.functional.mse_loss(self.predictor(x), y)
+            if self.analytic_grads:
+                pre, layers = grads.split_mlp(self.predictor)
+                loss, _, g = grads.mse_grads(layers, pre(x), y)
+        if not self.analytic_grads:
+            loss = torch.nn.functional.mse_loss(self.predictor(x), y)
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"rnd_loss": value, "skipped_nonfinite": 1.0}
-        grad_step(self.opt, loss)
+        if self.analytic_grads:
+            adam_step(self.opt, self._params, g)
+        else:
+            grad_step(self.opt, loss)
         self.updates += 1
         return {"rnd_loss": value}
 
@@ -377,12 +414,14 @@ class ValueLearner(ValueNet):
         window: int = 200,
         seed: int = 0,
         device: str | torch.device = "cpu",
+        analytic_grads: bool = True,
     ):
         super().__init__(obs_dim, hidden, delta, gamma, seed, device)
-        self.batch_size, self.polyak = batch_size, polyak
+        self.batch_size, self.polyak, self.analytic_grads = batch_size, polyak, analytic_grads
         self.future_prob, self.window = future_prob, window
         self.target = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
+        self._params = list(self.net.parameters())
         self.updates = 0
 
     def _v(self, net: nn.Module, obs: torch.Tensor, phi: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
@@ -397,12 +436,19 @@ class ValueLearner(ValueNet):
             reached = (torch.linalg.vector_norm(nphi - goal, dim=1) < self.delta).float()
             v_next = self._v(self.target, nobs, nphi, goal).clamp(self.v_min, 0.0)
             y = ((reached - 1.0) + self.gamma * (1.0 - reached) * v_next).clamp(self.v_min, 0.0)
-        v = self._v(self.net, obs, phi, goal)
-        loss = torch.nn.functional.mse_loss(v, y)
+            if self.analytic_grads:  # the hand-derived gradient of `lesc_core.grads`
+                loss, v, g = grads.mse_grads(grads.split_mlp(self.net)[1], torch.cat([obs, phi, goal], 1), y[:, None])
+                v = v.squeeze(1)
+        if not self.analytic_grads:
+            v = self._v(self.net, obs, phi, goal)
+            loss = torch.nn.functional.mse_loss(v, y)
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"v_loss": value, "skipped_nonfinite": 1.0}
-        grad_step(self.opt, loss)
+        if self.analytic_grads:
+            adam_step(self.opt, self._params, g)
+        else:
+            grad_step(self.opt, loss)
         polyak_update(self.target, self.net, self.polyak)
         self.updates += 1
         return {"v_loss": value, "v_mean": v.mean().item(), "v_reached": reached.mean().item()}

@@ -11,7 +11,7 @@ from typing import Literal
 
 import torch
 
-__all__ = ["stability_regulariser", "triplet_loss"]
+__all__ = ["stability_regulariser", "triplet_loss", "triplet_loss_grad"]
 
 
 def _half_sq(diff: torch.Tensor) -> torch.Tensor:
@@ -78,6 +78,39 @@ def triplet_loss(
     else:
         raise ValueError(f"form must be 'hess' or 'paper', got {form!r}")
     return _reduce(pull + push, reduction)
+
+
+def _unit(diff: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(‖Δ‖₂ (B,), Δ/‖Δ‖₂ (B, k)) with 0 where Δ = 0, as autograd differentiates the norm there."""
+    norm = torch.linalg.vector_norm(diff, dim=-1)
+    return norm, diff / norm.clamp_min(torch.finfo(diff.dtype).tiny)[:, None] * (norm > 0)[:, None]
+
+
+def triplet_loss_grad(
+    phi_t: torch.Tensor, phi_next: torch.Tensor, phi_c: torch.Tensor, margin: float = 1.0,
+    form: Literal["hess", "paper"] = "hess", *, zeta: float = math.sqrt(2.0),
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The per-triplet losses of :func:`triplet_loss` (B,) and the gradient of their mean with respect to
+    (φ(s_t), φ(s_{t+1}), φ(s_{t+c})), stacked as (3B, k) — written out for the analytic φ step (issue 9).
+
+    HESS form, with Δ₁ = φ_t − φ_{t+1}, Δ_c = φ_t − φ_{t+c} and a = [margin − ½‖Δ_c‖² > 0]:
+    ∂/∂φ_t = (2Δ₁ − a·2Δ_c)/(kB), ∂/∂φ_{t+1} = −2Δ₁/(kB), ∂/∂φ_{t+c} = a·2Δ_c/(kB).
+    Paper form: the same with ∂‖Δ‖/∂Δ = Δ/‖Δ‖ in place of 2Δ/k and a = [ζ − ‖Δ_c‖ > 0]."""
+    d1, dc = phi_t - phi_next, phi_t - phi_c
+    batch, k = d1.shape
+    if form == "hess":
+        slack = margin - _half_sq(dc)
+        per = _half_sq(d1) + slack.clamp_min(0.0)
+        g1, gc = d1 * (2.0 / k), dc * ((slack > 0) * (2.0 / k))[:, None]
+    elif form == "paper":
+        n1, u1 = _unit(d1)
+        nc, uc = _unit(dc)
+        slack = zeta - nc
+        per = n1 + slack.clamp_min(0.0)
+        g1, gc = u1, uc * (slack > 0)[:, None]
+    else:
+        raise ValueError(f"form must be 'hess' or 'paper', got {form!r}")
+    return per, torch.cat([g1 - gc, -g1, gc]) * (1.0 / batch)
 
 
 def stability_regulariser(

@@ -36,7 +36,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from lesc_core import sac_grads as G
+from lesc_core import grads as G
 from lesc_core.networks import mlp
 from lesc_core.optim import adam_step, grad_step
 
@@ -61,7 +61,7 @@ class SACConfig:
     fixed_alpha: float = 0.2  # used when auto_entropy is False
     target_clamp: tuple[float | None, float | None] = (None, None)
     entropy_in_env_units: bool = False  # False: log π of the normalised action (see module doc)
-    analytic_grads: bool = True  # False: the same step through autograd (lesc_core/sac_grads.py, issue 9)
+    analytic_grads: bool = True  # False: the same step through autograd (lesc_core/grads.py, issue 9)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -124,7 +124,7 @@ class SquashedGaussianActor(nn.Module):
         return (log_gauss - log_jac).sum(-1) - self.half.log().sum()
 
     def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """(W (out, in), b) of each ``nn.Linear`` of the network, input first (for `lesc_core.sac_grads`)."""
+        """(W (out, in), b) of each ``nn.Linear`` of the network, input first (for `lesc_core.grads`)."""
         return [(m.weight, m.bias) for m in self.net if isinstance(m, nn.Linear)]
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
@@ -255,7 +255,7 @@ class SAC:
         toggling of the critic for the policy loss, and no critic-weight gradients are computed in the
         policy pass; the optimisers are fused Adam; Q′ moves by one ``_foreach_lerp_``. By default
         (``analytic_grads``) the gradients are not taken by autograd at all but written out
-        (`lesc_core.sac_grads`), the same numbers at ≈ 1.2× the speed; the random draws are the same."""
+        (`lesc_core.grads`), the same numbers at ≈ 1.2× the speed; the random draws are the same."""
         dev = self.device
         obs, action = _as_tensor(batch["obs"], dev), _as_tensor(batch["action"], dev)
         reward, mask = _as_tensor(batch["reward"], dev).view(-1), _as_tensor(batch["mask"], dev).view(-1)
@@ -281,7 +281,7 @@ class SAC:
     @torch.no_grad()
     def _update_analytic(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, next_obs: torch.Tensor,
                          mask: torch.Tensor) -> list[torch.Tensor] | None:
-        """The step of `_update_autograd` with the gradients of `lesc_core.sac_grads`. The actor is not
+        """The step of `_update_autograd` with the gradients of `lesc_core.grads`. The actor is not
         changed by the critic step, so it runs once on [s′; s] for a′ and ã (ε drawn in the same order)."""
         cfg, n = self.config, obs.shape[0]
         alpha = self.log_alpha.exp()

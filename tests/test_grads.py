@@ -1,4 +1,4 @@
-"""The hand-derived SAC gradients (lesc_core/sac_grads.py, issue 9) are autograd's, piece by piece and
+"""The hand-derived SAC gradients (lesc_core/grads.py, issue 9) are autograd's, piece by piece and
 over whole updates."""
 
 from __future__ import annotations
@@ -7,9 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core import sac_grads as G
+from lesc_core import grads as G
+from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.networks import mlp
+from lesc_core.replay import EpisodeReplay
+from lesc_core.representation import triplet_loss, triplet_loss_grad
 from lesc_core.sac import LOG_STD_MAX, LOG_STD_MIN, SAC, SACConfig, TwinQ
+from tests.test_components import _episode
 
 LOW = np.array([-1.0, -0.25, -3.0], np.float32)
 HIGH = np.array([1.0, 0.25, 5.0], np.float32)
@@ -124,3 +128,79 @@ def test_analytic_update_refuses_a_non_finite_loss_and_changes_nothing() -> None
     assert sac.skipped_nonfinite == 1 and sac.updates == 1
     for k, v in sac.critic.state_dict().items():
         assert torch.equal(v, before[k])
+
+
+@pytest.mark.parametrize("rnd_input", ["obs", "obs_norm", "xy"])
+def test_analytic_rnd_update_follows_autograd(rnd_input: str) -> None:
+    rng = np.random.default_rng(0)
+    obs = rng.normal(3.0, 2.0, size=(400, 9)).astype(np.float32)
+    fast, slow = (RNDLearner(9, (16, 16, 8), batch_size=32, seed=5, input=rnd_input, analytic_grads=flag)
+                  for flag in (True, False))
+    for learner in (fast, slow):
+        if rnd_input == "obs_norm":
+            learner.fit_input(obs)
+    for i in range(25):
+        x = obs[i * 16:(i * 16) + 32, :2] if rnd_input == "xy" else obs[i * 16:(i * 16) + 32]
+        assert fast.update(x)["rnd_loss"] == pytest.approx(slow.update(x)["rnd_loss"], rel=1e-4)
+    for key, want in slow.state_dict().items():
+        torch.testing.assert_close(fast.state_dict()[key], want, rtol=1e-4, atol=1e-6, msg=key)
+
+
+def test_analytic_value_update_follows_autograd() -> None:
+    rng = np.random.default_rng(1)
+    fast, slow = (ValueLearner(9, (16, 16), seed=6, delta=0.5, analytic_grads=flag) for flag in (True, False))
+    for _ in range(25):
+        batch = {"obs": rng.normal(size=(32, 9)), "phi": rng.normal(size=(32, 2)), "next_obs": rng.normal(size=(32, 9)),
+                 "next_phi": rng.normal(size=(32, 2)), "goal": rng.normal(size=(32, 2))}
+        a, b = fast.update(batch), slow.update(batch)
+        for key in b:
+            assert a[key] == pytest.approx(b[key], rel=1e-4, abs=1e-6), key
+    for key, want in slow.state_dict().items():
+        torch.testing.assert_close(fast.state_dict()[key], want, rtol=1e-4, atol=1e-6, msg=key)
+
+
+def test_split_mlp_refuses_what_it_cannot_differentiate() -> None:
+    with pytest.raises(ValueError, match="ReLU MLP"):
+        G.split_mlp(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 1)))
+    with pytest.raises(ValueError, match="ReLU MLP"):
+        G.split_mlp(torch.nn.Sequential(torch.nn.LayerNorm(3), torch.nn.Linear(3, 1)))  # trainable input module
+
+
+@pytest.mark.parametrize("form", ["hess", "paper"])
+def test_triplet_loss_grad_is_autograds(form: str) -> None:
+    torch.manual_seed(7)
+    phi = torch.randn(3 * 12, 2) * 0.8
+    phi[12] = phi[0]  # Δ₁ = 0 for one triplet (the norm's gradient is 0 there)
+    phi[24 + 1] = phi[1] + 5.0  # one triplet far past the margin: its push term is inactive
+    phi.requires_grad_(True)
+    t, nxt, c = phi[:12], phi[12:24], phi[24:]
+    want_per = triplet_loss(t, nxt, c, form=form, reduction="none")
+    (want,) = torch.autograd.grad(want_per.mean(), [phi])
+    per, got = triplet_loss_grad(t.detach(), nxt.detach(), c.detach(), form=form)
+    torch.testing.assert_close(per, want_per.detach())
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("form", ["hess", "paper"])
+def test_analytic_phi_round_follows_autograd(form: str) -> None:
+    """A φ round with the stability regulariser: the same losses, priorities and weights either way."""
+    rng = np.random.default_rng(0)
+    T, D = 30, 6
+    rb = EpisodeReplay(8 * T, T, D, 2)
+    for _ in range(8):
+        p = np.cumsum(rng.normal(0, 0.5, (T + 1, 2)), 0)
+        obs = np.concatenate([p, rng.normal(0, 1, (T + 1, D - 2))], 1).astype(np.float32)
+        rb.add(_episode(obs, p, rng.uniform(-1, 1, (T, 2)), np.zeros(2)))
+    fast, slow = (PhiLearner(D, c=5, lr=1e-3, form=form, batch_size=16, reg_batch_size=8, seed=2,
+                             analytic_grads=flag) for flag in (True, False))
+    for lam in (0.0, 0.1):  # round 0 without φ_old, round 1 with the regulariser
+        stats = []
+        for learner in (fast, slow):
+            learner.begin_round(rb, lam)
+            stats.append(learner.train_steps(40, rb, np.random.default_rng(int(lam * 10))))
+            learner.end_round()
+        for key in stats[1]:
+            assert stats[0][key] == pytest.approx(stats[1][key], rel=1e-4, abs=1e-6), (lam, key)
+    np.testing.assert_allclose(fast.prio, slow.prio, rtol=1e-4, atol=1e-6)
+    for key, want in slow.state_dict().items():
+        torch.testing.assert_close(fast.state_dict()[key], want, rtol=1e-4, atol=1e-6, msg=key)

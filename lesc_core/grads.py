@@ -1,10 +1,10 @@
-"""Hand-derived gradients of the SAC losses for ReLU MLPs (issue 9): `SAC.update` without autograd.
+"""Hand-derived gradients for ReLU MLPs and the SAC losses (issue 9): the learners' steps without autograd.
 
 At our shapes (batch 128, 2×256 hidden) autograd's bookkeeping costs about a sixth of an update on a CPU
 core: the graph nodes, the saved tensors, one gradient for every tensor that needs one. The chain rule
-of the two SAC losses is short enough to write out, so these functions compute exactly the gradients
-``torch.autograd.grad`` would (``tests/test_sac_grads.py`` checks them against it, and whole updates
-against the textbook step) with only the matmuls and the elementwise terms they consist of.
+of the SAC losses (and of V's and RND's MSE) is short enough to write out, so these functions compute
+exactly the gradients ``torch.autograd.grad`` would (``tests/test_grads.py`` checks them against it, and
+whole updates against the autograd ones) with only the matmuls and the elementwise terms they consist of.
 
 Notation. An MLP layer k computes ``z_k = h_{k−1} W_kᵀ + b_k`` (actor, ``nn.Linear`` layout, W (out, in))
 or ``z_k = h_{k−1} W_k + b_k`` per critic (`TwinQ`, W (n, in, out)); ``h_k = relu(z_k)`` except on the
@@ -32,6 +32,7 @@ import math
 from collections.abc import Sequence
 
 import torch
+from torch import nn
 from torch.nn import functional as F
 
 _relu_grad = torch.ops.aten.threshold_backward  # g ⊙ [h > 0], one kernel (what autograd's ReLU uses)
@@ -39,6 +40,28 @@ _LOG2 = math.log(2.0)
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 Layers = Sequence[tuple[torch.Tensor, torch.Tensor]]
+
+
+def split_mlp(net: nn.Sequential) -> tuple[nn.Sequential, list[tuple[torch.Tensor, torch.Tensor]]]:
+    """A network as (its parameter-free input modules, its ``nn.Linear`` layers with ReLU between), e.g.
+    RND's ``Standardize`` + MLP; raises ValueError for any other layout (use autograd for those)."""
+    mods = list(net)
+    first = next((i for i, m in enumerate(mods) if isinstance(m, nn.Linear)), len(mods))
+    pre, body = nn.Sequential(*mods[:first]), mods[first:]
+    pattern = all(isinstance(m, nn.Linear if i % 2 == 0 else nn.ReLU) for i, m in enumerate(body))
+    if not body or len(body) % 2 == 0 or not pattern or any(True for _ in pre.parameters()):
+        raise ValueError(f"not a frozen-input ReLU MLP: {net}")
+    return pre, [(m.weight, m.bias) for m in body[::2]]
+
+
+def mse_grads(layers: Layers, x: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
+                                                                                 list[torch.Tensor]]:
+    """mean((f(x) − target)²) over every element, for the MLP f = ``layers``: (loss, f(x), parameter
+    gradients). ∂L/∂f(x) = 2(f(x) − target) / numel."""
+    acts = mlp_forward(layers, x)
+    err = acts[-1] - target
+    loss = err.pow(2).mean()
+    return loss, acts[-1], mlp_backward(layers, acts[:-1], err.mul_(2.0 / err.numel()))
 
 
 def mlp_forward(layers: Layers, x: torch.Tensor) -> list[torch.Tensor]:
