@@ -37,7 +37,7 @@ from lesc_core.config import RunConfig, resolve_config  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.transport import InMemoryTransport  # noqa: E402
 from services.cluster import free_port, run_cluster  # noqa: E402
-from services.runio import find_checkpoint, read_metrics  # noqa: E402
+from services.runio import achieved_ratios, read_metrics  # noqa: E402
 from services.serial import run_serial  # noqa: E402
 
 SCHEDULE = ["pretrain.episodes=4", "phi.round0_steps=1000", "value.pretrain_steps=500", "phi.round_interval=20",
@@ -53,20 +53,6 @@ def train_rates(run_dir: Path) -> dict[str, float]:
     dt = max(end["time"] - start["time"], 1e-9)
     return {"env_steps_per_s": (end["env_steps"] - start["env_steps"]) / dt,
             "updates_per_s": (end["updates"] - start["updates"]) / dt, "train_s": dt}
-
-
-def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
-    """Each component's updates per env step over the train phase, over its configured ratio (1.0 = exact),
-    from the final checkpoint (the low count is the low learner's own in a split run)."""
-    state = json.loads((find_checkpoint(run_dir) / "state.json").read_text())
-    if (run_dir / "low" / "checkpoints").exists():
-        state["updates"]["low"] = json.loads((find_checkpoint(run_dir / "low") / "state.json").read_text())[
-            "updates_low"]
-    trained = max(state["env_steps"] - state["train_start"], 1)
-    u = state["updates"]
-    return {"low": u.get("low", 0) / trained / cfg.utd.low, "v": u.get("v", 0) / trained / cfg.value.utd,
-            "rnd": u.get("rnd", 0) / state["env_steps"] / cfg.rnd.utd,
-            "high": u.get("high", 0) / trained * cfg.task.c}
 
 
 def bench_throughput(cfg: RunConfig, tmp: Path, console: Console, modes: list[str]) -> list[dict[str, object]]:

@@ -486,6 +486,8 @@ class LearnerCore:
         elif self.phase == "train":
             self._train_work(slices, max_updates)
         if self.env_steps >= cfg.max_env_steps and self.phase in ("collect", "train"):  # R7: a hard budget
+            if self.phase == "train" and self._job is None and self.replay.n_train_episodes:
+                self._pay_owed()
             self.phase = "done"
             self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
                        "updates": sum(self.updates.values())})
@@ -508,6 +510,13 @@ class LearnerCore:
                        "p": self.p, "buffer_transitions": len(self.replay),
                        **{f"updates_{k}": v for k, v in self.updates.items()}, **dict(self.counters),
                        **{f"{key}_{k}": v for k, v in infos[key].items()}})
+
+    def _pay_owed(self) -> None:
+        """At the budget: run every update still owed, so each component ends on its configured ratio (a
+        distributed learner pays at most ``max_updates`` per pump and may be behind by the rate slack)."""
+        for key in self.ratios():
+            if self._ready(key):
+                self._update(key, self._owed(key))
 
     # ------------------------------------------------------------------ checkpoints
     def _checkpointed(self) -> dict[str, Any]:

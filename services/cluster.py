@@ -33,6 +33,8 @@ from services.runio import load_config_file, write_config
 from services.zenoh_mtls import uses_tls
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
+LOW_DRAIN_S = 120.0  # the longest a stopping low learner spends on its owed updates before it exits
+
 MAX_ACTOR_RESTARTS = 5
 MAX_LEARNER_RESTARTS = 3
 RESTART_WINDOW_S = 600.0  # the budgets above count restarts in this window: a crash loop ends, a rare crash not
@@ -280,6 +282,8 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
         interrupted, reason = True, "interrupted"
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if reason == "budget" and "lowlearner" in children:  # it pays its owed updates, then exits by itself
+            _wait_exit(children["lowlearner"], time.monotonic() + LOW_DRAIN_S + 30.0)
         stop_children(children)
         tx.close(timeout=3.0)
     if not reason.startswith(("learner exited", "stalled")):
@@ -302,6 +306,12 @@ def stop_children(children: dict[str, Child], grace_s: float = 10.0) -> None:
         _wait(children[name], deadline)
     _signal(children["router"], signal.SIGTERM)
     _wait(children["router"], time.monotonic() + 3.0)
+
+
+def _wait_exit(child: Child, deadline: float) -> None:
+    """Wait until ``child`` has exited on its own or ``deadline`` passes (then `stop_children` signals it)."""
+    while child.alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
 
 
 def _signal(child: Child, sig: int) -> None:

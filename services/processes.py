@@ -25,6 +25,7 @@ from lesc_core.learner import Learner
 from lesc_core.low_learner import LowLearner
 from lesc_core.planner import Planner
 from services.checkpoints import CheckpointError, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.cluster import LOW_DRAIN_S
 from services.foxglove_scene import MAZE_TOPIC, SceneBuilder, topic_schemas
 from services.recording import McapRecorder
 from services.runio import MetricsWriter, write_config
@@ -195,6 +196,11 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
             save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
             last_ckpt = time.monotonic()
+    # a stop without a signal (the budget, `lesc stop`): pay the updates still owed (at most the rate slack),
+    # so the low SAC ends on its configured ratio; `lesc train` waits for this before it stops the children
+    deadline = time.monotonic() + LOW_DRAIN_S
+    while not stop.is_set() and time.monotonic() < deadline and low.pump() > 0:
+        pass
     save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
     log.info("low learner stopping at %d updates; counters %s", low.updates_low, dict(low.counters))
     metrics.close()

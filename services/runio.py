@@ -156,3 +156,18 @@ def read_metrics(path: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError:
             continue  # a torn last line of a killed process
     return out
+
+
+def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
+    """Each component's updates per env step over the run, over its configured ratio (1.0 = exact), from the
+    newest checkpoint: low, V and π_h over the train phase, RND over every step (SPEC §3.11). The low count
+    is the low learner's own (``low/checkpoints``) in a split run."""
+    state = json.loads((find_checkpoint(run_dir) / "state.json").read_text())
+    if (run_dir / "low" / "checkpoints").exists():
+        low = json.loads((find_checkpoint(run_dir / "low") / "state.json").read_text())
+        state["updates"]["low"] = low["updates_low"]
+    trained = max(state["env_steps"] - state["train_start"], 1)
+    u = state["updates"]
+    return {"low": u.get("low", 0) / trained / cfg.utd.low, "v": u.get("v", 0) / trained / cfg.value.utd,
+            "rnd": u.get("rnd", 0) / state["env_steps"] / cfg.rnd.utd,
+            "high": u.get("high", 0) / trained * cfg.task.c}

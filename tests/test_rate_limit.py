@@ -19,9 +19,11 @@ import pytest
 import yaml
 
 from lesc_core import wire
+from lesc_core.config import RunConfig
 from lesc_core.learner import Learner
 from lesc_core.transport import InMemoryTransport
 from services.cluster import ProgressWatch, free_port
+from services.runio import achieved_ratios, load_config_file
 from tests.test_roles import Forwarder, T, make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,6 +119,12 @@ def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path, placem
     assert out["learner"]["phase"] == "done" and out["learner"]["env_steps"] >= 4000
     assert out["learner"]["episodes_train"] >= 2
     assert wire.LearnerStatus.model_validate(out["learner"]).idle_reason == "done"
+    # issue 9: at the budget the learner (and a split low learner) pay what they owe, so each component
+    # ends within 2 % of its configured update ratio
+    cfg = RunConfig.model_validate(load_config_file(tmp_path / "run" / "config.yaml"))
+    ratios = achieved_ratios(tmp_path / "run", cfg)
+    for key in ("low", "v", "rnd"):
+        assert ratios[key] == pytest.approx(1.0, abs=0.02), (key, ratios)
 
 
 
