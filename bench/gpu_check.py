@@ -4,7 +4,10 @@
     python bench/gpu_check.py --device cpu --updates 300       # the same path on the CPU
 
 Runs the real update of each component at the Ant's shapes and the paper's batch sizes, after a warm-up,
-and checks that every parameter stays finite and on the device. Writes bench/results/gpu_check_<device>.json.
+and checks that every parameter stays finite and on the device; then the low SAC through autograd
+(``analytic_grads=False``) for the rate, and 20 updates each way from one state to check that the
+hand-derived gradients of ``lesc_core.grads`` give autograd's result on this device too.
+Writes bench/results/gpu_check_<device>.json.
 """
 
 from __future__ import annotations
@@ -56,6 +59,23 @@ def timed(name: str, step: Callable[[], object], n: int, device: str) -> dict[st
     return {"updates_per_s": rate, "updates": n}
 
 
+def analytic_matches_autograd(cfg: object, D: int, A: int, replay: EpisodeReplay) -> float:
+    """20 low-SAC updates from one seed with the hand-derived gradients and through autograd, same
+    batches: the largest parameter difference (asserted below 1e-3; ≈ 1e-6 on a CPU)."""
+    box = np.ones(A, np.float32)
+    fast, slow = low_sac(cfg, D, -box, box), low_sac(cfg, D, -box, box)  # type: ignore[arg-type]
+    slow.config.analytic_grads = False
+    for i in range(20):
+        batch = replay.sample_low(128, np.random.default_rng(i))
+        fast.update(batch, stats=False)
+        slow.update(batch, stats=False)
+    a, b = fast.state_dict(), slow.state_dict()
+    worst = max(float((a[k].float() - b[k].float()).abs().max()) for k in b if b[k].is_floating_point())
+    print(f"analytic vs autograd after 20 updates: max |Δ| {worst:.2e}")
+    assert worst < 1e-3, worst
+    return worst
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
@@ -83,6 +103,11 @@ def main() -> None:
     out["phi"] = timed("φ", lambda: phi.train_steps(1, replay, gen), args.updates, args.device)
     out["rnd"] = timed("RND", lambda: rnd.step(replay, gen), args.updates, args.device)
     out["value"] = timed("V", lambda: value.step(replay, gen), args.updates, args.device)
+    via_autograd = low_sac(cfg, D, -box, box)
+    via_autograd.config.analytic_grads = False
+    out["low_sac_autograd"] = timed("low SAC ag", lambda: via_autograd.update(
+        replay.sample_low(cfg.low.batch_size, gen), stats=False), args.updates, args.device)
+    out["analytic_vs_autograd_max_abs_diff"] = analytic_matches_autograd(cfg, D, A, replay)
     for name, mod in (("low", low.critic), ("high", high.actor), ("phi", phi.net), ("rnd", rnd.predictor),
                       ("value", value.net)):
         for p in mod.parameters():
