@@ -76,12 +76,17 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console)
         time.sleep(5)
 
 
+def _has_eval(run_dir: Path) -> bool:
+    metrics = run_dir / "metrics.jsonl"
+    return metrics.exists() and any("eval_success_rate" in e for e in read_metrics(metrics))
+
+
 def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
     out = ROOT / "bench" / "results"
     out.mkdir(parents=True, exist_ok=True)
     for group in dict.fromkeys(r["group"] for r in plan):
-        rows = [r for r in plan if r["group"] == group and (root / r["dir"] / "metrics.jsonl").exists()]
-        if not rows:
+        rows = [r for r in plan if r["group"] == group and _has_eval(root / r["dir"])]
+        if not rows:  # a run reported only once it has an evaluation
             continue
         dirs = [root / r["dir"] for r in rows]
         plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv")
