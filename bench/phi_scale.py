@@ -1,0 +1,76 @@
+"""How φ's scale compares with the maze's: φ-units per metre over k steps, and φ's spread (issues 8, 11).
+
+    .venv/bin/python bench/phi_scale.py --run-dir ~/lesc-runs/long/PointMaze-v0-lesc-s0 [--checkpoint ckpt-000300000]
+
+Reads the committed φ and the replay buffer of one checkpoint (saved with ``--save-buffer``), draws
+``--pairs`` (s_t, s_{t+k}) from stored episodes and prints the median ‖Δφ‖, the median ‖Δxy‖ and the median
+ratio (pairs that moved ≥ 5 cm), for k = 1, c/4 and c; then the standard deviation of φ and of xy per
+dimension over every 50th stored state. δ, τ, r_g and the ±box of the run are φ-units, so this says what
+they mean in metres. Writes bench/results/phi_scale_<env>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lesc_core.config import RunConfig  # noqa: E402
+from lesc_core.networks import mlp  # noqa: E402
+from services.runio import find_checkpoint, load_config_file  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run-dir", type=Path, required=True)
+    ap.add_argument("--checkpoint", default=None, help="a ckpt-* name (default: the newest valid one)")
+    ap.add_argument("--pairs", type=int, default=4000)
+    args = ap.parse_args()
+    ckpt = args.run_dir / "checkpoints" / args.checkpoint if args.checkpoint else find_checkpoint(args.run_dir)
+    cfg = RunConfig.model_validate(load_config_file(ckpt / "config.json"))
+    tensors = load_file(str(ckpt / "model.safetensors"))
+    buf = np.load(ckpt / "buffer.npz")
+    obs, xy = buf["obs"], buf["xy"]  # (slots, T + 1, D), (slots, T + 1, 2)
+    sd = {k.removeprefix("phi/phi."): v for k, v in tensors.items()
+          if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")}
+    hidden = [sd[f"{i}.weight"].shape[0] for i in range(0, 2 * len(cfg.phi.hidden), 2)]
+    net = mlp([obs.shape[-1], *hidden, 2])
+    net.load_state_dict(sd)
+    rng = np.random.default_rng(0)
+    c = cfg.task.c
+    out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
+                              "delta": cfg.value.delta, "tau": cfg.plan.tau, "r_g": cfg.task.r_g,
+                              "box": cfg.high.action_scale, "c": c, "per_k": {}}
+    with torch.no_grad():
+        for k in sorted({1, max(1, c // 4), c}):
+            s = rng.integers(0, obs.shape[0], args.pairs)
+            t = rng.integers(0, obs.shape[1] - k, args.pairs)
+            phi_0, phi_k = (net(torch.as_tensor(obs[s, t + j])).numpy() for j in (0, k))
+            d_phi = np.linalg.norm(phi_k - phi_0, axis=1)
+            d_xy = np.linalg.norm(xy[s, t + k] - xy[s, t], axis=1)
+            moved = d_xy >= 0.05
+            row = {"median_dphi": float(np.median(d_phi)), "median_dxy_m": float(np.median(d_xy)),
+                   "median_units_per_m": float(np.median(d_phi[moved] / d_xy[moved]))}
+            out["per_k"][str(k)] = row  # type: ignore[index]
+            print(f"k = {k:3d}: median ‖Δφ‖ {row['median_dphi']:.3f}, median ‖Δxy‖ {row['median_dxy_m']:.3f} m, "
+                  f"median {row['median_units_per_m']:.2f} φ-units per metre")
+        states = obs.reshape(-1, obs.shape[-1])[::50]
+        out["phi_std"] = net(torch.as_tensor(states)).numpy().std(0).tolist()
+        out["xy_std_m"] = xy.reshape(-1, 2)[::50].std(0).tolist()
+    print(f"φ std per dimension {np.round(out['phi_std'], 2)}, xy std {np.round(out['xy_std_m'], 2)} m; "
+          f"δ {cfg.value.delta}, τ {cfg.plan.tau}, r_g {cfg.task.r_g}, box ±{cfg.high.action_scale} (φ-units)")
+    dest = ROOT / "bench" / "results" / f"phi_scale_{cfg.env.split('/')[-1]}.json"
+    dest.write_text(json.dumps(out, indent=2))
+    print(f"wrote {dest}")
+
+
+if __name__ == "__main__":
+    main()
