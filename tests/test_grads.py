@@ -10,10 +10,9 @@ import torch
 from lesc_core import grads as G
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
 from lesc_core.networks import mlp
-from lesc_core.replay import EpisodeReplay
+from lesc_core.replay import Episode, EpisodeReplay
 from lesc_core.representation import triplet_loss, triplet_loss_grad
 from lesc_core.sac import LOG_STD_MAX, LOG_STD_MIN, SAC, SACConfig, TwinQ
-from tests.test_components import _episode
 
 LOW = np.array([-1.0, -0.25, -3.0], np.float32)
 HIGH = np.array([1.0, 0.25, 5.0], np.float32)
@@ -190,7 +189,11 @@ def test_analytic_phi_round_follows_autograd(form: str) -> None:
     for _ in range(8):
         p = np.cumsum(rng.normal(0, 0.5, (T + 1, 2)), 0)
         obs = np.concatenate([p, rng.normal(0, 1, (T + 1, D - 2))], 1).astype(np.float32)
-        rb.add(_episode(obs, p, rng.uniform(-1, 1, (T, 2)), np.zeros(2)))
+        rb.add(Episode(obs=obs, xy=p.astype(np.float32), action=rng.uniform(-1, 1, (T, 2)).astype(np.float32),
+                       reward=np.zeros(T, np.float32), success=np.zeros(T, bool),
+                       hl_action=np.zeros((T, 2), np.float32), hl_t0=np.zeros(T, np.int32),
+                       hl_source=np.zeros(T, np.uint8), kind="train", goal=np.zeros(2, np.float32), actor="test",
+                       weights_version=0))
     fast, slow = (PhiLearner(D, c=5, lr=1e-3, form=form, batch_size=16, reg_batch_size=8, seed=2,
                              analytic_grads=flag) for flag in (True, False))
     for lam in (0.0, 0.1):  # round 0 without φ_old, round 1 with the regulariser
