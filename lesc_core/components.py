@@ -23,7 +23,7 @@ from lesc_core.nets import PhiNet, RNDInput, RNDNets, ValueNet
 from lesc_core.nets import batched_numpy as _batched_numpy
 from lesc_core.nets import to_tensor as _to_tensor
 from lesc_core.networks import polyak_update
-from lesc_core.optim import adam_step, grad_step
+from lesc_core.optim import adam_step
 from lesc_core.replay import EpisodeReplay
 from lesc_core.representation import stability_regulariser, triplet_loss, triplet_loss_grad
 
@@ -103,6 +103,7 @@ class PhiLearner(PhiNet):
         self.committed = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self._params = list(self.net.parameters())
+        self._layers = grads.split_mlp(self.net)[1]
         self.phi_old: nn.Module | None = None
         self.rng = np.random.default_rng(seed + 17)
         self.prio = np.ones((0, 0), np.float32)  # (n_slots, T − c + 1) last triplet loss per anchor
@@ -184,7 +185,7 @@ class PhiLearner(PhiNet):
                         old = self.phi_old(x[3 * B :])
                     l_reg = stability_regulariser(out[3 * B :], old)
                     loss = l_tri + self.lam * l_reg
-                grad_step(self.opt, loss)
+                adam_step(self.opt, self._params, torch.autograd.grad(loss, self._params))
             keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
             self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
             tot += (loss.item(), l_tri.item(), l_reg.item())
@@ -203,8 +204,7 @@ class PhiLearner(PhiNet):
         :func:`triplet_loss_grad`, the regulariser λ·mean ½‖φ − φ_old‖² by 2λ(φ − φ_old)/(kR).
         Returns (loss, triplet loss, regulariser, per-triplet losses (B,))."""
         B = self.batch_size
-        layers = grads.split_mlp(self.net)[1]
-        acts = grads.mlp_forward(layers, x)
+        acts = grads.mlp_forward(self._layers, x)
         out = acts[-1]
         kw = {"margin": self.margin} if self.form == "hess" else {"zeta": self.margin}
         per, d_tri = triplet_loss_grad(out[:B], out[B : 2 * B], out[2 * B : 3 * B], form=self.form, **kw)
@@ -215,7 +215,7 @@ class PhiLearner(PhiNet):
             diff = out[3 * B :] - self.phi_old(x[3 * B :])
             l_reg = diff.pow(2).mean()
             d_out[3 * B :] = diff * (2.0 * self.lam / diff.numel())
-        adam_step(self.opt, self._params, grads.mlp_backward(layers, acts[:-1], d_out))
+        adam_step(self.opt, self._params, grads.mlp_backward(self._layers, acts[:-1], d_out))
         return l_tri + self.lam * l_reg, l_tri, l_reg, per
 
     def end_round(self) -> dict[str, float]:
@@ -336,6 +336,7 @@ class RNDLearner(RNDNets):
         self.batch_size, self.analytic_grads = batch_size, analytic_grads
         self.opt = torch.optim.Adam(self.predictor.parameters(), lr=lr, fused=True)
         self._params = list(self.predictor.parameters())
+        self._pre, self._layers = grads.split_mlp(self.predictor)  # once: the modules stay the same objects
         self.updates = 0
 
     def update(self, obs: np.ndarray) -> dict[str, float]:
@@ -345,17 +346,14 @@ class RNDLearner(RNDNets):
         with torch.no_grad():
             y = self.target(x)
             if self.analytic_grads:
-                pre, layers = grads.split_mlp(self.predictor)
-                loss, _, g = grads.mse_grads(layers, pre(x), y)
+                loss, _, g = grads.mse_grads(self._layers, self._pre(x), y)
         if not self.analytic_grads:
             loss = torch.nn.functional.mse_loss(self.predictor(x), y)
+            g = torch.autograd.grad(loss, self._params)
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"rnd_loss": value, "skipped_nonfinite": 1.0}
-        if self.analytic_grads:
-            adam_step(self.opt, self._params, g)
-        else:
-            grad_step(self.opt, loss)
+        adam_step(self.opt, self._params, g)
         self.updates += 1
         return {"rnd_loss": value}
 
@@ -422,6 +420,7 @@ class ValueLearner(ValueNet):
         self.target = copy.deepcopy(self.net).requires_grad_(False)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr, fused=True)  # one kernel per group (issue 9)
         self._params = list(self.net.parameters())
+        self._layers = grads.split_mlp(self.net)[1]
         self.updates = 0
 
     def _v(self, net: nn.Module, obs: torch.Tensor, phi: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
@@ -437,18 +436,16 @@ class ValueLearner(ValueNet):
             v_next = self._v(self.target, nobs, nphi, goal).clamp(self.v_min, 0.0)
             y = ((reached - 1.0) + self.gamma * (1.0 - reached) * v_next).clamp(self.v_min, 0.0)
             if self.analytic_grads:  # the hand-derived gradient of `lesc_core.grads`
-                loss, v, g = grads.mse_grads(grads.split_mlp(self.net)[1], torch.cat([obs, phi, goal], 1), y[:, None])
+                loss, v, g = grads.mse_grads(self._layers, torch.cat([obs, phi, goal], 1), y[:, None])
                 v = v.squeeze(1)
         if not self.analytic_grads:
             v = self._v(self.net, obs, phi, goal)
             loss = torch.nn.functional.mse_loss(v, y)
+            g = torch.autograd.grad(loss, self._params)
         value = loss.item()
         if not math.isfinite(value):  # never step on a non-finite loss (issue 10); the caller counts it
             return {"v_loss": value, "skipped_nonfinite": 1.0}
-        if self.analytic_grads:
-            adam_step(self.opt, self._params, g)
-        else:
-            grad_step(self.opt, loss)
+        adam_step(self.opt, self._params, g)
         polyak_update(self.target, self.net, self.polyak)
         self.updates += 1
         return {"v_loss": value, "v_mean": v.mean().item(), "v_reached": reached.mean().item()}
