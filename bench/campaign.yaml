@@ -50,6 +50,27 @@ runs:
      steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000]}
 
+  # R10 (session 7): π_h takes over after 100 random-subgoal training episodes instead of HESS's 300. With the
+  # 200 pretraining episodes first, 300 left π_h only 50k on-policy steps before the 300k evaluation on Point
+  # Maze; training success jumped from 0.3-0.5 to 0.75-1.0 at the takeover on all three seeds.
+  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 2, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
+  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 0, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
+  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 1, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
+
+  # R10 + R4 (session 7): the same warm-up with the ±8 box and r_g = 8. The evaluator's failures at 300k
+  # (bench/eval_checkpoint.py, /tmp traces in the session-7 note) end with π_h pinned at a box corner
+  # (a_h = (−20, −20)) next to the goal; R3 + R4 together had reached 0.9 at 260k on this seed.
+  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 2, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
+            --set, task.r_g=8]}
+
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
   # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),

@@ -1,0 +1,82 @@
+"""Evaluate a saved checkpoint as the run's evaluator does (SPEC §3.12), optionally with φ from another one.
+
+    python bench/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 [--episodes 50]
+    python bench/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 --phi-from RUN/checkpoints/ckpt-000282000
+
+The second form keeps the checkpoint's π_h and π_l and swaps in the other checkpoint's committed φ: it
+tells whether a drop at an evaluation that follows a φ commit comes from the commit (the policies were
+trained on the previous φ) or from the policies themselves. Same start, goals and seeds as the run's
+evaluator (``evaluator-0``, deterministic π_h and π_l). Prints the success rate and, with ``--out``,
+appends one JSON line per evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from lesc_core.actor import Actor  # noqa: E402
+from lesc_core.config import RunConfig  # noqa: E402
+from lesc_core.learner import Learner  # noqa: E402
+from lesc_core.transport import InMemoryTransport  # noqa: E402
+from services.checkpoints import load_checkpoint, saved_config  # noqa: E402
+
+PHI_COMMITTED = "phi/phi_committed."
+
+
+def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None) -> dict[str, object]:
+    """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``."""
+    saved = saved_config(ckpt)
+    if saved is None:
+        raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
+    cfg = RunConfig.model_validate(saved)
+    torch.set_num_threads(cfg.torch_threads)
+    tensors, state = load_checkpoint(ckpt)
+    if phi_from is not None:
+        other, other_state = load_checkpoint(phi_from)
+        swapped = {k: v for k, v in other.items() if k.startswith(PHI_COMMITTED)}
+        if not swapped:
+            raise SystemExit(f"{phi_from} holds no committed φ")
+        tensors.update(swapped)
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True)
+    learner.load_state_dict(tensors, state, with_buffer=False)
+    blob = learner.pack_bundle("actor")
+    if blob is None:
+        raise SystemExit(f"{ckpt}: the learner has no actor bundle to evaluate (phase {learner.phase})")
+    tx.publish("weights/actor", blob)
+    evaluator = Actor(cfg, tx, "evaluator-0", 99)
+    try:
+        result = evaluator.evaluate(episodes, learner.env_steps)
+    finally:
+        evaluator.close()
+    return {
+        "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
+        "phi_version": state["versions"].get("phi") if phi_from is None else other_state["versions"].get("phi"),
+        "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
+        "steps_mean": sum(result.steps) / len(result.steps),
+        "final_dist_mean": sum(result.final_dist) / len(result.final_dist),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--phi-from", type=Path, default=None, help="take the committed φ from this checkpoint")
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--out", type=Path, default=None, help="append the result as one JSON line")
+    args = parser.parse_args()
+    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from)
+    print(json.dumps(row))
+    if args.out is not None:
+        with args.out.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()
