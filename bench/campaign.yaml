@@ -64,12 +64,29 @@ runs:
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
 
   # R10 + R4 (session 7): the same warm-up with the ±8 box and r_g = 8. The evaluator's failures at 300k
-  # (bench/eval_checkpoint.py, /tmp traces in the session-7 note) end with π_h pinned at a box corner
-  # (a_h = (−20, −20)) next to the goal; R3 + R4 together had reached 0.9 at 260k on this seed.
+  # (`bench/eval_checkpoint.py --trace`) end with π_h pinned at a box corner (a_h = (−20, −20)) next to the
+  # goal; R3 + R4 together had reached 0.9 at 260k on this seed.
   - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8]}
+  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 0, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
+            --set, task.r_g=8]}
+  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 1, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
+            --set, task.r_g=8]}
+
+  # R11 (session 7): π_h with automatic entropy (target −2 in the squashed space) instead of HESS's fixed
+  # α_h = 0.2. With R10 + R4, seed 1 oscillates along the bottom corridor with π_h flipping between the box
+  # corners (−8, 8) and (8, −8) (`bench/eval_checkpoint.py --trace 2` at 249k); a saturated tanh collapses
+  # log π, so a tuned α pulls the mean off the corners, which a fixed 0.2 against −20-per-segment rewards does not.
+  - {group: learn_PointMaze_R11, dir: ab/r11/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 1, steps: 300000, baseline: learn_PointMaze_R10_R4,
+     args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
+            --set, task.r_g=8, --set, high.auto_entropy=true]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept

@@ -7,7 +7,9 @@ The second form keeps the checkpoint's π_h and π_l and swaps in the other chec
 tells whether a drop at an evaluation that follows a φ commit comes from the commit (the policies were
 trained on the previous φ) or from the policies themselves. Same start, goals and seeds as the run's
 evaluator (``evaluator-0``, deterministic π_h and π_l). Prints the success rate and, with ``--out``,
-appends one JSON line per evaluation.
+appends one JSON line per evaluation. ``--trace K`` also prints, for the first K episodes, the xy at every
+high-level decision and the π_h action a_h taken there (where an evaluation goes, and whether π_h sits at a
+corner of its box).
 """
 
 from __future__ import annotations
@@ -29,8 +31,14 @@ from services.checkpoints import load_checkpoint, saved_config  # noqa: E402
 PHI_COMMITTED = "phi/phi_committed."
 
 
-def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None) -> dict[str, object]:
-    """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``."""
+Decision = tuple[int, int, list[float], list[float]]  # (episode, t, xy, a_h)
+
+
+def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
+                        trace: int = 0) -> dict[str, object]:
+    """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``; with
+    ``trace`` > 0 also ``decisions``: (episode, t, xy, a_h) of every high-level decision of the first
+    ``trace`` episodes."""
     saved = saved_config(ckpt)
     if saved is None:
         raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
@@ -51,8 +59,14 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None)
         raise SystemExit(f"{ckpt}: the learner has no actor bundle to evaluate (phase {learner.phase})")
     tx.publish("weights/actor", blob)
     evaluator = Actor(cfg, tx, "evaluator-0", 99)
+    decisions: list[Decision] = []
+
+    def record(j: int, t: int, xy: object, a_h: object) -> None:
+        if j < trace:
+            decisions.append((j, t, [round(float(v), 2) for v in xy], [round(float(v), 2) for v in a_h]))
+
     try:
-        result = evaluator.evaluate(episodes, learner.env_steps)
+        result = evaluator.evaluate(episodes, learner.env_steps, on_decision=record if trace else None)
     finally:
         evaluator.close()
     return {
@@ -61,6 +75,7 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None)
         "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
         "steps_mean": sum(result.steps) / len(result.steps),
         "final_dist_mean": sum(result.final_dist) / len(result.final_dist),
+        "action_scale": cfg.high.action_scale, **({"decisions": decisions} if trace else {}),
     }
 
 
@@ -70,9 +85,14 @@ def main() -> None:
     parser.add_argument("--phi-from", type=Path, default=None, help="take the committed φ from this checkpoint")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--out", type=Path, default=None, help="append the result as one JSON line")
+    parser.add_argument("--trace", type=int, default=0, metavar="K", help="print the decisions of K episodes")
     args = parser.parse_args()
-    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from)
-    print(json.dumps(row))
+    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from, args.trace)
+    for j in range(args.trace):
+        steps = [d for d in row.get("decisions", []) if d[0] == j]
+        print(f"episode {j}: " + " ".join(f"t{t} ({x:.1f},{y:.1f}) a({a:.0f},{b:.0f})"
+                                          for _, t, (x, y), (a, b) in steps))
+    print(json.dumps({k: v for k, v in row.items() if k != "decisions"}))
     if args.out is not None:
         with args.out.open("a") as f:
             f.write(json.dumps(row) + "\n")

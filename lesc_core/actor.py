@@ -403,8 +403,11 @@ class Actor:
         }
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, episodes: int, env_steps: int) -> wire.EvalResult:
-        """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12)."""
+    def evaluate(self, episodes: int, env_steps: int,
+                 on_decision: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None) -> wire.EvalResult:
+        """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12).
+        ``on_decision(episode, t, xy (2,), a_h (2,))`` is called at every high-level decision (tools that
+        trace where an evaluation goes; `bench/eval_checkpoint.py --trace`)."""
         self.refresh()
         env = make_env(self.cfg.env, terminate_on_success=True, **self.cfg.env_kwargs)
         successes, steps, dists = 0, [], []
@@ -420,7 +423,10 @@ class Actor:
                 else:
                     phi_s = self.phi_of(obs)
                     if t % self.c == 0:
-                        subgoal = phi_s + self.hi_pi.act(np.concatenate([obs, goal]), True)
+                        a_h = self.hi_pi.act(np.concatenate([obs, goal]), True)
+                        subgoal = phi_s + a_h
+                        if on_decision is not None:
+                            on_decision(j, t, np.asarray(obs_d["achieved_goal"], np.float32), a_h)
                     action = self.lo_pi.act(low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal), True)
                 obs_d, _r, term, trunc, info = env.step(action)
                 obs = obs_d["observation"].astype(np.float32)

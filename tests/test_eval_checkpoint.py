@@ -25,3 +25,14 @@ def test_final_checkpoint_reproduces_the_final_evaluation(tmp_path: Path) -> Non
     same = evaluate_checkpoint(ckpt, episodes=3, phi_from=ckpt)
     assert same["phi_from"] == str(ckpt)
     assert same["final_dist_mean"] == pytest.approx(row["final_dist_mean"])
+
+
+def test_trace_records_every_high_level_decision(tmp_path: Path) -> None:
+    cfg = make_cfg(steps=400, extra=["eval.episodes=2"])
+    train(tmp_path, cfg)
+    row = evaluate_checkpoint(find_checkpoint(tmp_path, "latest"), episodes=2, trace=1)
+    decisions = row["decisions"]
+    assert decisions and {d[0] for d in decisions} == {0}  # the first episode only
+    assert [d[1] for d in decisions] == list(range(0, len(decisions) * cfg.task.c, cfg.task.c))
+    assert all(max(abs(v) for v in a_h) <= cfg.high.action_scale for *_, a_h in decisions)
+    assert decisions[0][2] != decisions[-1][2] or len(decisions) == 1  # xy is where the robot is, not a constant
