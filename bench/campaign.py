@@ -45,6 +45,16 @@ def load_plan(path: Path) -> list[dict[str, Any]]:
     return runs
 
 
+def select_entries(plan: list[dict[str, Any]], only: list[str]) -> list[dict[str, Any]]:
+    """The entries whose ``dir`` starts with one of ``only`` or whose ``group`` contains one. A dir is matched
+    by prefix, not substring, so ``long/AntMaze-v0-lesc-s0`` does not also pick the ``ab/…`` branches of that
+    run; a selection that matches nothing is an error rather than a silent no-op."""
+    chosen = [r for r in plan if any(r["dir"].startswith(s) or s in r["group"] for s in only)]
+    if not chosen:
+        raise SystemExit(f"--only {' '.join(only)}: no entry's dir starts with, or group contains, these strings")
+    return chosen
+
+
 def progress_of(run_dir: Path) -> tuple[int, str]:
     """(env steps reached, state) of one run directory."""
     m = run_dir / "metrics.jsonl"
@@ -127,13 +137,14 @@ def main() -> None:
     ap.add_argument("--root", type=Path, default=Path.home() / "lesc-runs")
     ap.add_argument("--plan", type=Path, default=DEFAULT_PLAN)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--only", nargs="*", help="only entries whose group or dir contains one of these strings")
+    ap.add_argument("--only", nargs="*", help="only entries whose dir starts with, or whose group contains, one of "
+                    "these strings (e.g. long/AntMaze-v0-lesc-s0, ab/r10/, learn_PointMaze_final)")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--status", action="store_true")
     args = ap.parse_args()
     plan = load_plan(args.plan)
     if args.only:
-        plan = [r for r in plan if any(s in r["group"] or s in r["dir"] for s in args.only)]
+        plan = select_entries(plan, args.only)
     console = Console()
     if args.status:
         console.print(status_table(plan, args.root))
