@@ -122,6 +122,7 @@ class LearnerCore:
         self.base_updates: Counter[str] = Counter()
         self.counters: Counter[str] = Counter()
         self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
+        self.high_stats: dict[str, float] = {}  # the last π_h update's statistics, logged as high_* (not checkpointed)
         self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
         self.pool_ids: deque[str] = deque(maxlen=config.plan.pool_episodes)
         self._pool_blobs: dict[str, bytes] = {}
@@ -504,12 +505,15 @@ class LearnerCore:
         if self.replay.n_train_episodes == 0:
             return
         infos = {key: self._update(key, self._owed(key, max_updates)) for key in self.ratios() if self._ready(key)}
+        if infos.get("high"):
+            self.high_stats = infos["high"]  # π_h's last q_loss / pi_loss / alpha / entropy / q_mean
         key = "flat" if self.flat else "low"
         if infos.get(key) and self.updates[key] % 1000 < max(1, int(cfg.utd.low * self.T)):
             self.emit({"role": "learner", "env_steps": self.env_steps, "updates": sum(self.updates.values()),
                        "p": self.p, "buffer_transitions": len(self.replay),
                        **{f"updates_{k}": v for k, v in self.updates.items()}, **dict(self.counters),
-                       **{f"{key}_{k}": v for k, v in infos[key].items()}})
+                       **{f"{key}_{k}": v for k, v in infos[key].items()},
+                       **{f"high_{k}": v for k, v in self.high_stats.items()}})
 
     def _pay_owed(self) -> None:
         """At the budget: run every update still owed, so each component ends on its configured ratio (a

@@ -36,3 +36,4 @@ def test_trace_records_every_high_level_decision(tmp_path: Path) -> None:
     assert [d[1] for d in decisions] == list(range(0, len(decisions) * cfg.task.c, cfg.task.c))
     assert all(max(abs(v) for v in a_h) <= cfg.high.action_scale for *_, a_h in decisions)
     assert decisions[0][2] != decisions[-1][2] or len(decisions) == 1  # xy is where the robot is, not a constant
+
