@@ -26,8 +26,10 @@ from services.checkpoints import guard_fresh_start, load_checkpoint, resume_chec
 from services.runio import MetricsWriter, write_config
 
 
-class Terminated(Exception):
-    """SIGTERM arrived: the run stops after a final checkpoint."""
+class Terminated(BaseException):
+    """SIGTERM arrived: the run stops after a final checkpoint. A BaseException, like KeyboardInterrupt, so the
+    ``except Exception`` guards that keep a bad message from stopping the learner, planner or actor cannot
+    swallow it (a SIGTERM that landed inside a planner query was once lost that way)."""
 
 
 def _raise_terminated(_signum: int, _frame: Any) -> None:
