@@ -88,6 +88,18 @@ runs:
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8, --set, high.auto_entropy=true]}
 
+  # R12 (session 8): the low level sees g − φ(s) (`low.relative_goal=true`) instead of the absolute g, with the
+  # chosen defaults otherwise. Swapping levels between s2's 282k (eval 1.0) and 300k (0.36) checkpoints
+  # (`bench/eval_checkpoint.py --swap-from ... --swap low|high`, `eval_swap_PointMaze_s2.jsonl`): the 300k π_l
+  # drops the 282k agent to 0.58, the 300k π_h only to 0.88, so the low level moved most; a translation-
+  # invariant goal input should keep π_l's behaviour when φ and the visited region shift.
+  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 2, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true]}
+  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 1, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true]}
+
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
   # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),

@@ -2,14 +2,17 @@
 
     python bench/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 [--episodes 50]
     python bench/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 --phi-from RUN/checkpoints/ckpt-000282000
+    python bench/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 --swap-from RUN/checkpoints/ckpt-000282000 \
+        --swap high
 
 The second form keeps the checkpoint's π_h and π_l and swaps in the other checkpoint's committed φ: it
 tells whether a drop at an evaluation that follows a φ commit comes from the commit (the policies were
-trained on the previous φ) or from the policies themselves. Same start, goals and seeds as the run's
-evaluator (``evaluator-0``, deterministic π_h and π_l). Prints the success rate and, with ``--out``,
-appends one JSON line per evaluation. ``--trace K`` also prints, for the first K episodes, the xy at every
-high-level decision and the π_h action a_h taken there (where an evaluation goes, and whether π_h sits at a
-corner of its box).
+trained on the previous φ) or from the policies themselves. The third swaps any of ``phi``, ``high`` (π_h)
+and ``low`` (π_l): which level's change between two checkpoints moved the success rate. Same start, goals
+and seeds as the run's evaluator (``evaluator-0``, deterministic π_h and π_l). Prints the success rate and,
+with ``--out``, appends one JSON line per evaluation. ``--trace K`` also prints, for the first K episodes,
+the xy at every high-level decision and the π_h action a_h taken there (where an evaluation goes, and
+whether π_h sits at a corner of its box).
 """
 
 from __future__ import annotations
@@ -28,17 +31,23 @@ from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.transport import InMemoryTransport  # noqa: E402
 from services.checkpoints import load_checkpoint, saved_config  # noqa: E402
 
-PHI_COMMITTED = "phi/phi_committed."
+SWAP_PREFIXES = {"phi": "phi/phi_committed.", "high": "high/actor.", "low": "low/actor."}
+"""What each ``--swap`` part takes from the other checkpoint: the tensors the actor bundle packs."""
+PHI_COMMITTED = SWAP_PREFIXES["phi"]
 
 
 Decision = tuple[int, int, list[float], list[float]]  # (episode, t, xy, a_h)
 
 
 def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
-                        trace: int = 0) -> dict[str, object]:
+                        trace: int = 0, swap: tuple[str, ...] = ("phi",)) -> dict[str, object]:
     """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``; with
     ``trace`` > 0 also ``decisions``: (episode, t, xy, a_h) of every high-level decision of the first
-    ``trace`` episodes."""
+    ``trace`` episodes. ``phi_from`` names the checkpoint the ``swap`` parts (keys of
+    :data:`SWAP_PREFIXES`) are taken from."""
+    unknown = set(swap) - set(SWAP_PREFIXES)
+    if unknown:
+        raise SystemExit(f"--swap takes {', '.join(SWAP_PREFIXES)}, not {', '.join(sorted(unknown))}")
     saved = saved_config(ckpt)
     if saved is None:
         raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
@@ -47,10 +56,11 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
     tensors, state = load_checkpoint(ckpt)
     if phi_from is not None:
         other, other_state = load_checkpoint(phi_from)
-        swapped = {k: v for k, v in other.items() if k.startswith(PHI_COMMITTED)}
-        if not swapped:
-            raise SystemExit(f"{phi_from} holds no committed φ")
-        tensors.update(swapped)
+        for part in swap:
+            swapped = {k: v for k, v in other.items() if k.startswith(SWAP_PREFIXES[part])}
+            if not swapped:
+                raise SystemExit(f"{phi_from} holds no {part} tensors ({SWAP_PREFIXES[part]}*)")
+            tensors.update(swapped)
     tx = InMemoryTransport()
     learner = Learner(cfg, tx, serial=True)
     learner.load_state_dict(tensors, state, with_buffer=False)
@@ -71,7 +81,8 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
         evaluator.close()
     return {
         "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
-        "phi_version": state["versions"].get("phi") if phi_from is None else other_state["versions"].get("phi"),
+        "swapped": [] if phi_from is None else list(swap),
+        "phi_version": (other_state if phi_from is not None and "phi" in swap else state)["versions"].get("phi"),
         "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
         "steps_mean": sum(result.steps) / len(result.steps),
         "final_dist_mean": sum(result.final_dist) / len(result.final_dist),
@@ -82,12 +93,15 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("checkpoint", type=Path)
-    parser.add_argument("--phi-from", type=Path, default=None, help="take the committed φ from this checkpoint")
+    parser.add_argument("--phi-from", "--swap-from", dest="phi_from", type=Path, default=None,
+                        help="take the --swap parts (default: the committed φ) from this checkpoint")
+    parser.add_argument("--swap", default="phi", help="comma-separated parts to swap in: phi, high, low")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--out", type=Path, default=None, help="append the result as one JSON line")
     parser.add_argument("--trace", type=int, default=0, metavar="K", help="print the decisions of K episodes")
     args = parser.parse_args()
-    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from, args.trace)
+    swap = tuple(p.strip() for p in args.swap.split(",") if p.strip())
+    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from, args.trace, swap)
     for j in range(args.trace):
         steps = [d for d in row.get("decisions", []) if d[0] == j]
         print(f"episode {j}: " + " ".join(f"t{t} ({x:.1f},{y:.1f}) a({a:.0f},{b:.0f})"

@@ -160,6 +160,8 @@ class PlanConfig(_Section):
     n_candidates: int = Field(1000, ge=1)
     pool_episodes: int = Field(400, ge=1)
     min_pool_episodes: int = Field(10, ge=1)
+    l_sel: Literal["nearest", "farthest_reachable"] = Field(
+        "nearest", description="l_sel on the path: Algorithm 1's node nearest s_t by V, or the last one within τ")
 
 
 class ExploreConfig(_Section):

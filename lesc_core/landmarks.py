@@ -8,6 +8,7 @@ the value-weighted graph s_t → landmarks → g with the l_sel rule. The planne
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
@@ -82,14 +83,21 @@ class LandmarkChoice:
     reachable: bool
 
 
-def select_landmark(v_from_state: np.ndarray, v_between: np.ndarray, tau: float) -> LandmarkChoice:
+LSelRule = Literal["nearest", "farthest_reachable"]
+"""Which path node becomes l_sel: Algorithm 1's (the node V puts nearest s_t), or the last node on the path
+that V still puts within τ of s_t (a frontier one hop of the τ-graph ahead; not in the paper)."""
+
+
+def select_landmark(v_from_state: np.ndarray, v_between: np.ndarray, tau: float,
+                    rule: LSelRule = "nearest") -> LandmarkChoice:
     """Graph construction, shortest path and the l_sel rule (paper Algorithm 1, lines 6–18).
 
     Nodes 0 … L-1 are the landmarks x_j, node L is the goal g, and s_t is an extra source node.
     Edge weights are w_ij = -V(n_i, φ(n_j)); an edge is kept iff w_ij ≤ τ (lines 8–10). No edges
     enter s_t and none leave g; there are no self loops. Zero weights are real edges. With a
     path K (the nodes after s_t), k_sel = argmin_{k∈K} -V(s_t, φ(k)) (line 17), ties to the
-    earlier node on the path; without one, l_sel = g (line 15).
+    earlier node on the path; without one, l_sel = g (line 15). ``rule="farthest_reachable"`` instead takes
+    the last node K_k on the path with -V(s_t, φ(K_k)) ≤ τ (the nearest one if none is).
 
     Parameters
     ----------
@@ -100,6 +108,8 @@ def select_landmark(v_from_state: np.ndarray, v_between: np.ndarray, tau: float)
         ignored.
     tau : float
         Clip value τ on the -V scale.
+    rule : {"nearest", "farthest_reachable"}
+        The l_sel rule (:data:`LSelRule`).
 
     Returns
     -------
@@ -135,4 +145,9 @@ def select_landmark(v_from_state: np.ndarray, v_between: np.ndarray, tau: float)
         node = int(pred[node])
     path.reverse()
     best = path[int(np.argmax(v_s[path]))]  # first maximum -> earlier node on the path
+    if rule == "farthest_reachable":
+        within = [k for k in path if -v_s[k] <= tau]
+        best = within[-1] if within else best
+    elif rule != "nearest":
+        raise ValueError(f"rule must be 'nearest' or 'farthest_reachable', got {rule!r}")
     return LandmarkChoice(index=int(best), path=tuple(path), reachable=True)

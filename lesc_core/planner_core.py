@@ -22,7 +22,7 @@ from typing import Literal
 
 import numpy as np
 
-from lesc_core.landmarks import farthest_point_sampling, select_landmark
+from lesc_core.landmarks import LSelRule, farthest_point_sampling, select_landmark
 from lesc_core.measures import balance_coefficient, normalize_unit, prospect, select_subgoal
 
 __all__ = ["CandidateSet", "ChosenCandidate", "PathNode", "SubgoalDecision", "plan_subgoal"]
@@ -170,6 +170,7 @@ def plan_subgoal(
     alpha_mode: Literal["state", "fixed"] = "state",
     fixed_alpha: float | None = None,
     want_candidates: bool = False,
+    l_sel_rule: LSelRule = "nearest",
 ) -> SubgoalDecision:
     """One active subgoal choice: Algorithm 1, then Eqs. 4, 6, 7 and 8 (Algorithm 2, lines 8–14).
 
@@ -207,6 +208,8 @@ def plan_subgoal(
         α in [0, 1]; required with ``alpha_mode="fixed"``.
     want_candidates : bool
         Also return the whole candidate set.
+    l_sel_rule : {"nearest", "farthest_reachable"}
+        Which path node is l_sel (:data:`~lesc_core.landmarks.LSelRule`; Algorithm 1's is "nearest").
 
     Returns
     -------
@@ -252,7 +255,7 @@ def plan_subgoal(
     t_graph = time.perf_counter()
 
     # 3. Shortest path and l_sel (Algorithm 1).
-    choice = select_landmark(v_from_state, v_between, tau)
+    choice = select_landmark(v_from_state, v_between, tau, l_sel_rule)
     l_sel = node_phi[choice.index].copy()
     v_sel = float(v_from_state[choice.index])
     path = [

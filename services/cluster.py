@@ -46,6 +46,23 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def wait_for_listener(endpoint: str, timeout: float, poll_s: float = 0.02) -> bool:
+    """Wait until something accepts TCP connections at a ``tcp/`` or ``tls/`` ``HOST:PORT`` endpoint;
+    False after ``timeout`` seconds. A Zenoh client that finds no router retries only after 1, 2, 4 s
+    (its backoff), so a launcher that starts its roles once the router listens saves those seconds,
+    and a test's observer that subscribes then sees every message from the roles' first one on."""
+    host, _, port = endpoint.split("/", 1)[-1].rpartition(":")
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
+                return True
+        except OSError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(poll_s)
+
+
 @dataclass
 class Child:
     name: str
@@ -196,7 +213,9 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
         children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)]), logs / f"actor-{k}.out")
     children["evaluator"] = Child("evaluator", argv("actor", ["--actor-id", "0", "--eval"]), logs / "evaluator.out")
     children["router"].start()
-    time.sleep(0.5)
+    if not wait_for_listener(endpoint, 30.0):  # the roles would still connect later, by Zenoh's backoff
+        print(f"[lesc] the router at {endpoint} does not listen after 30 s; see {children['router'].log}",
+              file=sys.stderr)
     for name, child in children.items():
         if name != "router":
             child.start()

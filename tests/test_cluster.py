@@ -39,7 +39,7 @@ import pytest
 from mcap.reader import make_reader
 
 from lesc_core import wire
-from services.cluster import free_port
+from services.cluster import free_port, wait_for_listener
 from services.zenoh_transport import ZenohTransport
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -168,6 +168,7 @@ class Observer:
         self.status: dict[str, dict[str, Any]] = {}
         self.inserted: list[str] = []  # learner inserts, in order (every insert is published on pool/new)
         self.pool_blob: bytes | None = None
+        self.insert_seqs: set[int] = set()  # the learner's insert counter of each pool/new seen
 
     def pump(self) -> None:
         for m in self._status.poll():  # the test's own bad statuses (test d) arrive here too: skip them
@@ -187,6 +188,7 @@ class Observer:
             except wire.WireError:
                 continue
             self.inserted.append(header.episode)
+            self.insert_seqs.add(header.insert_seq)
             self.pool_blob = self.pool_blob or m.payload
 
     def wait(self, what: str, pred: Callable[[], bool], timeout: float) -> None:
@@ -213,6 +215,11 @@ class Observer:
                 }
                 raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}; statuses {brief}")
             time.sleep(0.1)
+
+    def missed_inserts(self) -> list[int]:
+        """Learner inserts (by their counter) this observer never saw: must stay empty, or comparisons
+        of ``inserted`` with the recordings say nothing about the cluster."""
+        return sorted(set(range(max(self.insert_seqs, default=-1) + 1)) - self.insert_seqs)
 
     def learner(self) -> dict[str, Any]:
         return self.status.get("learner/0", {})
@@ -266,7 +273,10 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
     ]
     out = open(run_dir / "launcher.out", "wb")  # noqa: SIM115 - closed below
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-    obs = Observer("clu", endpoint)  # blocks until the router is up; before any learner insert
+    # subscribe as soon as the router listens, before any role has connected and sent an episode
+    # (opened earlier, the observer's own reconnect backoff of 1, 2, 4 s made it miss the first inserts)
+    assert wait_for_listener(endpoint, 60.0), "the cluster's router never listened"
+    obs = Observer("clu", endpoint)
     c = Cluster(proc, run_dir, "clu", endpoint, obs, time.monotonic())
     try:
         yield c
@@ -526,6 +536,7 @@ def test_b_sigkilled_actor_rejoins_and_its_recording_survives(cluster: Cluster) 
     recorded = set(rec.summaries)
     inserted = {e for e in obs.inserted if e.startswith(f"actor-1-{old_boot}-")}
     assert recorded and inserted
+    assert not obs.missed_inserts(), f"the observer missed learner inserts {obs.missed_inserts()[:10]}"
     # Every episode the learner got (all were finished) is in the recording and vice versa; the
     # only allowed difference is the one episode the kill may have cut between its last batch
     # and its flush (or between its flush and the socket), i.e. the highest index.
@@ -575,7 +586,13 @@ def test_e_sigterm_each_process_flushes_and_accounts(cluster: Cluster) -> None:
         got = {e for e in obs.inserted if e.startswith("actor-")}
         return recorded - killed <= got
 
-    obs.wait("the learner inserting the actors' last episodes", learner_has_all, 30)
+    try:
+        obs.wait("the learner inserting the actors' last episodes", learner_has_all, 30)
+    except AssertionError as exc:
+        missing = sorted(recorded - killed - {e for e in obs.inserted if e.startswith("actor-")})
+        raise AssertionError(f"never inserted: {missing}; missed by the observer: {obs.missed_inserts()[:10]}; "
+                             f"{exc}") from None
+    assert not obs.missed_inserts(), f"the observer missed learner inserts {obs.missed_inserts()[:10]}"
     time.sleep(0.5)
     obs.pump()
     got = {e for e in obs.inserted if e.startswith("actor-")}

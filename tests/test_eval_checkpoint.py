@@ -37,3 +37,24 @@ def test_trace_records_every_high_level_decision(tmp_path: Path) -> None:
     assert all(max(abs(v) for v in a_h) <= cfg.high.action_scale for *_, a_h in decisions)
     assert decisions[0][2] != decisions[-1][2] or len(decisions) == 1  # xy is where the robot is, not a constant
 
+
+
+def test_swap_takes_each_level_from_the_other_checkpoint(tmp_path: Path) -> None:
+    """``--swap high`` / ``low``: the evaluation uses the other run's π_h / π_l, and only those."""
+    cks = []
+    for seed in (0, 1):
+        cfg = make_cfg(steps=400, seed=seed, extra=["eval.episodes=2"])
+        train(tmp_path / f"s{seed}", cfg)
+        cks.append(find_checkpoint(tmp_path / f"s{seed}", "latest"))
+    base = evaluate_checkpoint(cks[0], episodes=2, trace=1)
+    same = evaluate_checkpoint(cks[0], episodes=2, phi_from=cks[0], swap=("high", "low"), trace=1)
+    assert same["decisions"] == base["decisions"] and same["swapped"] == ["high", "low"]
+    high = evaluate_checkpoint(cks[0], episodes=2, phi_from=cks[1], swap=("high",), trace=1)
+    low = evaluate_checkpoint(cks[0], episodes=2, phi_from=cks[1], swap=("low",), trace=1)
+    # the first decision sees the same start state, goal and φ: only a swapped π_h changes its action,
+    # and a swapped π_l changes where the robot is at the next decision
+    assert high["decisions"][0][3] != base["decisions"][0][3]
+    assert low["decisions"][0][3] == base["decisions"][0][3]
+    assert low["decisions"][1][2] != base["decisions"][1][2]
+    with pytest.raises(SystemExit, match="--swap takes"):
+        evaluate_checkpoint(cks[0], episodes=1, phi_from=cks[1], swap=("critic",))

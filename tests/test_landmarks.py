@@ -174,3 +174,32 @@ def test_shortest_path_is_exact():
     choice = select_landmark(v_s, v_b, TAU)
     assert choice.path == (1, 2, 3)
     assert choice.index == 1
+
+
+def test_farthest_reachable_takes_the_last_path_node_within_tau():
+    # s -> 0 -> 1 -> 2 -> g along a chain; V(s, ·) says 0 and 1 are within τ, 2 and g are not
+    v_s = np.array([-5.0, -30.0, -60.0, -90.0, -95.0])
+    v_b = np.full((5, 5), CUT)
+    for i in range(4):
+        v_b[i, i + 1] = -10.0
+    nearest = select_landmark(v_s, v_b, TAU)
+    far = select_landmark(v_s, v_b, TAU, rule="farthest_reachable")
+    assert nearest.path == far.path == (0, 1, 2, 3, 4)
+    assert nearest.index == 0 and far.index == 1
+    # the goal itself within τ: it is l_sel under both rules' reading of the path
+    v_s[4] = -20.0
+    assert select_landmark(v_s, v_b, TAU, rule="farthest_reachable").index == 4
+    with pytest.raises(ValueError, match="rule"):
+        select_landmark(v_s, v_b, TAU, rule="farthest")  # type: ignore[arg-type]
+
+
+def test_farthest_reachable_random_tables():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        n = int(rng.integers(1, 8))
+        v_s, v_b = -rng.uniform(0.0, 100.0, size=n), -rng.uniform(0.0, 100.0, size=(n, n))
+        near, far = select_landmark(v_s, v_b, TAU), select_landmark(v_s, v_b, TAU, rule="farthest_reachable")
+        assert near.path == far.path and near.reachable == far.reachable
+        if far.reachable:
+            assert -v_s[far.index] <= TAU
+            assert all(-v_s[k] > TAU for k in far.path[far.path.index(far.index) + 1 :])

@@ -1,0 +1,229 @@
+"""Where does the landmark planner send the agent? Offline, from one checkpoint with its buffer (issue 8).
+
+The checkpoint's learner re-offers its pool to a :class:`~lesc_core.planner.Planner` with the checkpoint's
+planner bundle (φ, V, RND), exactly as a resumed run does; then, from ``--decisions`` states (the starts of
+high-level segments of the pool's most recent training episodes), one active choice each (SPEC §3.7–3.9).
+Each decision is made under both l_sel rules (``plan.l_sel``: Algorithm 1's node nearest s_t, and the last
+path node within τ) on the same FPS and candidate draws. Per decision: whether a path was found, its nodes,
+whether l_sel is the goal itself, V(s_t, g), α, and the progress toward the goal *along the maze* (the
+geodesic distance of :class:`Geodesic`, metres) of l_sel and of the chosen candidate: does prospect pull
+the agent along the route to the goal, and how far.
+
+    python bench/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
+        --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from lesc_core.config import RunConfig  # noqa: E402
+from lesc_core.landmarks import LSelRule  # noqa: E402
+from lesc_core.learner import Learner  # noqa: E402
+from lesc_core.planner import Planner  # noqa: E402
+from lesc_core.transport import InMemoryTransport  # noqa: E402
+from services.checkpoints import find_checkpoint, load_checkpoint, saved_config  # noqa: E402
+
+
+def load_planner(ckpt: Path) -> tuple[RunConfig, Learner, Planner]:
+    """The checkpoint's learner (with its buffer) and a planner holding its bundle and pool."""
+    saved = saved_config(ckpt)
+    if saved is None:
+        raise SystemExit(f"{ckpt} has no config.json")
+    if not (ckpt / "buffer.npz").exists():
+        raise SystemExit(f"{ckpt} has no buffer.npz: the pool is the buffer's recent episodes")
+    cfg = RunConfig.model_validate(saved)
+    tensors, state = load_checkpoint(ckpt)
+    learner = Learner(cfg, InMemoryTransport(), serial=True)
+    learner.replay.load_npz(str(ckpt / "buffer.npz"))
+    learner.load_state_dict(tensors, state, with_buffer=True)
+    planner = Planner(cfg, InMemoryTransport())
+    blob = learner.pack_bundle("planner")
+    if blob is None or not planner.load_weights(blob):
+        raise SystemExit(f"{ckpt}: no planner bundle (phase {learner.phase})")
+    for key, payload in learner.outbox:
+        if key == "pool/new":
+            planner.add_pool_episode(payload)
+    planner.rebuild_caches()
+    return cfg, learner, planner
+
+
+class Geodesic:
+    """Shortest free-space distance to the goal in metres (8-connected grid of ``res`` m over the maze
+    layout), the progress measure for a U-shaped maze, where the straight-line distance misleads."""
+
+    def __init__(self, env_id: str, goal: np.ndarray, res: float = 0.25) -> None:
+        import gymnasium as gym
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        from lesc_core.envs.maze import MazeGeometry
+
+        kw = gym.spec(env_id).kwargs
+        geo, size = MazeGeometry(kw["layout"], kw["cell_size"]), float(kw["cell_size"])
+        x0, y0 = geo.cell_center(0, 0)
+        xs = np.arange(x0 - size / 2, x0 + (geo.n_cols - 0.5) * size, res)
+        ys = np.arange(y0 - size / 2, y0 + (geo.n_rows - 0.5) * size, res)
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.stack([gx.ravel(), gy.ravel()], 1)
+        free = np.array([not geo.is_wall(p) for p in pts])
+        index = np.full(len(pts), -1, np.int64)
+        index[free] = np.arange(int(free.sum()))
+        grid, (H, W) = index.reshape(gx.shape), gx.shape
+        rows: list[np.ndarray] = []
+        cols: list[np.ndarray] = []
+        weights: list[np.ndarray] = []
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each undirected neighbour pair once
+            a = grid[0 : H - di, max(0, -dj) : W - max(0, dj)]
+            b = grid[di:H, max(0, dj) : W - max(0, -dj)]
+            ok = (a >= 0) & (b >= 0)
+            rows.append(a[ok])
+            cols.append(b[ok])
+            weights.append(np.full(int(ok.sum()), res * float(np.hypot(di, dj))))
+        self.pts = pts[free]
+        n = len(self.pts)
+        graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        self.dist = dijkstra(graph.tocsr(), directed=False, indices=self._nearest(goal))
+
+    def _nearest(self, xy: np.ndarray) -> int:
+        return int(np.argmin(np.linalg.norm(self.pts - np.asarray(xy)[None, :2], axis=1)))
+
+    def __call__(self, xy: np.ndarray) -> float:
+        return float(self.dist[self._nearest(xy)])
+
+
+RULES: tuple[LSelRule, ...] = ("nearest", "farthest_reachable")
+
+
+def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
+          rules: tuple[LSelRule, ...] = RULES) -> list[dict[str, Any]]:
+    """From each segment start of the newest training episodes (newest first), one active choice per l_sel
+    rule, every rule on the same FPS and candidate draws."""
+    replay, c = learner.replay, cfg.task.c
+    slots = [int(s) for s in replay.pool_slots(cfg.plan.pool_episodes)][::-1]
+    geo: Geodesic | None = None
+    rows: list[dict[str, Any]] = []
+    for slot in slots:
+        ep = replay.episode(slot)
+        if ep.kind != "train":
+            continue
+        goal = ep.goal.astype(np.float32)
+        geo = geo or Geodesic(cfg.env, goal)
+        for t in range(0, replay.T, c):
+            obs, xy = ep.obs[t], ep.xy[t]
+            rng_state = planner.rng.bit_generator.state
+            for rule in rules:
+                planner.rng.bit_generator.state = rng_state
+                d = planner.decide(obs, goal, l_sel_rule=rule)
+                if d.status != "ok" or d.chosen is None:
+                    rows.append({"rule": rule, "status": d.status})
+                    continue
+                sel_is_goal = not d.path_found or _sel_node(d).kind == "goal"
+                sel_xy = goal if sel_is_goal else planner.pool_xy[_sel_node(d).index]
+                cand_xy = planner.pool_xy[d.chosen.index]
+                rows.append({
+                    "rule": rule, "status": "ok", "t": t, "xy": xy.tolist(), "path_found": bool(d.path_found),
+                    "path_nodes": len(d.path), "l_sel_is_goal": sel_is_goal,
+                    "v_goal": float(planner.value_fn(obs[None], planner.goal_phi(obs, goal)[None])[0]),
+                    "v_sel": d.v_sel, "alpha": d.alpha,
+                    "state_geo_m": geo(xy), "sel_geo_m": geo(sel_xy), "cand_geo_m": geo(cand_xy),
+                    "cand_step_m": float(np.linalg.norm(cand_xy - xy)),
+                })
+            if len(rows) >= decisions * len(rules):
+                return rows
+    return rows
+
+
+def _sel_node(d: Any) -> Any:
+    """The path node l_sel is (its φ equals l_sel)."""
+    return next(n for n in d.path if np.allclose(n.phi, d.l_sel))
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per rule: path found, l_sel = g, V(s_t, g), α, and the geodesic progress (metres toward the goal
+    along the maze) of l_sel and of the chosen candidate, with the share of choices that gain ground."""
+    out: dict[str, Any] = {}
+    for rule in dict.fromkeys(r["rule"] for r in rows):
+        ok = [r for r in rows if r["rule"] == rule and r["status"] == "ok"]
+
+        def mean(vals: list[float]) -> float:
+            return float(np.mean(vals)) if vals else float("nan")
+
+        out[rule] = {
+            "decisions": sum(r["rule"] == rule for r in rows), "ok": len(ok),
+            "path_found": mean([r["path_found"] for r in ok]), "l_sel_is_goal": mean([r["l_sel_is_goal"] for r in ok]),
+            "path_nodes_mean": mean([r["path_nodes"] for r in ok]), "v_goal_mean": mean([r["v_goal"] for r in ok]),
+            "alpha_mean": mean([r["alpha"] for r in ok]), "state_geo_m": mean([r["state_geo_m"] for r in ok]),
+            "sel_progress_m": mean([r["state_geo_m"] - r["sel_geo_m"] for r in ok]),
+            "cand_progress_m": mean([r["state_geo_m"] - r["cand_geo_m"] for r in ok]),
+            "cand_gains_ground": mean([r["cand_geo_m"] < r["state_geo_m"] for r in ok]),
+            "cand_step_m": mean([r["cand_step_m"] for r in ok]),
+        }
+    return out
+
+
+def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path) -> None:
+    """The pool in xy, and one decision from the start of the newest training episode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    slot = next(int(s) for s in learner.replay.pool_slots(cfg.plan.pool_episodes)[::-1]
+                if learner.replay.episode(int(s)).kind == "train")
+    ep = learner.replay.episode(slot)
+    d = planner.decide(ep.obs[0], ep.goal.astype(np.float32))
+    fig, ax = plt.subplots(figsize=(6, 6))
+    xy = planner.pool_xy
+    ax.scatter(xy[:, 0], xy[:, 1], s=1, c="0.8", label="pool")
+    lm = planner.pool_xy[d.landmark_index]
+    ax.scatter(lm[:, 0], lm[:, 1], s=12, c="tab:blue", label=f"{len(lm)} landmarks (FPS in φ)")
+    path_xy = [ep.goal if n.kind == "goal" else planner.pool_xy[n.index] for n in d.path]
+    if path_xy:
+        pts = np.array([ep.xy[0], *path_xy])
+        ax.plot(pts[:, 0], pts[:, 1], "-o", c="tab:orange", ms=4, label="shortest path")
+    ax.scatter(*ep.goal, marker="*", s=200, c="tab:red", label="goal")
+    ax.scatter(*ep.xy[0], marker="s", s=60, c="k", label="s_t (start)")
+    if d.chosen is not None:
+        ax.scatter(*planner.pool_xy[d.chosen.index], marker="x", s=80, c="tab:green", label="chosen candidate")
+    ax.set_title(f"{cfg.env} at {learner.env_steps:,} steps: α = {d.alpha:.2f}, path {d.path_found}")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7, loc="best")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run-dir", type=Path, required=True)
+    ap.add_argument("--checkpoint", default="latest", help="latest, or a checkpoint name inside the run")
+    ap.add_argument("--decisions", type=int, default=500)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--png", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    which = args.checkpoint if args.checkpoint == "latest" else str(args.run_dir / "checkpoints" / args.checkpoint)
+    ckpt = find_checkpoint(args.run_dir, which)
+    cfg, learner, planner = load_planner(ckpt)
+    rows = probe(cfg, learner, planner, args.decisions)
+    summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
+               "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows)}
+    print(json.dumps(summary, indent=1))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({**summary, "rows": rows}, indent=1) + "\n")
+    if args.png is not None:
+        plot(planner, learner, cfg, args.png)
+
+
+if __name__ == "__main__":
+    main()

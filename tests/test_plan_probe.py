@@ -1,0 +1,38 @@
+"""bench/plan_probe.py: the geodesic progress measure and a probe of a real checkpoint with its buffer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.plan_probe import RULES, Geodesic, load_planner, probe, summarise
+from services.runio import find_checkpoint
+from tests.test_trainer import make_cfg, train
+
+
+def test_geodesic_follows_the_u_not_the_straight_line() -> None:
+    goal = np.array([0.0, 8.0])
+    geo = Geodesic("lesc/AntMaze-v0", goal)
+    assert geo(goal) == 0.0
+    # along the U from the goal: top arm, right arm, bottom arm; the start is 8 m away in a straight line
+    along = [geo(np.array(p)) for p in ((4.0, 8.0), (8.0, 8.0), (8.0, 4.0), (8.0, 0.0), (4.0, 0.0), (0.0, 0.0))]
+    assert along == sorted(along) and along[0] == pytest.approx(4.0, abs=0.3)
+    assert along[-1] > 16.0  # around the wall, not through it
+
+
+def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
+    cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
+    train(tmp_path, cfg, save_buffer=True)
+    _, learner, planner = load_planner(find_checkpoint(tmp_path, "latest"))
+    rows = probe(learner.cfg, learner, planner, decisions=6)
+    assert [r["rule"] for r in rows] == list(RULES) * 6
+    summary = summarise(rows)
+    assert set(summary) == set(RULES)
+    for rule in RULES:
+        s = summary[rule]
+        assert s["decisions"] == 6 and 0.0 <= s["path_found"] <= 1.0 and s["state_geo_m"] > 0.0
+    # both rules saw the same draws: the same path verdict, decision by decision
+    ok = [(a, b) for a, b in zip(rows[::2], rows[1::2], strict=True) if a["status"] == b["status"] == "ok"]
+    assert ok and all(a["path_found"] == b["path_found"] and a["path_nodes"] == b["path_nodes"] for a, b in ok)
