@@ -99,6 +99,9 @@ runs:
   - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
+  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+     seed: 0, steps: 300000, baseline: learn_PointMaze_final,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept

@@ -7,7 +7,8 @@ Each decision is made under both l_sel rules (``plan.l_sel``: Algorithm 1's node
 path node within τ) on the same FPS and candidate draws. Per decision: whether a path was found, its nodes,
 whether l_sel is the goal itself, V(s_t, g), α, and the progress toward the goal *along the maze* (the
 geodesic distance of :class:`Geodesic`, metres) of l_sel and of the chosen candidate: does prospect pull
-the agent along the route to the goal, and how far.
+the agent along the route to the goal, and how far. ``segments_by_source`` adds the progress the agent
+actually made over each c-step segment of the newest training episodes, by who chose its subgoal.
 
     python bench/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
         --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
@@ -170,6 +171,23 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, dict[str, float]]:
+    """Geodesic progress over each c-step segment of the newest ``episodes`` training episodes, by who chose
+    the segment's subgoal (π_h, the planner, random): which decisions move the agent along the maze."""
+    from lesc_core.wire import SOURCE_CODES
+
+    replay, c = learner.replay, learner.c
+    names = {v: k for k, v in SOURCE_CODES.items()}
+    gains: dict[str, list[float]] = {}
+    for slot in replay.train_slots()[-episodes:]:
+        ep = replay.episode(int(slot))
+        d = np.array([geo(xy) for xy in ep.xy[::c]] + [geo(ep.xy[-1])])
+        for k, t in enumerate(range(0, replay.T, c)):
+            gains.setdefault(names[int(ep.hl_source[t])], []).append(float(d[k] - d[k + 1]))
+    return {src: {"segments": len(g), "progress_m": float(np.mean(g)), "gains_ground": float(np.mean(np.array(g) > 0))}
+            for src, g in sorted(gains.items())}
+
+
 def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path) -> None:
     """The pool in xy, and one decision from the start of the newest training episode."""
     import matplotlib
@@ -215,8 +233,11 @@ def main() -> None:
     ckpt = find_checkpoint(args.run_dir, which)
     cfg, learner, planner = load_planner(ckpt)
     rows = probe(cfg, learner, planner, args.decisions)
+    goal = next(learner.replay.episode(int(s)).goal for s in learner.replay.pool_slots(1))
+    segments = segment_progress(learner, Geodesic(cfg.env, goal))
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
-               "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows)}
+               "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
+               "segments_by_source": segments}
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.plan_probe import RULES, Geodesic, load_planner, probe, summarise
+from bench.plan_probe import RULES, Geodesic, load_planner, probe, segment_progress, summarise
 from services.runio import find_checkpoint
 from tests.test_trainer import make_cfg, train
 
@@ -36,3 +36,9 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     # both rules saw the same draws: the same path verdict, decision by decision
     ok = [(a, b) for a, b in zip(rows[::2], rows[1::2], strict=True) if a["status"] == b["status"] == "ok"]
     assert ok and all(a["path_found"] == b["path_found"] and a["path_nodes"] == b["path_nodes"] for a, b in ok)
+    # every segment of every training episode is counted once, under the source that chose its subgoal
+    n_train = learner.replay.train_slots().size
+    goal = learner.replay.episode(int(learner.replay.train_slots()[-1])).goal
+    segments = segment_progress(learner, Geodesic(learner.cfg.env, goal), episodes=n_train)
+    assert sum(v["segments"] for v in segments.values()) == n_train * -(-learner.T // learner.c)
+    assert set(segments) <= {"policy", "random", "explore", "fallback", "none"}
