@@ -8,7 +8,8 @@ path node within τ) on the same FPS and candidate draws. Per decision: whether 
 whether l_sel is the goal itself, V(s_t, g), α, and the progress toward the goal *along the maze* (the
 geodesic distance of :class:`Geodesic`, metres) of l_sel and of the chosen candidate: does prospect pull
 the agent along the route to the goal, and how far. ``segments_by_source`` adds the progress the agent
-actually made over each c-step segment of the newest training episodes, by who chose its subgoal.
+actually made over each c-step segment of the newest training episodes, by who chose its subgoal, and
+``reach_by_source`` how close in φ each segment came to its subgoal (the low level's share of the work).
 
     python bench/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
         --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
@@ -188,6 +189,33 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
             for src, g in sorted(gains.items())}
 
 
+def subgoal_reach(learner: Learner, planner: Planner, episodes: int = 200) -> dict[str, dict[str, float]]:
+    """Per subgoal source over the newest ``episodes`` training episodes: the subgoal's distance ‖a‖, how far
+    φ moved in the segment (median, p90), the distance left at its end (median) and the share of segments
+    ending within δ and 2δ of the subgoal, all in the checkpoint's committed φ (its units)."""
+    from lesc_core.wire import SOURCE_CODES
+
+    replay, c, delta = learner.replay, learner.c, learner.cfg.value.delta
+    names = {v: k for k, v in SOURCE_CODES.items()}
+    cols: dict[str, list[tuple[float, float, float]]] = {}
+    for slot in replay.train_slots()[-episodes:]:
+        ep = replay.episode(int(slot))
+        phi = planner.phi.phi_numpy(ep.obs)
+        for t in range(0, replay.T, c):
+            moved, a = phi[min(t + c, replay.T)] - phi[t], ep.hl_action[t]
+            cols.setdefault(names[int(ep.hl_source[t])], []).append(
+                (float(np.linalg.norm(a)), float(np.linalg.norm(moved)), float(np.linalg.norm(moved - a))))
+    out = {}
+    for src, rows in sorted(cols.items()):
+        a, moved, left = np.array(rows).T
+        out[src] = {
+            "segments": len(rows), "a_norm_median": float(np.median(a)), "moved_median": float(np.median(moved)),
+            "moved_p90": float(np.percentile(moved, 90)), "left_median": float(np.median(left)),
+            "within_delta": float(np.mean(left < delta)), "within_2delta": float(np.mean(left < 2 * delta)),
+        }
+    return out
+
+
 def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path) -> None:
     """The pool in xy, and one decision from the start of the newest training episode."""
     import matplotlib
@@ -237,7 +265,7 @@ def main() -> None:
     segments = segment_progress(learner, Geodesic(cfg.env, goal))
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
-               "segments_by_source": segments}
+               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, planner)}
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
