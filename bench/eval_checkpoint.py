@@ -21,6 +21,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -39,6 +40,26 @@ PHI_COMMITTED = SWAP_PREFIXES["phi"]
 Decision = tuple[int, int, list[float], list[float]]  # (episode, t, xy, a_h)
 
 
+def learner_from_checkpoint(ckpt: Path, with_buffer: bool = False, swapped: dict[str, torch.Tensor] | None = None,
+                            tx: InMemoryTransport | None = None) -> tuple[RunConfig, Learner, dict[str, Any]]:
+    """The run's learner restored from ``ckpt`` in this process (serial, in-memory transport): its config,
+    the learner and the checkpoint's state; ``swapped`` tensors replace the checkpoint's before loading and
+    ``with_buffer`` also loads ``buffer.npz`` (the planner pool and the replay)."""
+    saved = saved_config(ckpt)
+    if saved is None:
+        raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
+    if with_buffer and not (ckpt / "buffer.npz").exists():
+        raise SystemExit(f"{ckpt} has no buffer.npz (run with --save-buffer)")
+    cfg = RunConfig.model_validate(saved)
+    tensors, state = load_checkpoint(ckpt)
+    tensors.update(swapped or {})
+    learner = Learner(cfg, tx or InMemoryTransport(), serial=True)
+    if with_buffer:
+        learner.replay.load_npz(str(ckpt / "buffer.npz"))
+    learner.load_state_dict(tensors, state, with_buffer=with_buffer)
+    return cfg, learner, state
+
+
 def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
                         trace: int = 0, swap: tuple[str, ...] = ("phi",)) -> dict[str, object]:
     """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``; with
@@ -48,22 +69,17 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
     unknown = set(swap) - set(SWAP_PREFIXES)
     if unknown:
         raise SystemExit(f"--swap takes {', '.join(SWAP_PREFIXES)}, not {', '.join(sorted(unknown))}")
-    saved = saved_config(ckpt)
-    if saved is None:
-        raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
-    cfg = RunConfig.model_validate(saved)
-    torch.set_num_threads(cfg.torch_threads)
-    tensors, state = load_checkpoint(ckpt)
+    swapped: dict[str, torch.Tensor] = {}
     if phi_from is not None:
         other, other_state = load_checkpoint(phi_from)
         for part in swap:
-            swapped = {k: v for k, v in other.items() if k.startswith(SWAP_PREFIXES[part])}
-            if not swapped:
+            taken = {k: v for k, v in other.items() if k.startswith(SWAP_PREFIXES[part])}
+            if not taken:
                 raise SystemExit(f"{phi_from} holds no {part} tensors ({SWAP_PREFIXES[part]}*)")
-            tensors.update(swapped)
+            swapped.update(taken)
     tx = InMemoryTransport()
-    learner = Learner(cfg, tx, serial=True)
-    learner.load_state_dict(tensors, state, with_buffer=False)
+    cfg, learner, state = learner_from_checkpoint(ckpt, swapped=swapped, tx=tx)
+    torch.set_num_threads(cfg.torch_threads)
     blob = learner.pack_bundle("actor")
     if blob is None:
         raise SystemExit(f"{ckpt}: the learner has no actor bundle to evaluate (phase {learner.phase})")

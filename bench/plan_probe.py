@@ -27,26 +27,18 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.eval_checkpoint import learner_from_checkpoint  # noqa: E402
 from lesc_core.config import RunConfig  # noqa: E402
 from lesc_core.landmarks import LSelRule  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.planner import Planner  # noqa: E402
 from lesc_core.transport import InMemoryTransport  # noqa: E402
-from services.checkpoints import find_checkpoint, load_checkpoint, saved_config  # noqa: E402
+from services.checkpoints import find_checkpoint  # noqa: E402
 
 
 def load_planner(ckpt: Path) -> tuple[RunConfig, Learner, Planner]:
     """The checkpoint's learner (with its buffer) and a planner holding its bundle and pool."""
-    saved = saved_config(ckpt)
-    if saved is None:
-        raise SystemExit(f"{ckpt} has no config.json")
-    if not (ckpt / "buffer.npz").exists():
-        raise SystemExit(f"{ckpt} has no buffer.npz: the pool is the buffer's recent episodes")
-    cfg = RunConfig.model_validate(saved)
-    tensors, state = load_checkpoint(ckpt)
-    learner = Learner(cfg, InMemoryTransport(), serial=True)
-    learner.replay.load_npz(str(ckpt / "buffer.npz"))
-    learner.load_state_dict(tensors, state, with_buffer=True)
+    cfg, learner, _state = learner_from_checkpoint(ckpt, with_buffer=True)
     planner = Planner(cfg, InMemoryTransport())
     blob = learner.pack_bundle("planner")
     if blob is None or not planner.load_weights(blob):
@@ -70,6 +62,8 @@ class Geodesic:
         from lesc_core.envs.maze import MazeGeometry
 
         kw = gym.spec(env_id).kwargs
+        if "layout" not in kw:
+            raise SystemExit(f"{env_id}: not one of lesc's maze layouts; no geodesic distance")
         geo, size = MazeGeometry(kw["layout"], kw["cell_size"]), float(kw["cell_size"])
         x0, y0 = geo.cell_center(0, 0)
         xs = np.arange(x0 - size / 2, x0 + (geo.n_cols - 0.5) * size, res)
@@ -189,7 +183,7 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
             for src, g in sorted(gains.items())}
 
 
-def subgoal_reach(learner: Learner, planner: Planner, episodes: int = 200) -> dict[str, dict[str, float]]:
+def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, float]]:
     """Per subgoal source over the newest ``episodes`` training episodes: the subgoal's distance ‖a‖, how far
     φ moved in the segment (median, p90), the distance left at its end (median) and the share of segments
     ending within δ and 2δ of the subgoal, all in the checkpoint's committed φ (its units)."""
@@ -199,8 +193,7 @@ def subgoal_reach(learner: Learner, planner: Planner, episodes: int = 200) -> di
     names = {v: k for k, v in SOURCE_CODES.items()}
     cols: dict[str, list[tuple[float, float, float]]] = {}
     for slot in replay.train_slots()[-episodes:]:
-        ep = replay.episode(int(slot))
-        phi = planner.phi.phi_numpy(ep.obs)
+        ep, phi = replay.episode(int(slot)), replay.phi[int(slot)]  # the cache of the committed φ
         for t in range(0, replay.T, c):
             moved, a = phi[min(t + c, replay.T)] - phi[t], ep.hl_action[t]
             cols.setdefault(names[int(ep.hl_source[t])], []).append(
@@ -265,7 +258,7 @@ def main() -> None:
     segments = segment_progress(learner, Geodesic(cfg.env, goal))
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
-               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, planner)}
+               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner)}
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -42,6 +42,6 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     segments = segment_progress(learner, Geodesic(learner.cfg.env, goal), episodes=n_train)
     assert sum(v["segments"] for v in segments.values()) == n_train * -(-learner.T // learner.c)
     assert set(segments) <= {"policy", "random", "explore", "fallback", "none"}
-    reach = subgoal_reach(learner, planner, episodes=n_train)
+    reach = subgoal_reach(learner, episodes=n_train)
     assert {k: v["segments"] for k, v in reach.items()} == {k: v["segments"] for k, v in segments.items()}
     assert all(0.0 <= v["within_delta"] <= v["within_2delta"] <= 1.0 for v in reach.values())
