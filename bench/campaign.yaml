@@ -103,6 +103,20 @@ runs:
      seed: 0, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
 
+  # R14 (session 9): prospect only (α = 0, the paper's `prospect-only` ablation, its best variant on Ant Maze U),
+  # alone and with n_cov 40, branched from Ant Maze U s0's 818k checkpoint (kept in archive/); the control is
+  # long/AntMaze-v0-lesc-s0 itself over 818k–868k (same state and seed). Offline on that checkpoint
+  # (`bench/plan_probe.py --variant`, plan_probe_AntMaze_818k.json, 300 decisions on the same draws) the chosen
+  # candidate is +0.26 m along the maze under the defaults (α 0.31), +0.89 m with α = 0 and +2.72 m with
+  # α = 0 and n_cov 40 (no path in 68 % of decisions, so l_sel = g and prospect pulls toward φ(g)).
+  - {group: learn_AntMaze_R14, dir: ab/r14-prospect/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000, args: [--set, eval.every=25000]}
+  - {group: learn_AntMaze_R14, dir: ab/r14-prospect-ncov40/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, task.n_cov=40]}
+
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
   # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),

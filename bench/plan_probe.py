@@ -3,16 +3,19 @@
 The checkpoint's learner re-offers its pool to a :class:`~lesc_core.planner.Planner` with the checkpoint's
 planner bundle (φ, V, RND), exactly as a resumed run does; then, from ``--decisions`` states (the starts of
 high-level segments of the pool's most recent training episodes), one active choice each (SPEC §3.7–3.9).
-Each decision is made under both l_sel rules (``plan.l_sel``: Algorithm 1's node nearest s_t, and the last
-path node within τ) on the same FPS and candidate draws. Per decision: whether a path was found, its nodes,
-whether l_sel is the goal itself, V(s_t, g), α, and the progress toward the goal *along the maze* (the
-geodesic distance of :class:`Geodesic`, metres) of l_sel and of the chosen candidate: does prospect pull
-the agent along the route to the goal, and how far. ``segments_by_source`` adds the progress the agent
-actually made over each c-step segment of the newest training episodes, by who chose its subgoal, and
-``reach_by_source`` how close in φ each segment came to its subgoal (the low level's share of the work).
+Each decision is made under every ``--variant`` (planner settings as ``--set`` items; by default both l_sel
+rules, ``plan.l_sel``: Algorithm 1's node nearest s_t, and the last path node within τ) on the same draws.
+Per decision: whether a path was found, its nodes, whether l_sel is the goal itself, V(s_t, g), α, and the
+progress toward the goal *along the maze* (the geodesic distance of :class:`Geodesic`, metres) of l_sel and
+of the chosen candidate: does prospect pull the agent along the route to the goal, and how far.
+``segments_by_source`` adds the progress the agent actually made over each c-step segment of the newest
+training episodes, by who chose its subgoal, and ``reach_by_source`` how close in φ each segment came to its
+subgoal (the low level's share of the work).
 
     python bench/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
         --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
+    python bench/plan_probe.py --run-dir RUN --variant paper:task.n_cov=100 --variant ncov40:task.n_cov=40 \\
+        --variant alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.eval_checkpoint import learner_from_checkpoint  # noqa: E402
-from lesc_core.config import RunConfig  # noqa: E402
+from lesc_core.config import ConfigError, RunConfig, resolve_config  # noqa: E402
 from lesc_core.landmarks import LSelRule  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.planner import Planner  # noqa: E402
@@ -97,13 +100,30 @@ class Geodesic:
 
 
 RULES: tuple[LSelRule, ...] = ("nearest", "farthest_reachable")
+DEFAULT_VARIANTS: tuple[str, ...] = tuple(f"{rule}:plan.l_sel={rule}" for rule in RULES)
+"""``--variant`` when none is given: the two l_sel rules under the checkpoint's own settings."""
+
+
+def parse_variant(spec: str, cfg: RunConfig) -> tuple[str, RunConfig]:
+    """``"name:key=value,key=value"`` → (name, the checkpoint's config with those ``--set`` overrides), e.g.
+    ``"ncov40:task.n_cov=40"`` or ``"alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0"``."""
+    name, _, sets = spec.partition(":")
+    if not name or not all(ch.isalnum() or ch in "_-" for ch in name):
+        raise SystemExit(f"--variant {spec!r}: expected NAME:key=value[,key=value] with NAME in [A-Za-z0-9_-]")
+    try:
+        return name, resolve_config(cfg.model_dump(mode="json"), [i for i in sets.split(",") if i])
+    except ConfigError as exc:
+        raise SystemExit(f"--variant {spec!r}: {exc}") from None
 
 
 def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
-          rules: tuple[LSelRule, ...] = RULES) -> list[dict[str, Any]]:
-    """From each segment start of the newest training episodes (newest first), one active choice per l_sel
-    rule, every rule on the same FPS and candidate draws."""
+          variants: tuple[str, ...] = DEFAULT_VARIANTS) -> list[dict[str, Any]]:
+    """From each segment start of the newest training episodes (newest first), one active choice per
+    variant (:func:`parse_variant`; by default the two l_sel rules), every variant on the same draws of the
+    planner's generator. A row's ``rule`` is its variant's name."""
     replay, c = learner.replay, cfg.task.c
+    chosen = [parse_variant(v, cfg) for v in variants]
+    own = planner.cfg
     slots = [int(s) for s in replay.pool_slots(cfg.plan.pool_episodes)][::-1]
     geo: Geodesic | None = None
     rows: list[dict[str, Any]] = []
@@ -116,24 +136,28 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
         for t in range(0, replay.T, c):
             obs, xy = ep.obs[t], ep.xy[t]
             rng_state = planner.rng.bit_generator.state
-            for rule in rules:
+            for name, vcfg in chosen:
                 planner.rng.bit_generator.state = rng_state
-                d = planner.decide(obs, goal, l_sel_rule=rule)
+                planner.cfg = vcfg  # decide() reads its settings from here
+                try:
+                    d = planner.decide(obs, goal)
+                finally:
+                    planner.cfg = own
                 if d.status != "ok" or d.chosen is None:
-                    rows.append({"rule": rule, "status": d.status})
+                    rows.append({"rule": name, "status": d.status})
                     continue
                 sel_is_goal = not d.path_found or _sel_node(d).kind == "goal"
                 sel_xy = goal if sel_is_goal else planner.pool_xy[_sel_node(d).index]
                 cand_xy = planner.pool_xy[d.chosen.index]
                 rows.append({
-                    "rule": rule, "status": "ok", "t": t, "xy": xy.tolist(), "path_found": bool(d.path_found),
+                    "rule": name, "status": "ok", "t": t, "xy": xy.tolist(), "path_found": bool(d.path_found),
                     "path_nodes": len(d.path), "l_sel_is_goal": sel_is_goal,
                     "v_goal": float(planner.value_fn(obs[None], planner.goal_phi(obs, goal)[None])[0]),
                     "v_sel": d.v_sel, "alpha": d.alpha,
                     "state_geo_m": geo(xy), "sel_geo_m": geo(sel_xy), "cand_geo_m": geo(cand_xy),
                     "cand_step_m": float(np.linalg.norm(cand_xy - xy)),
                 })
-            if len(rows) >= decisions * len(rules):
+            if len(rows) >= decisions * len(chosen):
                 return rows
     return rows
 
@@ -248,12 +272,15 @@ def main() -> None:
     ap.add_argument("--decisions", type=int, default=500)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
+    ap.add_argument("--variant", action="append", default=None, metavar="NAME:KEY=VALUE[,KEY=VALUE]",
+                    help="planner settings to compare on the same draws (repeatable; default: both l_sel rules), "
+                         "e.g. ncov40:task.n_cov=40 or alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0")
     args = ap.parse_args()
     torch.set_num_threads(1)
     which = args.checkpoint if args.checkpoint == "latest" else str(args.run_dir / "checkpoints" / args.checkpoint)
     ckpt = find_checkpoint(args.run_dir, which)
     cfg, learner, planner = load_planner(ckpt)
-    rows = probe(cfg, learner, planner, args.decisions)
+    rows = probe(cfg, learner, planner, args.decisions, tuple(args.variant or DEFAULT_VARIANTS))
     goal = next(learner.replay.episode(int(s)).goal for s in learner.replay.pool_slots(1))
     segments = segment_progress(learner, Geodesic(cfg.env, goal))
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,

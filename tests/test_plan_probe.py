@@ -7,7 +7,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.plan_probe import RULES, Geodesic, load_planner, probe, segment_progress, subgoal_reach, summarise
+from bench.plan_probe import (
+    RULES,
+    Geodesic,
+    load_planner,
+    parse_variant,
+    probe,
+    segment_progress,
+    subgoal_reach,
+    summarise,
+)
 from services.runio import find_checkpoint
 from tests.test_trainer import make_cfg, train
 
@@ -45,3 +54,20 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     reach = subgoal_reach(learner, episodes=n_train)
     assert {k: v["segments"] for k, v in reach.items()} == {k: v["segments"] for k, v in segments.items()}
     assert all(0.0 <= v["within_delta"] <= v["within_2delta"] <= 1.0 for v in reach.values())
+
+
+def test_variants_change_only_the_settings_they_name(tmp_path: Path) -> None:
+    cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
+    train(tmp_path, cfg, save_buffer=True)
+    _, learner, planner = load_planner(find_checkpoint(tmp_path, "latest"))
+    variants = ("own:", "alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0", "few:task.n_cov=3")
+    rows = probe(learner.cfg, learner, planner, decisions=4, variants=variants)
+    assert [r["rule"] for r in rows] == ["own", "alpha0", "few"] * 4
+    ok = {name: [r for r in rows if r["rule"] == name and r["status"] == "ok"] for name in ("own", "alpha0", "few")}
+    assert ok["alpha0"] and all(r["alpha"] == 0.0 for r in ok["alpha0"])
+    assert all(r["path_nodes"] <= 3 + 1 for r in ok["few"])  # at most the 3 landmarks and the goal
+    assert planner.cfg is not None and planner.cfg.task.n_cov == learner.cfg.task.n_cov  # restored after
+    with pytest.raises(SystemExit, match="task.n_cov"):
+        parse_variant("bad:task.n_cov=0", learner.cfg)
+    with pytest.raises(SystemExit, match="NAME"):
+        parse_variant("no name:task.n_cov=3", learner.cfg)
