@@ -55,18 +55,17 @@ def select_entries(plan: list[dict[str, Any]], only: list[str]) -> list[dict[str
     return chosen
 
 
-def progress_of(run_dir: Path) -> tuple[int, str]:
-    """(env steps reached, state) of one run directory."""
+def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
+    """(env steps reached, state) of one run directory; "finished" only at a budget of at least ``budget``."""
     m = run_dir / "metrics.jsonl"
     if not m.exists():
         return 0, "not started"
-    rows = read_metrics(m)
-    steps = max((int(r.get("env_steps", 0)) for r in rows), default=0)
-    return steps, "finished" if any(r.get("event") == "done" for r in rows) else "unfinished"
+    steps = max((int(r.get("env_steps", 0)) for r in read_metrics(m)), default=0)
+    return steps, "finished" if finished(run_dir, budget) else "unfinished"
 
 
 def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console) -> None:
-    queue = [r for r in plan if not finished(root / r["dir"])]
+    queue = [r for r in plan if not finished(root / r["dir"], int(r["steps"]))]
     running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
     while queue or running:
         while queue and len(running) < jobs:
@@ -75,13 +74,14 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console)
             if run_dir_busy(rd):
                 console.print(f"skip {r['dir']}: another trainer holds its run directory")
                 continue
-            console.print(f"start {r['dir']} ({progress_of(rd)[0]:,} of {r['steps']:,} steps so far)")
+            console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} steps so far)")
             proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
                           int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None)
             running.append((proc, r))
         for proc, r in list(running):
             if proc.poll() is not None:
-                console.print(f"{r['dir']} exited {proc.returncode} at {progress_of(root / r['dir'])[0]:,} steps")
+                reached = progress_of(root / r["dir"], int(r["steps"]))[0]
+                console.print(f"{r['dir']} exited {proc.returncode} at {reached:,} steps")
                 running.remove((proc, r))
         time.sleep(5)
 
@@ -102,11 +102,11 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
         plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv")
         plot_training_diagnostics(dirs, out / f"{group}_diag.png")
         runs = []
-        for d in dirs:
+        for r, d in zip(rows, dirs, strict=True):
             s = summarise(d, 0.8)
             s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
                                                                  "outward_step", "subgoal_reached", "hl_action_norm")}
-            s["state"] = progress_of(d)[1]
+            s["state"] = progress_of(d, int(r["steps"]))[1]
             runs.append(s)
         (out / f"{group}.json").write_text(json.dumps({
             "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
@@ -124,7 +124,7 @@ def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
         table.add_column(col)
     for r in plan:
         rd = root / r["dir"]
-        steps, state = progress_of(rd)
+        steps, state = progress_of(rd, int(r["steps"]))
         evals = [e["eval_success_rate"] for e in read_metrics(rd / "metrics.jsonl")
                  if "eval_success_rate" in e] if (rd / "metrics.jsonl").exists() else []
         table.add_row(r["group"], r["dir"], f"{steps:,}", f"{int(r['steps']):,}", state,

@@ -109,8 +109,10 @@ runs:
   # (`bench/plan_probe.py --variant`, plan_probe_AntMaze_818k.json, 300 decisions on the same draws) the chosen
   # candidate is +0.26 m along the maze under the defaults (α 0.31), +0.89 m with α = 0 and +2.72 m with
   # α = 0 and n_cov 40 (no path in 68 % of decisions, so l_sel = g and prospect pulls toward φ(g)).
+  # The A/B window is 818k–868k (bench/results/learn_AntMaze_R14_ab.json: mean max travel 8.08 m against the
+  # control's 6.82 m); the prospect-only branch then goes on to 1M as the paper's ablation on this seed.
   - {group: learn_AntMaze_R14, dir: ab/r14-prospect/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
-     preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000, args: [--set, eval.every=25000]}
   - {group: learn_AntMaze_R14, dir: ab/r14-prospect-ncov40/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,

@@ -35,9 +35,12 @@ def run_dir_for(root: Path, env: str, preset: str, seed: int) -> Path:
     return root / f"{env.split('/')[-1]}-{preset}-s{seed}"
 
 
-def finished(run_dir: Path) -> bool:
+def finished(run_dir: Path, steps: int) -> bool:
+    """The run ended at a budget of at least ``steps``: a raised budget (the issue's "2M if not solved by 1M")
+    makes a finished run unfinished again, and the next campaign resumes it from its last checkpoint."""
     m = run_dir / "metrics.jsonl"
-    return m.exists() and any(r.get("event") == "done" for r in read_metrics(m))
+    return m.exists() and any(r.get("event") == "done" and int(r.get("env_steps", 0)) >= steps
+                              for r in read_metrics(m))
 
 
 def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
@@ -104,7 +107,7 @@ def main() -> None:
     console = Console()
     if not args.report_only:
         running: list[tuple[subprocess.Popen[bytes], Path]] = []
-        queue = [t for t in todo if not finished(t[2])]
+        queue = [t for t in todo if not finished(t[2], args.max_env_steps)]
         while queue or running:
             while queue and len(running) < args.jobs:
                 p, s, rd = queue.pop(0)

@@ -1,10 +1,15 @@
-"""bench/campaign.py: the committed plan loads, and --only picks entries by dir prefix or group."""
+"""bench/campaign.py: the committed plan loads, --only picks entries by dir prefix or group, and a run is
+finished only at its entry's budget."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
-from bench.campaign import DEFAULT_PLAN, load_plan, select_entries
+from bench.campaign import DEFAULT_PLAN, load_plan, progress_of, select_entries
+from bench.learn import finished
 
 
 def test_committed_plan_loads_with_unique_dirs() -> None:
@@ -22,3 +27,14 @@ def test_only_matches_dirs_by_prefix_and_groups_by_substring() -> None:
     assert {r["group"] for r in select_entries(plan, ["learn_PointMaze_R10_R4"])} == {"learn_PointMaze_R10_R4"}
     with pytest.raises(SystemExit, match="no entry"):
         select_entries(plan, ["AntMaze-v0-lesc-s0"])  # a bare run name is neither a dir prefix nor a group
+
+
+def test_a_raised_budget_makes_a_finished_run_unfinished(tmp_path: Path) -> None:
+    run = tmp_path / "long" / "AntMaze-v0-lesc-s0"
+    assert progress_of(run, 1000) == (0, "not started")
+    run.mkdir(parents=True)
+    rows = [{"role": "actor", "env_steps": 400}, {"role": "learner", "event": "done", "env_steps": 1000}]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert finished(run, 1000) and progress_of(run, 1000) == (1000, "finished")
+    # the issue's "2M if not solved by 1M": the same run under a larger budget resumes
+    assert not finished(run, 2000) and progress_of(run, 2000) == (1000, "unfinished")
