@@ -61,6 +61,7 @@ class Geodesic:
         import gymnasium as gym
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
+        from scipy.spatial import cKDTree
 
         from lesc_core.envs.maze import MazeGeometry
 
@@ -88,6 +89,7 @@ class Geodesic:
             cols.append(b[ok])
             weights.append(np.full(int(ok.sum()), res * float(np.hypot(di, dj))))
         self.pts = pts[free]
+        self._tree = cKDTree(self.pts)
         n = len(self.pts)
         graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
         self.dist = dijkstra(graph.tocsr(), directed=False, indices=self._nearest(goal))
@@ -97,6 +99,10 @@ class Geodesic:
 
     def __call__(self, xy: np.ndarray) -> float:
         return float(self.dist[self._nearest(xy)])
+
+    def many(self, xy: np.ndarray) -> np.ndarray:
+        """The same for each row of ``xy`` (N, 2) at once: (N,)."""
+        return self.dist[self._tree.query(np.asarray(xy, np.float64)[:, :2])[1]]
 
 
 RULES: tuple[LSelRule, ...] = ("nearest", "farthest_reachable")
@@ -190,6 +196,24 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def paired_by_alpha(rows: list[dict[str, Any]], edges: tuple[float, ...] = (0.0, 0.2, 0.4, 1.0001)
+                    ) -> dict[str, dict[str, Any]]:
+    """The decisions binned by the *first* variant's α, and every variant's mean candidate progress (metres
+    along the maze) on the same decisions: where the paper's state-specific α is high, what does each
+    setting do with that state. Only decisions every variant answered are used."""
+    names = list(dict.fromkeys(r["rule"] for r in rows))
+    per = len(names)
+    groups = [rows[i:i + per] for i in range(0, len(rows) - per + 1, per)]
+    groups = [g for g in groups if [r["rule"] for r in g] == names and all(r["status"] == "ok" for r in g)]
+    out: dict[str, dict[str, Any]] = {}
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = [g for g in groups if lo <= g[0]["alpha"] < hi]
+        out[f"{names[0]}_alpha_{lo:g}-{min(hi, 1.0):g}"] = {"decisions": len(sel), **{
+            n: float(np.mean([g[k]["state_geo_m"] - g[k]["cand_geo_m"] for g in sel])) if sel else float("nan")
+            for k, n in enumerate(names)}}
+    return out
+
+
 def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, dict[str, float]]:
     """Geodesic progress over each c-step segment of the newest ``episodes`` training episodes, by who chose
     the segment's subgoal (π_h, the planner, random): which decisions move the agent along the maze."""
@@ -205,6 +229,25 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
             gains.setdefault(names[int(ep.hl_source[t])], []).append(float(d[k] - d[k + 1]))
     return {src: {"segments": len(g), "progress_m": float(np.mean(g)), "gains_ground": float(np.mean(np.array(g) > 0))}
             for src, g in sorted(gains.items())}
+
+
+def episode_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, float]:
+    """How far along the maze each of the newest ``episodes`` training episodes got: its start's geodesic
+    distance to the goal minus the least one it reached (metres; mean, p90, max), and the share that got
+    within 8 m of the goal along the maze (in the U: into the right arm). Euclidean ``max_travel`` cannot
+    tell the arms apart: the goal itself is 8 m from the start."""
+    replay = learner.replay
+    best = []
+    for slot in replay.train_slots()[-episodes:]:
+        ep = replay.episode(int(slot))
+        d = geo.many(ep.xy)
+        best.append((float(d[0] - d.min()), float(d.min())))
+    gain, left = np.array(best).T if best else (np.zeros(0), np.zeros(0))
+    return {"episodes": len(best), "progress_mean_m": float(gain.mean()) if best else float("nan"),
+            "progress_p90_m": float(np.percentile(gain, 90)) if best else float("nan"),
+            "progress_max_m": float(gain.max()) if best else float("nan"),
+            "within_8m_of_goal": float(np.mean(left < 8.0)) if best else float("nan"),
+            "closest_m": float(left.min()) if best else float("nan")}
 
 
 def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, float]]:
@@ -269,7 +312,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run-dir", type=Path, required=True)
     ap.add_argument("--checkpoint", default="latest", help="latest, or a checkpoint name inside the run")
-    ap.add_argument("--decisions", type=int, default=500)
+    ap.add_argument("--decisions", type=int, default=500, help="0: only the segment and episode summaries")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
     ap.add_argument("--variant", action="append", default=None, metavar="NAME:KEY=VALUE[,KEY=VALUE]",
@@ -280,12 +323,16 @@ def main() -> None:
     which = args.checkpoint if args.checkpoint == "latest" else str(args.run_dir / "checkpoints" / args.checkpoint)
     ckpt = find_checkpoint(args.run_dir, which)
     cfg, learner, planner = load_planner(ckpt)
-    rows = probe(cfg, learner, planner, args.decisions, tuple(args.variant or DEFAULT_VARIANTS))
+    rows = probe(cfg, learner, planner, args.decisions, tuple(args.variant or DEFAULT_VARIANTS)) \
+        if args.decisions > 0 else []
     goal = next(learner.replay.episode(int(s)).goal for s in learner.replay.pool_slots(1))
-    segments = segment_progress(learner, Geodesic(cfg.env, goal))
+    geo = Geodesic(cfg.env, goal)
+    segments = segment_progress(learner, geo)
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
-               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner)}
+               "paired_by_alpha": paired_by_alpha(rows),
+               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner),
+               "episode_progress": episode_progress(learner, geo)}
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,9 @@ import pytest
 from bench.plan_probe import (
     RULES,
     Geodesic,
+    episode_progress,
     load_planner,
+    paired_by_alpha,
     parse_variant,
     probe,
     segment_progress,
@@ -71,3 +73,30 @@ def test_variants_change_only_the_settings_they_name(tmp_path: Path) -> None:
         parse_variant("bad:task.n_cov=0", learner.cfg)
     with pytest.raises(SystemExit, match="NAME"):
         parse_variant("no name:task.n_cov=3", learner.cfg)
+
+
+def test_episode_progress_is_measured_along_the_maze(tmp_path: Path) -> None:
+    geo = Geodesic("lesc/AntMaze-v0", np.array([0.0, 8.0]))
+    pts = np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [4.0, 8.0]])
+    assert np.allclose(geo.many(pts), [geo(p) for p in pts])
+    cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
+    train(tmp_path, cfg, save_buffer=True)
+    _, learner, _ = load_planner(find_checkpoint(tmp_path, "latest"))
+    n_train = int(learner.replay.train_slots().size)
+    out = episode_progress(learner, Geodesic(learner.cfg.env, learner.replay.episode(0).goal), episodes=n_train)
+    assert out["episodes"] == n_train
+    assert 0.0 <= out["progress_mean_m"] <= out["progress_p90_m"] <= out["progress_max_m"]
+    assert 0.0 <= out["within_8m_of_goal"] <= 1.0 and out["closest_m"] >= 0.0
+
+
+def test_paired_by_alpha_bins_by_the_first_variants_alpha() -> None:
+    def row(rule: str, alpha: float, gain: float) -> dict[str, object]:
+        return {"rule": rule, "status": "ok", "alpha": alpha, "state_geo_m": 10.0, "cand_geo_m": 10.0 - gain}
+
+    rows = [row("state", 0.1, 0.2), row("fixed", 0.0, 0.3),
+            row("state", 0.9, 0.1), row("fixed", 0.0, 2.0),
+            row("state", 0.7, 0.3), {"rule": "fixed", "status": "no_candidates"}]  # dropped: not answered by all
+    out = paired_by_alpha(rows)
+    assert out["state_alpha_0-0.2"] == {"decisions": 1, "state": pytest.approx(0.2), "fixed": pytest.approx(0.3)}
+    assert out["state_alpha_0.4-1"] == {"decisions": 1, "state": pytest.approx(0.1), "fixed": pytest.approx(2.0)}
+    assert out["state_alpha_0.2-0.4"]["decisions"] == 0
