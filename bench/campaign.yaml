@@ -118,6 +118,14 @@ runs:
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, task.n_cov=40]}
+  # R15 (session 9): prospect only and the planner at every decision (explore.p_fixed = 1), same fork and window.
+  # In the R14 prospect branch π_h's segments (25 % of them at p = 0.73, no success yet) moved the Ant −0.25 m
+  # along the maze each (`plan_probe.py --decisions 0 --episodes 100` on its 868k checkpoint), its exploratory
+  # ones +0.37 m.
+  - {group: learn_AntMaze_R14, dir: ab/r15-prospect-p1/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept

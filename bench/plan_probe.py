@@ -32,6 +32,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.eval_checkpoint import learner_from_checkpoint  # noqa: E402
 from lesc_core.config import ConfigError, RunConfig, resolve_config  # noqa: E402
+from lesc_core.envs import GeodesicField, geometry_of  # noqa: E402
 from lesc_core.landmarks import LSelRule  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.planner import Planner  # noqa: E402
@@ -53,56 +54,12 @@ def load_planner(ckpt: Path) -> tuple[RunConfig, Learner, Planner]:
     return cfg, learner, planner
 
 
-class Geodesic:
-    """Shortest free-space distance to the goal in metres (8-connected grid of ``res`` m over the maze
-    layout), the progress measure for a U-shaped maze, where the straight-line distance misleads."""
+class Geodesic(GeodesicField):
+    """:class:`~lesc_core.envs.GeodesicField` of a registered maze id: the shortest free-space distance to the
+    goal in metres, the progress measure for a U-shaped maze, where the straight-line distance misleads."""
 
-    def __init__(self, env_id: str, goal: np.ndarray, res: float = 0.25) -> None:
-        import gymnasium as gym
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
-        from scipy.spatial import cKDTree
-
-        from lesc_core.envs.maze import MazeGeometry
-
-        kw = gym.spec(env_id).kwargs
-        if "layout" not in kw:
-            raise SystemExit(f"{env_id}: not one of lesc's maze layouts; no geodesic distance")
-        geo, size = MazeGeometry(kw["layout"], kw["cell_size"]), float(kw["cell_size"])
-        x0, y0 = geo.cell_center(0, 0)
-        xs = np.arange(x0 - size / 2, x0 + (geo.n_cols - 0.5) * size, res)
-        ys = np.arange(y0 - size / 2, y0 + (geo.n_rows - 0.5) * size, res)
-        gx, gy = np.meshgrid(xs, ys)
-        pts = np.stack([gx.ravel(), gy.ravel()], 1)
-        free = np.array([not geo.is_wall(p) for p in pts])
-        index = np.full(len(pts), -1, np.int64)
-        index[free] = np.arange(int(free.sum()))
-        grid, (H, W) = index.reshape(gx.shape), gx.shape
-        rows: list[np.ndarray] = []
-        cols: list[np.ndarray] = []
-        weights: list[np.ndarray] = []
-        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each undirected neighbour pair once
-            a = grid[0 : H - di, max(0, -dj) : W - max(0, dj)]
-            b = grid[di:H, max(0, dj) : W - max(0, -dj)]
-            ok = (a >= 0) & (b >= 0)
-            rows.append(a[ok])
-            cols.append(b[ok])
-            weights.append(np.full(int(ok.sum()), res * float(np.hypot(di, dj))))
-        self.pts = pts[free]
-        self._tree = cKDTree(self.pts)
-        n = len(self.pts)
-        graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
-        self.dist = dijkstra(graph.tocsr(), directed=False, indices=self._nearest(goal))
-
-    def _nearest(self, xy: np.ndarray) -> int:
-        return int(np.argmin(np.linalg.norm(self.pts - np.asarray(xy)[None, :2], axis=1)))
-
-    def __call__(self, xy: np.ndarray) -> float:
-        return float(self.dist[self._nearest(xy)])
-
-    def many(self, xy: np.ndarray) -> np.ndarray:
-        """The same for each row of ``xy`` (N, 2) at once: (N,)."""
-        return self.dist[self._tree.query(np.asarray(xy, np.float64)[:, :2])[1]]
+    def __init__(self, env_id: str, goal: np.ndarray, res: float | None = None) -> None:
+        super().__init__(geometry_of(env_id), goal, res)
 
 
 RULES: tuple[LSelRule, ...] = ("nearest", "farthest_reachable")
@@ -203,6 +160,8 @@ def paired_by_alpha(rows: list[dict[str, Any]], edges: tuple[float, ...] = (0.0,
     setting do with that state. Only decisions every variant answered are used."""
     names = list(dict.fromkeys(r["rule"] for r in rows))
     per = len(names)
+    if not per:
+        return {}
     groups = [rows[i:i + per] for i in range(0, len(rows) - per + 1, per)]
     groups = [g for g in groups if [r["rule"] for r in g] == names and all(r["status"] == "ok" for r in g)]
     out: dict[str, dict[str, Any]] = {}
@@ -313,6 +272,7 @@ def main() -> None:
     ap.add_argument("--run-dir", type=Path, required=True)
     ap.add_argument("--checkpoint", default="latest", help="latest, or a checkpoint name inside the run")
     ap.add_argument("--decisions", type=int, default=500, help="0: only the segment and episode summaries")
+    ap.add_argument("--episodes", type=int, default=200, help="newest training episodes the summaries read")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
     ap.add_argument("--variant", action="append", default=None, metavar="NAME:KEY=VALUE[,KEY=VALUE]",
@@ -327,12 +287,12 @@ def main() -> None:
         if args.decisions > 0 else []
     goal = next(learner.replay.episode(int(s)).goal for s in learner.replay.pool_slots(1))
     geo = Geodesic(cfg.env, goal)
-    segments = segment_progress(learner, geo)
+    segments = segment_progress(learner, geo, args.episodes)
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
                "paired_by_alpha": paired_by_alpha(rows),
-               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner),
-               "episode_progress": episode_progress(learner, geo)}
+               "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, args.episodes),
+               "episode_progress": episode_progress(learner, geo, args.episodes)}
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

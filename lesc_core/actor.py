@@ -31,7 +31,7 @@ from lesc_core import bundles as B
 from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
-from lesc_core.envs import env_spec, make_env
+from lesc_core.envs import GeodesicField, env_spec, make_env
 from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP
 from lesc_core.networks import mlp
 from lesc_core.replay import low_level_input
@@ -89,6 +89,7 @@ class Actor:
         self.act_high = self.env.action_space.high.astype(np.float32)
         self.flat = config.algo == "flat"
         self.hl_scale = config.high.action_scale
+        self._geodesic: tuple[tuple[float, ...], GeodesicField | None] | None = None  # (goal, field) cache
         self._weights_sub = transport.subscribe("weights/actor", newest_only=True)
         self._status_sub = transport.subscribe("status/learner/*", newest_only=True)
         self.status: wire.LearnerStatus | None = None
@@ -315,6 +316,8 @@ class Actor:
             if t + 1 - sent_upto == self.cfg.system.batch_steps or t == T - 1:
                 self._send(buf, sent_upto, t + 1, episode, kind, goal, obs, xy, final=t == T - 1)
                 sent_upto = t + 1
+        field = self.geodesic_to(goal)
+        along = field.many(np.concatenate([buf["xy"], xy[None]])) if field is not None else None
         if seg_start and len(seg_end) < len(seg_start):
             seg_end.append(float(np.linalg.norm(self.phi_of(obs) - subgoal)))
         self.episodes_run += 1
@@ -336,6 +339,7 @@ class Actor:
             subgoal_dist_end=float(np.mean(seg_end)) if seg_end else None,
             subgoal_reached=float(np.mean(np.array(seg_end) < self.cfg.value.delta)) if seg_end else None,
             max_travel=max_travel,
+            maze_progress=float(along[0] - along.min()) if along is not None else None,
         )
         self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
         if self.observer:
@@ -344,6 +348,15 @@ class Actor:
                 on_final(episode, T, obs, xy)
             self.observer.on_episode(summary)
         return summary
+
+    def geodesic_to(self, goal: np.ndarray) -> GeodesicField | None:
+        """The env's distance-along-the-maze field to ``goal`` (None for an env without a maze geometry),
+        built once per goal."""
+        key = tuple(float(v) for v in goal[:2])
+        if self._geodesic is None or self._geodesic[0] != key:
+            geometry = getattr(self.env.unwrapped, "geometry", None)
+            self._geodesic = (key, GeodesicField(geometry, goal) if geometry is not None else None)
+        return self._geodesic[1]
 
     def _send(self, buf: dict[str, np.ndarray], lo: int, hi: int, episode: str, kind: str,
               goal: np.ndarray, final_obs: np.ndarray, final_xy: np.ndarray, final: bool) -> None:

@@ -277,8 +277,8 @@ class LearnerCore:
         if s.alpha_mean is not None:
             rec["alpha"] = s.alpha_mean
             rec["landmark_reachable"] = rec["path_found"] = s.landmark_reachable
-        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel", "outward_step",
-                  "hl_action_norm"):
+        for k in ("subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "max_travel", "maze_progress",
+                  "outward_step", "hl_action_norm"):
             if getattr(s, k) is not None:
                 rec[k] = getattr(s, k)
         self.emit(rec)

@@ -280,6 +280,7 @@ class EpisodeSummary(_Model):
     subgoal_dist_end: float | None = None  # mean ‖g − φ(s_t0+c)‖: what the low level left of it
     subgoal_reached: float | None = None  # fraction of segments ending within δ of g
     max_travel: float | None = None  # max ‖xy_t − xy_0‖ (m): how far the episode got from its start
+    maze_progress: float | None = None  # start's distance to g along the maze minus the least reached (m)
     outward_step: float | None = None  # mean over explore decisions of ‖xy_cand − xy_0‖ − ‖xy_t − xy_0‖ (m)
     hl_action_norm: float | None = None  # mean ‖a‖ of π_h's own decisions (box saturation shows here)
 

@@ -5,7 +5,8 @@ Nine panels against env steps, one line per run; episode fields are rolling mean
 training episodes that logged them:
 
 1. training-episode success (the f behind p, SPEC §3.10),
-2. ``max_travel``: how far (m) an episode gets from its start,
+2. ``max_travel`` (solid): how far (m) an episode gets from its start, and ``maze_progress`` (dashed): how far
+   it gets toward the goal *along the maze* (the start's geodesic distance minus the least one reached),
 3. ``subgoal_dist_start`` (dashed) and ``subgoal_dist_end`` (solid): ‖g − φ(s)‖ at a decision and when its
    segment ends; the gap is what the low level achieves,
 4. ``subgoal_reached``: the fraction of segments that end within δ of the subgoal,
@@ -34,8 +35,8 @@ from services.runio import read_metrics  # noqa: E402
 __all__ = ["FIELDS", "commit_diagnostics", "plot_training_diagnostics", "summarize_diagnostics",
            "training_diagnostics"]
 
-FIELDS = ("success", "max_travel", "subgoal_dist_start", "subgoal_dist_end", "subgoal_reached", "path_found",
-          "alpha", "outward_step", "hl_action_norm")
+FIELDS = ("success", "max_travel", "maze_progress", "subgoal_dist_start", "subgoal_dist_end", "subgoal_reached",
+          "path_found", "alpha", "outward_step", "hl_action_norm")
 COMMIT_FIELDS = ("phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")
 
 
@@ -97,7 +98,7 @@ def value_at(run_dir: Path, field: str, env_steps: int, window: int = 50) -> flo
 
 PANELS = (
     ("success", "training-episode success"),
-    ("max_travel", "max ‖xy_t − xy_0‖ per episode (m)"),
+    ("max_travel", "max ‖xy_t − xy_0‖ (—) and progress along the maze (--) per episode (m)"),
     ("subgoal_dist", "‖g − φ(s)‖ at decision (--) and at segment end (—)"),
     ("subgoal_reached", "segments ending within δ of g"),
     ("path_found", "exploratory decisions with a landmark path"),
@@ -120,6 +121,7 @@ def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[s
         color = line.get_color()
         for key in ("max_travel", "subgoal_reached", "path_found", "alpha", "outward_step", "hl_action_norm"):
             axes[key].plot(*diag[key], color=color)
+        axes["max_travel"].plot(*diag["maze_progress"], color=color, linestyle="--", linewidth=0.8)
         axes["subgoal_dist"].plot(*diag["subgoal_dist_start"], color=color, linestyle="--", linewidth=0.8)
         axes["subgoal_dist"].plot(*diag["subgoal_dist_end"], color=color)
         commits = commit_diagnostics(Path(d))

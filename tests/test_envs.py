@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from lesc_core.envs import ENV_SPECS, W_START_CELLS, MazeEnv, MazeGeometry, geometry_of, make_maze_env
+from lesc_core.envs import (
+    ENV_SPECS,
+    W_START_CELLS,
+    GeodesicField,
+    MazeEnv,
+    MazeGeometry,
+    geometry_of,
+    make_maze_env,
+)
 from lesc_core.envs.view import top_down_view
 
 IDS = list(ENV_SPECS)
@@ -306,3 +314,19 @@ def test_envtools_table_and_plots(tmp_path: Path) -> None:
     assert env_table().row_count == len(ENV_SPECS)
     paths = plot_layouts(tmp_path)
     assert len(paths) == len(ENV_SPECS) and all(p.exists() and p.stat().st_size > 1000 for p in paths)
+
+
+def test_geodesic_field_goes_around_walls() -> None:
+    """Along the U from its goal: top arm, right arm, bottom arm; never through the wall between the arms."""
+    geo = geometry_of("lesc/AntMaze-v0")
+    field = GeodesicField(geo, (0.0, 8.0))
+    assert field((0.0, 8.0)) == 0.0
+    route = np.array([(4.0, 8.0), (8.0, 8.0), (8.0, 4.0), (8.0, 0.0), (4.0, 0.0), (0.0, 0.0)])
+    along = field.many(route)
+    assert np.all(np.diff(along) > 0) and along[0] == pytest.approx(4.0, abs=0.3)
+    assert along[-1] > 16.0  # the start is 8 m from the goal in a straight line
+    assert not any(geo.is_wall(p) for p in field.points)
+    # every free point is connected (a finite distance), and the grid follows the cell size
+    assert np.isfinite(field.dist).all()
+    fine = GeodesicField(geometry_of("lesc/AntMazeW-v0"), ENV_SPECS["lesc/AntMazeW-v0"].goal)
+    assert np.min(np.abs(np.diff(np.unique(fine.points[:, 0])))) == pytest.approx(2.0 / 16)

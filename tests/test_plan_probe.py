@@ -96,6 +96,7 @@ def test_paired_by_alpha_bins_by_the_first_variants_alpha() -> None:
     rows = [row("state", 0.1, 0.2), row("fixed", 0.0, 0.3),
             row("state", 0.9, 0.1), row("fixed", 0.0, 2.0),
             row("state", 0.7, 0.3), {"rule": "fixed", "status": "no_candidates"}]  # dropped: not answered by all
+    assert paired_by_alpha([]) == {}
     out = paired_by_alpha(rows)
     assert out["state_alpha_0-0.2"] == {"decisions": 1, "state": pytest.approx(0.2), "fixed": pytest.approx(0.3)}
     assert out["state_alpha_0.4-1"] == {"decisions": 1, "state": pytest.approx(0.1), "fixed": pytest.approx(2.0)}

@@ -120,7 +120,7 @@ def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
 
     rows = [r for r in read_metrics(runs["s1"] / "metrics.jsonl")
             if r.get("role") == "actor" and r.get("kind") == "train"]
-    assert rows and all(r["max_travel"] > 0 and "subgoal_dist_end" in r for r in rows)
+    assert rows and all(r["max_travel"] > 0 and "subgoal_dist_end" in r and r["maze_progress"] >= 0 for r in rows)
     diag = training_diagnostics(runs["s1"], window=2)
     travel = np.array([r["max_travel"] for r in rows])
     steps, rolled = diag["max_travel"]

@@ -367,4 +367,8 @@ def test_actor_falls_back_and_counts_the_reason(planner_kind: str, reason: str) 
     # low-level diagnostics: random subgoals in the ±20 box start ≤ 20√2 away; the Point moved from its start
     assert 0 < line["subgoal_dist_start"] <= 20 * np.sqrt(2) + 1e-4 and line["subgoal_dist_end"] >= 0
     assert 0.0 <= line["subgoal_reached"] <= 1.0 and line["max_travel"] > 0
+    # progress along the maze: the start's geodesic distance minus the least reached, recomputed here
+    field = actor.geodesic_to(learner.replay.episode(0).goal)
+    along = field.many(learner.replay.episode(0).xy)
+    assert line["maze_progress"] == pytest.approx(along[0] - along.min(), abs=1e-6) and line["maze_progress"] >= 0
     assert learner.replay.n_episodes == 1

@@ -22,7 +22,7 @@ import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
 from .layouts import ENV_SPECS, LAYOUTS, W_START_CELLS, MazeEnvSpec
-from .maze import MazeGeometry, build_mjcf, parse_layout
+from .maze import GeodesicField, MazeGeometry, build_mjcf, parse_layout
 from .maze_env import MazeEnv, make_maze_env
 from .robotics import ROBOTICS_SPECS, RoboticsGeometry, RoboticsMazeEnv, RoboticsMazeSpec, robotics_geometry
 from .robots import RobotModel, robot_model
@@ -34,6 +34,7 @@ EnvSpec = MazeEnvSpec
 __all__ = [
     "ENV_SPECS",
     "EnvSpec",
+    "GeodesicField",
     "LAYOUTS",
     "MazeEnv",
     "MazeEnvSpec",

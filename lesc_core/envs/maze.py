@@ -167,6 +167,53 @@ class MazeGeometry:
 BLOCK_MASS = 0.0002
 
 
+class GeodesicField:
+    """Shortest free-space distance (m) from any point to one goal: Dijkstra over an 8-connected grid of
+    points ``res`` apart (default: a 16th of a cell) outside the wall cells. The progress measure of a maze,
+    where the straight line misleads (in the U the goal is 8 m from the start, 18 m along the corridor).
+    Movable blocks count as free.
+
+    ``field(xy)``: one point (2,) → float; ``field.many(xy)``: (N, 2) → (N,), each point snapped to its
+    nearest grid point."""
+
+    def __init__(self, geometry: MazeGeometry, goal: Sequence[float] | np.ndarray, res: float | None = None) -> None:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+        from scipy.spatial import cKDTree
+
+        res = geometry.cell_size / 16 if res is None else float(res)
+        x_min, x_max, y_min, y_max = geometry.extent
+        gx, gy = np.meshgrid(np.arange(x_min + res / 2, x_max, res), np.arange(y_min + res / 2, y_max, res))
+        pts = np.stack([gx.ravel(), gy.ravel()], 1)
+        free = np.array([not geometry.is_wall(q) for q in pts])
+        index = np.full(len(pts), -1, np.int64)
+        index[free] = np.arange(int(free.sum()))
+        grid, (h, w) = index.reshape(gx.shape), gx.shape
+        rows, cols, weights = [], [], []
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):  # each undirected neighbour pair once
+            a = grid[0 : h - di, max(0, -dj) : w - max(0, dj)]
+            b = grid[di:h, max(0, dj) : w - max(0, -dj)]
+            ok = (a >= 0) & (b >= 0)
+            rows.append(a[ok])
+            cols.append(b[ok])
+            weights.append(np.full(int(ok.sum()), res * math.hypot(di, dj)))
+        self.points = pts[free]
+        if not len(self.points):
+            raise ValueError("the maze has no free space")
+        self._tree = cKDTree(self.points)
+        n = len(self.points)
+        graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        goal_index = int(self._tree.query(np.asarray(goal, np.float64)[:2])[1])
+        self.dist: np.ndarray = dijkstra(graph.tocsr(), directed=False, indices=goal_index)
+
+    def __call__(self, xy: Sequence[float] | np.ndarray) -> float:
+        return float(self.many(np.asarray(xy, np.float64)[None, :2])[0])
+
+    def many(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) points → (N,) distances to the goal along the maze."""
+        return self.dist[self._tree.query(np.asarray(xy, np.float64)[:, :2])[1]]
+
+
 def build_mjcf(geom: MazeGeometry, robot: Robot | RobotModel) -> str:
     """The MJCF string of a maze: floor, static wall boxes, robot, then movable blocks.
 
