@@ -190,23 +190,29 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
             for src, g in sorted(gains.items())}
 
 
-def episode_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, float]:
+def episode_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, Any]:
     """How far along the maze each of the newest ``episodes`` training episodes got: its start's geodesic
-    distance to the goal minus the least one it reached (metres; mean, p90, max), and the share that got
-    within 8 m of the goal along the maze (in the U: into the right arm). Euclidean ``max_travel`` cannot
-    tell the arms apart: the goal itself is 8 m from the start."""
+    distance to the goal minus the least one it reached (metres; mean, p90, max), the share that got
+    within 8 m of the goal along the maze (in the U: past the right arm's middle), and where and when the
+    closest approaches were (mean xy, max y, median step). Euclidean ``max_travel`` cannot tell the arms
+    apart: the goal itself is 8 m from the start."""
     replay = learner.replay
-    best = []
+    gain, left, where, when = [], [], [], []
     for slot in replay.train_slots()[-episodes:]:
         ep = replay.episode(int(slot))
         d = geo.many(ep.xy)
-        best.append((float(d[0] - d.min()), float(d.min())))
-    gain, left = np.array(best).T if best else (np.zeros(0), np.zeros(0))
-    return {"episodes": len(best), "progress_mean_m": float(gain.mean()) if best else float("nan"),
-            "progress_p90_m": float(np.percentile(gain, 90)) if best else float("nan"),
-            "progress_max_m": float(gain.max()) if best else float("nan"),
-            "within_8m_of_goal": float(np.mean(left < 8.0)) if best else float("nan"),
-            "closest_m": float(left.min()) if best else float("nan")}
+        k = int(np.argmin(d))
+        gain.append(float(d[0] - d[k]))
+        left.append(float(d[k]))
+        where.append(ep.xy[k])
+        when.append(k)
+    if not gain:
+        return {"episodes": 0}
+    g, xy = np.array(gain), np.array(where)
+    return {"episodes": len(gain), "progress_mean_m": float(g.mean()), "progress_p90_m": float(np.percentile(g, 90)),
+            "progress_max_m": float(g.max()), "within_8m_of_goal": float(np.mean(np.array(left) < 8.0)),
+            "closest_m": float(min(left)), "closest_xy_mean": xy.mean(0).tolist(),
+            "closest_y_max": float(xy[:, 1].max()), "closest_t_median": float(np.median(when))}
 
 
 def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, float]]:
