@@ -126,6 +126,14 @@ runs:
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0]}
+  # R16 (session 9): R15 with l_sel the last path node within τ (`plan.l_sel=farthest_reachable`), which the
+  # state α had undone (session 8); with α = 0 it only moves the prospect target. Offline on R15's 868k
+  # checkpoint (200 decisions, same draws): candidate +2.15 m along the maze (84 % gain) against +1.54 m (67 %).
+  - {group: learn_AntMaze_R14, dir: ab/r16-prospect-p1-far/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable]}
 
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
