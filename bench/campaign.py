@@ -5,9 +5,12 @@
     python bench/campaign.py --root ~/lesc-runs --status          # a table of where each run stands
 
 Each entry of ``bench/campaign.yaml`` is one ``lesc train --serial`` run in ``<root>/<dir>``; finished
-runs (a ``done`` event in ``metrics.jsonl``) are skipped, unfinished ones resume from their newest valid
-checkpoint, which holds the replay buffer. Keep ``--root`` outside the work tree so runs outlive a
-checkout. Every ``group`` is reported as ``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``.
+runs (a ``done`` event at the entry's ``steps`` or later in ``metrics.jsonl``) are skipped, unfinished ones
+resume from their newest valid checkpoint, which holds the replay buffer; raising an entry's ``steps``
+continues a finished run. An entry with ``retired: <reason>`` (an A/B whose run directory is gone, or
+one stopped on purpose) is never started again; its committed results stay. Keep ``--root`` outside the
+work tree so runs outlive a checkout. Every ``group`` is reported as
+``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``.
 """
 
 from __future__ import annotations
@@ -64,8 +67,13 @@ def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
     return steps, "finished" if finished(run_dir, budget) else "unfinished"
 
 
+def pending(plan: list[dict[str, Any]], root: Path) -> list[dict[str, Any]]:
+    """The entries a run would start or resume, in plan order: not retired, not finished at their budget."""
+    return [r for r in plan if not r.get("retired") and not finished(root / r["dir"], int(r["steps"]))]
+
+
 def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console) -> None:
-    queue = [r for r in plan if not finished(root / r["dir"], int(r["steps"]))]
+    queue = pending(plan, root)
     running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
     while queue or running:
         while queue and len(running) < jobs:
@@ -125,6 +133,7 @@ def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
     for r in plan:
         rd = root / r["dir"]
         steps, state = progress_of(rd, int(r["steps"]))
+        state = f"retired: {r['retired']}" if r.get("retired") and state != "finished" else state
         evals = [e["eval_success_rate"] for e in read_metrics(rd / "metrics.jsonl")
                  if "eval_success_rate" in e] if (rd / "metrics.jsonl").exists() else []
         table.add_row(r["group"], r["dir"], f"{steps:,}", f"{int(r['steps']):,}", state,

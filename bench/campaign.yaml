@@ -7,23 +7,28 @@
 
 runs:
   # --- A/B of the spec revisions (same seed as their baselines, 10-episode evals as the baselines had)
-  - {group: learn_AntMaze_R1, dir: ab/r1/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R1, dir: ab/r1/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 250000, eval_episodes: 10, baseline: learn_AntMaze_paperutd,
      args: [--set, eval.every=20000, --set, phi.lam_early=0.001, --set, phi.align_on_commit=false,
             --set, novelty.form=mean]}
-  - {group: learn_AntMaze_R2, dir: ab/r2/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R2, dir: ab/r2/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 250000, eval_episodes: 10, baseline: learn_AntMaze_paperutd,
      args: [--set, eval.every=20000, --set, phi.lam_early=0.001, --set, phi.align_on_commit=false,
             --set, novelty.form=sum, --set, value.delta=3, --set, plan.tau=63, --set, task.n_cov=40]}
-  - {group: learn_PointMaze_s2_R34, dir: ab/r34/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed, run directory removed",
+     group: learn_PointMaze_s2_R34, dir: ab/r34/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
      args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum,
             --set, high.action_scale=8, --set, task.r_g=8]}
   # R3 and R4 apart on Point seed 2 (the R3 + R4 row above: no success by 200k where the baseline had 1.0)
-  - {group: learn_PointMaze_s2_R3, dir: ab/r3/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed, run directory removed",
+     group: learn_PointMaze_s2_R3, dir: ab/r3/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
      args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum]}
-  - {group: learn_PointMaze_s2_R4, dir: ab/r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed, run directory removed",
+     group: learn_PointMaze_s2_R4, dir: ab/r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, eval_episodes: 10, baseline: learn_PointMaze_s2,
      args: [--set, eval.every=10000, --set, utd.profile=default, --set, novelty.form=sum,
             --set, phi.lam_early=0.001, --set, phi.align_on_commit=false, --set, high.action_scale=8,
@@ -31,35 +36,43 @@ runs:
 
   # R8 (RND on xy on the Ant tasks): both rows branch from one checkpoint of the first long Ant run (400k steps,
   # RND on the observation, kept in archive/), the same seed and state; only rnd.input differs. 10-episode evals.
-  - {group: learn_AntMaze_R8, dir: ab/r8-obs/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R8, dir: ab/r8-obs/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=obs]}
-  - {group: learn_AntMaze_R8, dir: ab/r8-xy/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R8, dir: ab/r8-xy/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=xy]}
-  - {group: learn_AntMaze_R8, dir: ab/r8-obsnorm/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R8, dir: ab/r8-obsnorm/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 475000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=obs_norm]}
   # R9 (landmarks from the whole buffer, so the pretraining episodes stay in the pool, and n_cov 100), from the
   # same 400k checkpoint with RND on the observation as in the r8-obs row
-  - {group: learn_AntMaze_R9, dir: ab/r9-pool/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R9, dir: ab/r9-pool/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000, --set, rnd.input=obs, --set, plan.pool_episodes=2000, --set, task.n_cov=100]}
   # R8 + R9 together (the Ant Maze U defaults since session 5), from the same checkpoint
-  - {group: learn_AntMaze_R9, dir: ab/r89/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "results committed, run directory removed",
+     group: learn_AntMaze_R9, dir: ab/r89/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 450000, eval_episodes: 10, fork: archive/AntMaze-v0-lesc-s0-rndobs/checkpoints/ckpt-000400000,
      args: [--set, eval.every=25000]}
 
   # R10 (session 7): π_h takes over after 100 random-subgoal training episodes instead of HESS's 300. With the
   # 200 pretraining episodes first, 300 left π_h only 50k on-policy steps before the 300k evaluation on Point
   # Maze; training success jumped from 0.3-0.5 to 0.75-1.0 at the takeover on all three seeds.
-  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "stopped at 187k (session 7), R10 alone not adopted",
+     group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
-  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "stopped at 132k (session 7), R10 alone not adopted",
+     group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
      seed: 0, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
-  - {group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "stopped at 132k (session 7), R10 alone not adopted",
+     group: learn_PointMaze_R10, dir: ab/r10/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100]}
 
@@ -99,7 +112,8 @@ runs:
   - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
-  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "not run: R12 not adopted on s1 and s2 (session 8)",
+     group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
      seed: 0, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
 
@@ -142,10 +156,12 @@ runs:
   # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, args: [--set, eval.every=25000]}
+  # s0 had no eval success by 1M, so it goes on to 2M as issue 8 asks (session 9)
   - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
-     steps: 1000000, args: [--set, eval.every=25000]}
+     steps: 2000000, args: [--set, eval.every=25000]}
   # issue 11: gymnasium-robotics' PointMaze_UMaze-v3 (see the note at the end)
-  - {group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
+  - {retired: "results committed, run directory removed",
+     group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
      seed: 0, steps: 300000, args: [--set, eval.every=25000]}
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, args: [--set, eval.every=25000]}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.campaign import DEFAULT_PLAN, load_plan, progress_of, select_entries
+from bench.campaign import DEFAULT_PLAN, load_plan, pending, progress_of, select_entries
 from bench.learn import finished
 
 
@@ -38,3 +38,8 @@ def test_a_raised_budget_makes_a_finished_run_unfinished(tmp_path: Path) -> None
     assert finished(run, 1000) and progress_of(run, 1000) == (1000, "finished")
     # the "2M if not solved by 1M": the same run under a larger budget resumes
     assert not finished(run, 2000) and progress_of(run, 2000) == (1000, "unfinished")
+
+    # a retired entry is never started again, whatever its run directory holds
+    plan = [{"dir": "long/AntMaze-v0-lesc-s0", "steps": 2000}, {"dir": "ab/gone", "steps": 10, "retired": "why"},
+            {"dir": "long/new", "steps": 10}]
+    assert [r["dir"] for r in pending(plan, tmp_path)] == ["long/AntMaze-v0-lesc-s0", "long/new"]
