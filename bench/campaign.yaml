@@ -143,6 +143,8 @@ runs:
   # R16 (session 9): R15 with l_sel the last path node within τ (`plan.l_sel=farthest_reachable`), which the
   # state α had undone (session 8); with α = 0 it only moves the prospect target. Offline on R15's 868k
   # checkpoint (200 decisions, same draws): candidate +2.15 m along the maze (84 % gain) against +1.54 m (67 %).
+  # Result (learn_AntMaze_R14_ab.json, plan_probe --decisions 0 --episodes 100 at 868k): episode progress along
+  # the maze 7.11 m (R15 6.89, R14 6.38, s0 before the fork 5.36), subgoals reached 0.33; no success.
   - {group: learn_AntMaze_R14, dir: ab/r16-prospect-p1-far/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
