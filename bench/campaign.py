@@ -30,7 +30,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.learn import finished, launch, summarise  # noqa: E402
+from bench.learn import done_at, finished, launch, summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
@@ -63,8 +63,9 @@ def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
     m = run_dir / "metrics.jsonl"
     if not m.exists():
         return 0, "not started"
-    steps = max((int(r.get("env_steps", 0)) for r in read_metrics(m)), default=0)
-    return steps, "finished" if finished(run_dir, budget) else "unfinished"
+    rows = read_metrics(m)
+    steps = max((int(r.get("env_steps", 0)) for r in rows), default=0)
+    return steps, "finished" if done_at(rows, budget) else "unfinished"
 
 
 def pending(plan: list[dict[str, Any]], root: Path) -> list[dict[str, Any]]:

@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rich.console import Console
@@ -39,8 +40,12 @@ def finished(run_dir: Path, steps: int) -> bool:
     """The run ended at a budget of at least ``steps``: a raised budget (the issue's "2M if not solved by 1M")
     makes a finished run unfinished again, and the next campaign resumes it from its last checkpoint."""
     m = run_dir / "metrics.jsonl"
-    return m.exists() and any(r.get("event") == "done" and int(r.get("env_steps", 0)) >= steps
-                              for r in read_metrics(m))
+    return m.exists() and done_at(read_metrics(m), steps)
+
+
+def done_at(rows: list[dict[str, Any]], steps: int) -> bool:
+    """A ``done`` event at ``steps`` env steps or later among a run's metrics ``rows``."""
+    return any(r.get("event") == "done" and int(r.get("env_steps", 0)) >= steps for r in rows)
 
 
 def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],

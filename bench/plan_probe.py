@@ -183,7 +183,7 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
     gains: dict[str, list[float]] = {}
     for slot in replay.train_slots()[-episodes:]:
         ep = replay.episode(int(slot))
-        d = np.array([geo(xy) for xy in ep.xy[::c]] + [geo(ep.xy[-1])])
+        d = geo.many(np.concatenate([ep.xy[::c], ep.xy[-1:]]))
         for k, t in enumerate(range(0, replay.T, c)):
             gains.setdefault(names[int(ep.hl_source[t])], []).append(float(d[k] - d[k + 1]))
     return {src: {"segments": len(g), "progress_m": float(np.mean(g)), "gains_ground": float(np.mean(np.array(g) > 0))}

@@ -22,7 +22,6 @@ from lesc_core import wire
 from lesc_core.bundles import load_into
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
-from lesc_core.landmarks import LSelRule
 from lesc_core.measures import discounted_novelty
 from lesc_core.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.planner_core import SubgoalDecision, plan_subgoal
@@ -248,9 +247,8 @@ class Planner:
         j = int(np.argmin(np.linalg.norm(self._pool_xy - goal_xy, axis=1)))
         return self._pool_phi[j]
 
-    def decide(self, obs: np.ndarray, goal_xy: np.ndarray, want_candidates: bool = False,
-               l_sel_rule: LSelRule | None = None) -> SubgoalDecision:
-        """One active choice from ``obs`` toward ``goal_xy``; ``l_sel_rule`` overrides ``plan.l_sel`` (tools)."""
+    def decide(self, obs: np.ndarray, goal_xy: np.ndarray, want_candidates: bool = False) -> SubgoalDecision:
+        """One active choice from ``obs`` toward ``goal_xy`` under ``self.cfg`` (its ``plan.l_sel`` rule too)."""
         cfg = self.cfg
         fixed = cfg.explore.alpha_mode == "fixed"
         return plan_subgoal(
@@ -258,7 +256,7 @@ class Planner:
             self.phi.phi_numpy(obs[None])[0], self.value_fn, cfg.plan.tau, n_draw=cfg.plan.n_draw,
             n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g,
             alpha_mode=cfg.explore.alpha_mode, fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
-            want_candidates=want_candidates, l_sel_rule=l_sel_rule or cfg.plan.l_sel,
+            want_candidates=want_candidates, l_sel_rule=cfg.plan.l_sel,
         )
 
     def handle(self, payload: bytes) -> bytes:
