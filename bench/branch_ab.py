@@ -4,7 +4,8 @@
         --runs ab/r8-obs/AntMaze-v0-lesc-s0 ab/r8-xy/AntMaze-v0-lesc-s0 ... --out bench/results/branch_ab.json
 
 For each run, over the training episodes that end inside the window: the mean of every diagnostics field
-(:data:`services.diagnostics.FIELDS`), the 90th percentile and maximum of ``max_travel``, and the
+(:data:`services.diagnostics.FIELDS`), the 90th percentile and maximum of ``max_travel`` and of
+``maze_progress`` (its maximum is the window's frontier along the maze), and the
 evaluations inside the window. Prints a markdown table and writes the JSON.
 """
 
@@ -31,10 +32,11 @@ def summarise_window(run_dir: Path, lo: int, hi: int) -> dict[str, object]:
     for f in FIELDS:
         vals = [float(r[f]) for r in train if r.get(f) is not None]
         out[f] = float(np.mean(vals)) if vals else None
-    travel = np.array([float(r["max_travel"]) for r in train if r.get("max_travel") is not None])
-    if travel.size:
-        out["max_travel_p90"] = float(np.quantile(travel, 0.9))
-        out["max_travel_max"] = float(travel.max())
+    for f in ("max_travel", "maze_progress"):  # the spread, and the frontier (the best episode)
+        vals = np.array([float(r[f]) for r in train if r.get(f) is not None])
+        if vals.size:
+            out[f"{f}_p90"] = float(np.quantile(vals, 0.9))
+            out[f"{f}_max"] = float(vals.max())
     out["evals"] = [[int(r["env_steps"]), float(r["eval_success_rate"])] for r in rows
                     if "eval_success_rate" in r and lo < r["env_steps"] <= hi]
     return out
@@ -49,15 +51,16 @@ def main() -> None:
     args = ap.parse_args()
     lo, hi = args.window
     res = {r: summarise_window(args.root / r, lo, hi) for r in args.runs}
-    cols = ("episodes", "max_travel", "max_travel_p90", "max_travel_max", "outward_step", "subgoal_reached",
-            "path_found", "alpha", "success")
+    cols = ("episodes", "maze_progress", "maze_progress_max", "max_travel", "max_travel_max", "outward_step",
+            "subgoal_reached", "path_found", "alpha", "success")
     lines = ["| run | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for r, s in res.items():
         cells = [f"{s[c]:.2f}" if isinstance(s.get(c), float) else str(s.get(c)) for c in cols]
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"window": [lo, hi], "runs": res, "machine": machine_info()}, indent=2))
+    args.out.write_text(json.dumps({"command": " ".join(["python", "bench/branch_ab.py", *sys.argv[1:]]),
+                                    "window": [lo, hi], "runs": res, "machine": machine_info()}, indent=2))
     print(f"wrote {args.out}")
 
 

@@ -154,6 +154,43 @@ runs:
   # --- long runs with the chosen defaults (R1 mean novelty, R3 λ = 0.1 + alignment, R5 paper UTD, R2 and R8 on
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
   # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),
+  # R17 (session 10): RND on the achieved goal xy (rnd.input=xy) instead of the standardised observation (R8).
+  # Offline on s0's 1.115M buffer (bench/rnd_input.py, bench/results/rnd_input_AntMaze_1115k.json; fresh RNDs,
+  # 20k updates): Spearman(e, visitation density) −0.06 obs_norm, −0.75 xy; e on the pool's farthest 0.1 % along
+  # the maze ×1.07 obs_norm, ×2.70 xy; a pure-novelty choice moves the candidate −0.19 m (obs_norm) or +0.75 m (xy)
+  # along the maze. R8 had chosen obs_norm by Euclidean max travel, which cannot tell the U's arms apart.
+  # Same fork and window as R14–R16; the control is s0 (lesc, obs_norm) over 818k–868k.
+  # Result (bench/results/learn_AntMaze_R17_ab.json): episode progress along the maze 4.26 m (lesc + xy) and
+  # 2.87 m (novelty only + xy) over 818k–868k, 4.14 / 3.50 m over 868k–892.5k, against R16's 7.11 m; mean max
+  # travel 4.95 / 3.34 m against s0's 6.82 m. The branch's own xy RND at 892.5k (rnd_input.py --own,
+  # rnd_input_AntMaze_R17_892k_own.json) scores the U's dead end behind the start 1.19× its pool mean and the
+  # first 4 m ahead 0.78×, so from the start local choices step back. Not adopted; both stopped at 892.5k.
+  - {retired: "stopped at 892.5k (session 10): R17 not adopted",
+     group: learn_AntMaze_R17, dir: ab/r17-xy/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+     steps: 918000, baseline: learn_AntMaze_final, fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, rnd.input=xy]}
+  - {retired: "stopped at 892.5k (session 10): R17 not adopted",
+     group: learn_AntMaze_R17, dir: ab/r17-xy-novelty/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: novelty-only, seed: 0, steps: 918000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, rnd.input=xy]}
+  # R18 (session 10): low-level hindsight relabel (low.relabel = 0.5: half of each low-level batch takes a
+  # subgoal reached later in its segment) on top of R16. bench/route_walk.py on s0's 818k checkpoint: an oracle
+  # route leads the low level only to 11.6 m from the goal (deterministic, lead 2 m), from (8, 4), (8, 8) or
+  # (4, 8) it makes 0.0–0.1 m; 30k more low-level updates on the same buffer: 11.2 m plain, 10.7 m relabelled.
+  # Result over 818k–868k (learn_AntMaze_R18_ab.json): episode progress along the maze 7.69 m (R16 7.11 m), best
+  # episode 9.93 m (8.62 m); the stored training frontier moved from 8.79 m to 7.97 m from the goal (R16: not at
+  # all); the oracle from (8, 2) / (8, 4) now walks 2.98 / 1.41 m (R16's 868k low level 0.99 / 0.32 m;
+  # route_walk_AntMaze_868k_*.json). Run on; R18b is the same on `lesc` itself (state α, adaptive p).
+  - {group: learn_AntMaze_R14, dir: ab/r18-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5]}
+  - {group: learn_AntMaze_R14, dir: ab/r18b-lesc-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc,
+     seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+     fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
+     args: [--set, eval.every=25000, --set, low.relabel=0.5]}
   # 50-episode evaluations every 25k (R6)
   # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
   - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,

@@ -109,6 +109,12 @@ class HighConfig(SACSection):
 class LowConfig(SACSection):
     relative_goal: bool = Field(
         False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (SPEC §3.4)")
+    relabel: float = Field(
+        0.0, ge=0, le=1, description="share of low-level samples whose subgoal is relabelled to a φ(s_k) reached "
+                                     "later in the same segment (R18; HESS: 0)")
+    pretrain_share: float = Field(
+        0.0, ge=0, le=1, description="share of low-level samples drawn from the random-start pretraining episodes, "
+                                     "relabelled the same way (R19; SPEC: 0, they are not SAC data)")
 
 
 class PhiConfig(_Section):

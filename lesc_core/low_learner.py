@@ -155,7 +155,8 @@ class LowLearner:
         n = self.owed()
         info: dict[str, float] = {}
         for i in range(n):
-            batch = self.replay.sample_low(self.cfg.low.batch_size, self.rng, self.cfg.low.relative_goal)
+            batch = self.replay.sample_low(self.cfg.low.batch_size, self.rng, self.cfg.low.relative_goal,
+                                             self.cfg.low.relabel, self.cfg.task.c, self.cfg.low.pretrain_share)
             info = self.low.update(batch, stats=i == n - 1)
             self.updates_low += 1
             if self.updates_low % 1000 == 0:

@@ -132,6 +132,7 @@ class EpisodeReplay:
         filled = np.flatnonzero(self.insert_seq >= 0)
         self._all = filled[np.argsort(self.insert_seq[filled], kind="stable")]  # oldest first
         self._train = self._all[self.kind[self._all] == KINDS.index("train")]
+        self._pretrain = self._all[self.kind[self._all] == KINDS.index("pretrain")]
 
     def __len__(self) -> int:
         """Stored transitions (T per episode)."""
@@ -197,17 +198,35 @@ class EpisodeReplay:
         g_t = φ(s_{hl_t0}) + hl_action (SPEC §3.4). Shape (B, 2)."""
         return self.phi[slot, self.hl_t0[slot, t]] + self.hl_action[slot, t]
 
-    def sample_low(self, batch: int, rng: np.random.Generator | None = None,
-                   relative_goal: bool = False) -> dict[str, np.ndarray]:
+    def sample_low(self, batch: int, rng: np.random.Generator | None = None, relative_goal: bool = False,
+                   relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0) -> dict[str, np.ndarray]:
         """Low-level SAC batch from ``kind=train`` episodes (SPEC §3.4).
 
         Keys: ``obs`` (B, D+4) = :func:`low_level_input` (obs_t, φ(obs_t), g_t); ``action`` (B, A); ``reward`` (B,) =
         −‖φ(s_{t+1}) − g_t‖₂; ``next_obs`` (B, D+4) = obs_{t+1} ⊕ φ(obs_{t+1}) ⊕ g_t (same subgoal across a
-        segment end); ``mask`` (B,) = 1; plus ``subgoal`` (B, 2) = g_t."""
+        segment end); ``mask`` (B,) = 1; plus ``subgoal`` (B, 2) = g_t.
+
+        ``relabel`` > 0 (R18; HESS and SPEC: 0) replaces g_t, for that share of the batch, by a subgoal the
+        agent did reach: φ(s_k) with k uniform in [t + 1, t0 + c], t0 the segment's first step (capped at T), so
+        the low level also learns from the directions it moved in rather than only the ones it was sent.
+        ``pretrain_share`` > 0 (R19; SPEC: 0) draws that share of the batch from the random-start, random-action
+        pretraining episodes instead, always relabelled so (their segments: t0 = ⌊t/c⌋·c): the only data from
+        the parts of the maze no training episode has reached yet."""
         rng = rng or self.rng
-        s = self._pick(self._train, batch, rng, "train")
+        n_pre = int(rng.binomial(batch, pretrain_share)) if pretrain_share > 0 and self._pretrain.size else 0
+        s = np.concatenate([self._pick(self._train, batch - n_pre, rng, "train"),
+                            self._pick(self._pretrain, n_pre, rng, "pretrain")]) if n_pre else \
+            self._pick(self._train, batch, rng, "train")
         t = rng.integers(0, self.T, batch)
         g = self.subgoal(s, t)
+        if relabel > 0 or n_pre:
+            t0 = self.hl_t0[s, t].astype(np.int64)
+            t0[batch - n_pre:] = t[batch - n_pre:] // c * c
+            end = np.minimum(t0 + c, self.T)  # ≥ t + 1: t lies inside its segment
+            k = t + 1 + (rng.random(batch) * (end - t)).astype(np.int64)
+            pick = rng.random(batch) < relabel
+            pick[batch - n_pre:] = True
+            g = np.where(pick[:, None], self.phi[s, np.minimum(k, end)], g).astype(np.float32)
         phi_next = self.phi[s, t + 1]
         return {
             "obs": low_level_input(self.obs[s, t], self.phi[s, t], g, relative_goal),

@@ -330,3 +330,28 @@ def test_geodesic_field_goes_around_walls() -> None:
     assert np.isfinite(field.dist).all()
     fine = GeodesicField(geometry_of("lesc/AntMazeW-v0"), ENV_SPECS["lesc/AntMazeW-v0"].goal)
     assert np.min(np.abs(np.diff(np.unique(fine.points[:, 0])))) == pytest.approx(2.0 / 16)
+
+
+def test_geodesic_route_ahead_follows_the_corridor_and_keeps_clearance() -> None:
+    """``ahead`` walks the shortest route point by point: from the start it goes along the bottom arm, never
+    across the wall to the (nearer to the goal) top arm; with clearance the route stays off the walls."""
+    geo = geometry_of("lesc/AntMaze-v0")
+    field = GeodesicField(geo, (0.0, 8.0))
+    p = field.ahead((0.0, 0.0), 2.0)
+    assert field((0.0, 0.0)) - field(p) == pytest.approx(2.0, abs=0.3)
+    assert np.linalg.norm(p - (0.0, 0.0)) == pytest.approx(2.0, abs=0.3)
+    assert -2.0 < p[1] < 2.0  # still in the bottom arm
+    assert np.allclose(field.ahead((0.0, 0.0), 100.0), (0.0, 8.0), atol=0.2)  # the goal once nearer
+    # walking the route in 1 m steps reaches the goal through the right arm
+    walked, xy = [], np.array([0.0, 0.0])
+    for _ in range(40):
+        xy = field.ahead(xy, 1.0)
+        walked.append(xy)
+        if field(xy) < 0.2:
+            break
+    walked = np.array(walked)
+    assert field(walked[-1]) < 0.2 and walked[:, 0].max() > 6.0
+    assert not any(geo.is_wall(q) for q in walked)
+    clear = GeodesicField(geo, (0.0, 7.0), clearance=1.0)  # the goal is 1 m off the wall there
+    assert all(not geo.is_wall(q + d) for q in clear.points for d in ((1.0, 0), (-1.0, 0), (0, 1.0), (0, -1.0)))
+    assert clear((0.0, 0.0)) > field((0.0, 0.0)) - 1.0  # the route around the inner corner is no shorter

@@ -136,6 +136,30 @@ def test_low_level_relative_goal_input() -> None:
     assert x.shape == (D + 4,) and x.dtype == np.float32 and x[D:].tolist() == [1.0, 2.0, 3.0, 4.0]
 
 
+def test_low_level_relabel_to_a_subgoal_reached_later_in_the_segment() -> None:
+    """low.relabel (R18): the relabelled share's subgoal is φ(s_k) of the same episode, k in [t+1, t0+c]
+    capped at T; the reward and next input use it; relabel 0 is the plain batch."""
+    rng = np.random.default_rng(4)
+    T, c = 20, 6  # the last segment (t0 = 18) is cut at T
+    rb = filled_replay(["train"] * 3, T, c, rng, capacity_episodes=4)
+    plain = rb.sample_low(400, np.random.default_rng(5))
+    same = rb.sample_low(400, np.random.default_rng(5), relabel=0.0, c=c)
+    for key in plain:
+        np.testing.assert_array_equal(plain[key], same[key])
+    b = rb.sample_low(2000, np.random.default_rng(6), relabel=1.0, c=c)
+    ep_id, t = b["obs"][:, 0], b["obs"][:, 1]
+    g = b["subgoal"]  # id_phi: φ(s_k) = (episode, k)
+    np.testing.assert_array_equal(g[:, 0], ep_id)
+    k, t0 = g[:, 1], (t // c) * c
+    assert (k >= t + 1).all() and (k <= np.minimum(t0 + c, T)).all() and k.max() == T
+    assert ((k == t + 1) & (t % c == c - 1)).any() and (k > t + 1).any()
+    np.testing.assert_allclose(b["reward"], -np.abs(k - (t + 1)), atol=1e-5)
+    np.testing.assert_allclose(b["next_obs"][:, D + 2 :], g)
+    half = rb.sample_low(4000, np.random.default_rng(7), relabel=0.5, c=c)
+    moved = half["subgoal"][:, 0] == half["obs"][:, 0]  # a policy subgoal lies elsewhere (hl_action ≠ 0)
+    assert 0.4 < moved.mean() < 0.6
+
+
 def test_high_level_return_and_mask_hand_checked() -> None:
     rng = np.random.default_rng(3)
     T, c = 10, 4
@@ -197,3 +221,55 @@ def test_state_dict_npz_roundtrip(tmp_path) -> None:
     assert small.actor[s] == "actor-1" and small.weights_version[s] == 5
     small.add(make_episode(6, T, 4, rng))  # FIFO continues: the oldest (3) goes
     assert [int(small.obs[s, 0, 0]) for s in small.all_slots()] == [4, 5, 6]
+
+
+def test_low_level_pretrain_share_draws_relabelled_pretraining_states() -> None:
+    """low.pretrain_share (R19): that share of the batch comes from pretraining episodes, every one of them
+    relabelled to φ(s_k) with k in [t+1, ⌊t/c⌋·c + c] capped at T; 0 leaves the batch as before."""
+    rng = np.random.default_rng(8)
+    T, c = 20, 6
+    rb = filled_replay(["train", "pretrain", "train", "pretrain"], T, c, rng, capacity_episodes=5)
+    np.testing.assert_array_equal(rb.sample_low(300, np.random.default_rng(1))["obs"],
+                                  rb.sample_low(300, np.random.default_rng(1), pretrain_share=0.0)["obs"])
+    b = rb.sample_low(4000, np.random.default_rng(2), relabel=0.0, c=c, pretrain_share=0.25)
+    ep_id, t, g = b["obs"][:, 0], b["obs"][:, 1], b["subgoal"]
+    pre = np.isin(ep_id, [1, 3])
+    assert 0.2 < pre.mean() < 0.3
+    np.testing.assert_array_equal(g[pre, 0], ep_id[pre])  # relabelled within its own episode
+    k = g[pre, 1]
+    assert (k >= t[pre] + 1).all() and (k <= np.minimum(t[pre] // c * c + c, T)).all()
+    assert not (g[~pre, 0] == ep_id[~pre]).any()  # training rows keep their policy subgoals (relabel 0)
+
+
+def test_learners_pass_low_relabel_to_the_replay() -> None:
+    """Both low-level learners (serial learner core and the split low learner) sample with ``low.relabel``."""
+    from lesc_core.learner import Learner
+    from lesc_core.low_learner import LowLearner
+    from lesc_core.transport import InMemoryTransport
+    from tests.test_roles import make_cfg
+
+    cfg = make_cfg("low.relabel=0.25", "low.pretrain_share=0.125")
+    seen: list[tuple[float, int, float]] = []
+
+    class Sampled(Exception):
+        pass
+
+    class Spy(EpisodeReplay):
+        def sample_low(self, batch: int, rng: np.random.Generator | None = None, relative_goal: bool = False,
+                       relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0) -> dict[str, np.ndarray]:
+            seen.append((relabel, c, pretrain_share))
+            raise Sampled
+
+    learner = Learner(cfg, InMemoryTransport(), serial=True)
+    try:
+        learner.components["low"].sample(Spy(10, 5, 3, 2), np.random.default_rng(0))
+    except Sampled:
+        pass
+    low = LowLearner(cfg, InMemoryTransport())
+    low.replay = Spy(10, 5, 3, 2)
+    low.owed = lambda: 1  # type: ignore[method-assign]
+    try:
+        low.pump()
+    except Sampled:
+        pass
+    assert seen == [(0.25, cfg.task.c, 0.125)] * 2

@@ -134,3 +134,11 @@ def test_obs_norm_fixes_the_statistics_at_fit_and_ships_them_to_the_planner() ->
     # the planner's RND (statistics included) came with the bundle: both compute the same errors
     np.testing.assert_allclose(planner.rnd.errors(obs[:50]), learner.rnd.errors(obs[:50]), rtol=1e-5)
     assert planner.rnd.target[0].std.numpy().min() > 0 and not np.allclose(planner.rnd.target[0].std.numpy(), 1.0)
+
+
+def test_cell_density_counts_the_points_in_each_square() -> None:
+    """bench/rnd_input.py's visitation density: how many points share each point's xy cell."""
+    from bench.rnd_input import cell_density
+
+    xy = np.array([[0.1, 0.1], [0.4, 0.2], [0.6, 0.1], [-0.1, 0.1], [0.2, 0.3]])
+    assert cell_density(xy, 0.5).tolist() == [3, 3, 1, 1, 3]

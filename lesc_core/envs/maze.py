@@ -171,12 +171,14 @@ class GeodesicField:
     """Shortest free-space distance (m) from any point to one goal: Dijkstra over an 8-connected grid of
     points ``res`` apart (default: a 16th of a cell) outside the wall cells. The progress measure of a maze,
     where the straight line misleads (in the U the goal is 8 m from the start, 18 m along the corridor).
-    Movable blocks count as free.
+    Movable blocks count as free. ``clearance`` > 0 also drops the points that close to a wall, so routes keep
+    a robot's body off the walls (the goal must then lie that far from any wall too).
 
     ``field(xy)``: one point (2,) → float; ``field.many(xy)``: (N, 2) → (N,), each point snapped to its
     nearest grid point."""
 
-    def __init__(self, geometry: MazeGeometry, goal: Sequence[float] | np.ndarray, res: float | None = None) -> None:
+    def __init__(self, geometry: MazeGeometry, goal: Sequence[float] | np.ndarray, res: float | None = None,
+                 clearance: float = 0.0) -> None:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
         from scipy.spatial import cKDTree
@@ -186,6 +188,11 @@ class GeodesicField:
         gx, gy = np.meshgrid(np.arange(x_min + res / 2, x_max, res), np.arange(y_min + res / 2, y_max, res))
         pts = np.stack([gx.ravel(), gy.ravel()], 1)
         free = np.array([not geometry.is_wall(q) for q in pts])
+        if clearance > 0:  # also drop points within ``clearance`` of a wall (16 directions around each)
+            angles = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+            ring = clearance * np.stack([np.cos(angles), np.sin(angles)], 1)
+            for offset in ring:
+                free &= np.array([not geometry.is_wall(q) for q in pts + offset])
         index = np.full(len(pts), -1, np.int64)
         index[free] = np.arange(int(free.sum()))
         grid, (h, w) = index.reshape(gx.shape), gx.shape
@@ -204,7 +211,7 @@ class GeodesicField:
         n = len(self.points)
         graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
         goal_index = int(self._tree.query(np.asarray(goal, np.float64)[:2])[1])
-        self.dist: np.ndarray = dijkstra(graph.tocsr(), directed=False, indices=goal_index)
+        self.dist, self._pred = dijkstra(graph.tocsr(), directed=False, indices=goal_index, return_predecessors=True)
 
     def __call__(self, xy: Sequence[float] | np.ndarray) -> float:
         return float(self.many(np.asarray(xy, np.float64)[None, :2])[0])
@@ -212,6 +219,16 @@ class GeodesicField:
     def many(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) points → (N,) distances to the goal along the maze."""
         return self.dist[self._tree.query(np.asarray(xy, np.float64)[:, :2])[1]]
+
+    def ahead(self, xy: Sequence[float] | np.ndarray, lead: float) -> np.ndarray:
+        """The point ``lead`` metres further along the shortest route from ``xy`` to the goal (2,), the goal
+        once it is nearer than that: the route is followed grid point by grid point, so it never cuts through
+        a wall to a point that is merely close to the goal."""
+        node = int(self._tree.query(np.asarray(xy, np.float64)[:2])[1])
+        target = self.dist[node] - lead
+        while self._pred[node] >= 0 and self.dist[node] > target:
+            node = int(self._pred[node])
+        return self.points[node].copy()
 
 
 def build_mjcf(geom: MazeGeometry, robot: Robot | RobotModel) -> str:
