@@ -181,7 +181,9 @@ runs:
   # Result over 818k–868k (learn_AntMaze_R18_ab.json): episode progress along the maze 7.69 m (R16 7.11 m), best
   # episode 9.93 m (8.62 m); the stored training frontier moved from 8.79 m to 7.97 m from the goal (R16: not at
   # all); the oracle from (8, 2) / (8, 4) now walks 2.98 / 1.41 m (R16's 868k low level 0.99 / 0.32 m;
-  # route_walk_AntMaze_868k_*.json). Run on; R18b is the same on `lesc` itself (state α, adaptive p).
+  # route_walk_AntMaze_868k_*.json). Run on to 977k (stopped there, session 10): progress 8.09 m (868k–918k),
+  # 7.35 m (918k–977k), best episode 11.39 m, frontier 6.62 m from the goal; eval 0.0 throughout.
+  # R18b, the same on `lesc` itself (state α, adaptive p), to 931.5k: progress 5.37 / 5.48 m, frontier unmoved.
   - {group: learn_AntMaze_R14, dir: ab/r18-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
