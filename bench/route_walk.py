@@ -90,11 +90,12 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
             obs = obs_d["observation"].astype(np.float32)
             xy = np.asarray(obs_d["achieved_goal"], np.float64)
             t += 1
-            if float(field(xy)) < best_geo:
-                best_geo, best_t = float(field(xy)), t
+            here = field(xy)
+            if here < best_geo:
+                best_geo, best_t = here, t
             success = success or bool(info["is_success"])
             done = term or trunc
-        rows.append({"success": success, "steps": t, "progress_m": start_geo - best_geo,
+        rows.append({"success": success, "steps": t, "route_m": start_geo, "progress_m": start_geo - best_geo,
                      "left_m": best_geo, "best_step": best_t, "final_dist_m": float(np.linalg.norm(xy - goal)),
                      "clipped": clipped / max(1, len(offsets)), "offset_mean": float(np.mean(offsets)),
                      "segment_miss_phi": float(np.mean(seg_miss)) if seg_miss else float("nan"),
@@ -107,7 +108,7 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
     return {"lead_m": lead, "stochastic": stochastic, "start": None if start is None else list(start),
             "episodes": episodes, "success_rate": mean("success"),
             "steps_mean": mean("steps"),
-            "route_m": start_geo, "progress_m": mean("progress_m"), "left_m": mean("left_m"),
+            "route_m": mean("route_m"), "progress_m": mean("progress_m"), "left_m": mean("left_m"),
             "best_step_median": float(np.median([r["best_step"] for r in rows])),
             "final_dist_m": mean("final_dist_m"), "clipped_share": mean("clipped"),
             "offset_phi_mean": mean("offset_mean"), "segment_miss_phi": mean("segment_miss_phi"),
@@ -155,8 +156,9 @@ class Oracle:
     def frontier(self) -> dict[str, float]:
         """Per kind of stored episode, the least distance to the goal along the maze (m) of any of its states."""
         replay, out = self.learner.replay, {}
+        stored = replay.all_slots()
         for kind in KINDS:
-            slots = replay.all_slots()[replay.kind[replay.all_slots()] == KINDS.index(kind)]
+            slots = stored[replay.kind[stored] == KINDS.index(kind)]
             if slots.size:
                 out[kind] = float(self.field.many(replay.xy[slots].reshape(-1, 2)).min())
         return out

@@ -214,9 +214,9 @@ class EpisodeReplay:
         the parts of the maze no training episode has reached yet."""
         rng = rng or self.rng
         n_pre = int(rng.binomial(batch, pretrain_share)) if pretrain_share > 0 and self._pretrain.size else 0
-        s = np.concatenate([self._pick(self._train, batch - n_pre, rng, "train"),
-                            self._pick(self._pretrain, n_pre, rng, "pretrain")]) if n_pre else \
-            self._pick(self._train, batch, rng, "train")
+        s = self._pick(self._train, batch - n_pre, rng, "train")
+        if n_pre:
+            s = np.concatenate([s, self._pick(self._pretrain, n_pre, rng, "pretrain")])
         t = rng.integers(0, self.T, batch)
         g = self.subgoal(s, t)
         if relabel > 0 or n_pre:
@@ -226,7 +226,7 @@ class EpisodeReplay:
             k = t + 1 + (rng.random(batch) * (end - t)).astype(np.int64)
             pick = rng.random(batch) < relabel
             pick[batch - n_pre:] = True
-            g = np.where(pick[:, None], self.phi[s, np.minimum(k, end)], g).astype(np.float32)
+            g = np.where(pick[:, None], self.phi[s, k], g).astype(np.float32)
         phi_next = self.phi[s, t + 1]
         return {
             "obs": low_level_input(self.obs[s, t], self.phi[s, t], g, relative_goal),
