@@ -184,12 +184,29 @@ runs:
   # route_walk_AntMaze_868k_*.json). Run on to 977k (stopped there, session 10): progress 8.09 m (868k–918k),
   # 7.35 m (918k–977k), best episode 11.39 m, frontier 6.62 m from the goal; eval 0.0 throughout.
   # R18b, the same on `lesc` itself (state α, adaptive p), to 931.5k: progress 5.37 / 5.48 m, frontier unmoved.
-  - {group: learn_AntMaze_R14, dir: ab/r18-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
-     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+  - {retired: "stopped at 1,131,500 (session 11): the R20 A/B's control arm, its planner found no path from 1.1M",
+     group: learn_AntMaze_R14, dir: ab/r18-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 2000000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, pretrain.keep_episodes=false]}
+  # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
+  # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
+  # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms
+  # from R18's 977k checkpoint (archive/r18-relabel-977k): R18 above goes on with FIFO, R20 keeps them.
+  - {group: learn_AntMaze_R20, dir: ab/r20-keep-pretrain/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 2000000, baseline: learn_AntMaze_final,
+     fork: archive/r18-relabel-977k/checkpoints/ckpt-000977000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, pretrain.keep_episodes=true]}
+  # R18's setting with R20 from zero (session 11): does it move the frontier without s0's first 818k of `lesc`?
+  # The control at equal steps is s0 (`lesc`, long/AntMaze-v0-lesc-s0), the same seed.
+  - {group: learn_AntMaze_R18_zero, dir: long/AntMaze-v0-prospect-relabel-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5]}
-  - {group: learn_AntMaze_R14, dir: ab/r18b-lesc-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc,
+  - {retired: "stopped at 931.5k (session 10): relabelling on lesc itself gained nothing measurable",
+     group: learn_AntMaze_R14, dir: ab/r18b-lesc-relabel/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc,
      seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, low.relabel=0.5]}

@@ -181,6 +181,11 @@ class ExploreConfig(_Section):
 
 class PretrainConfig(_Section):
     episodes: int = Field(200, ge=0)
+    keep_episodes: bool = Field(
+        True, description="R20: the pretraining episodes stay in the replay and the planner pool for the whole "
+                          "run (a full buffer replaces its oldest training episode); false: plain FIFO, which "
+                          "evicts them once the buffer turns over (1M steps), and with them every landmark near "
+                          "the goal: path_found fell from 0.92 to 0.0 over 1.0–1.1M on the Ant (session 11)")
 
 
 UTD_PROFILES: dict[str, float] = {"paper": 1.0, "default": 0.4}

@@ -108,7 +108,8 @@ class LearnerCore:
         self.split = split and not self.flat  # the low SAC runs in a LowLearner process (issue 9)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
-        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed)
+        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed,
+                                    keep_pretrain=config.pretrain.keep_episodes)
         self._build_learners()
         self.phase = "train" if self.flat or config.pretrain.episodes == 0 else "collect"
         self.env_steps = 0
@@ -124,7 +125,8 @@ class LearnerCore:
         self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
         self.high_stats: dict[str, float] = {}  # the last π_h update's statistics, logged as high_* (not checkpointed)
         self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
-        self.pool_ids: deque[str] = deque(maxlen=config.plan.pool_episodes)
+        self.pool_ids: deque[str] = deque()  # the planner pool's evictable episode ids, oldest first
+        self.pool_pinned: list[str] = []  # R20 (pretrain.keep_episodes): pretraining ids, never evicted
         self._pool_blobs: dict[str, bytes] = {}
         self._latest: dict[str, bytes] = {}
         self.assembler = EpisodeAssembler(self.T, self.counters)
@@ -239,14 +241,16 @@ class LearnerCore:
         header = wire.PoolHeader(run=self.cfg.run, episode=episode_id, kind=ep.kind,
                                  insert_seq=self.replay.insert_count - 1)
         blob = wire.encode_arrays({"obs": ep.obs, "xy": ep.xy}, header)
-        if len(self.pool_ids) == self.pool_ids.maxlen:
-            self._pool_blobs.pop(self.pool_ids[0], None)
-        self.pool_ids.append(episode_id)
+        pinned = self.cfg.pretrain.keep_episodes and ep.kind == "pretrain"
+        (self.pool_pinned if pinned else self.pool_ids).append(episode_id)
         self._pool_blobs[episode_id] = blob
+        while len(self.pool_pinned) + len(self.pool_ids) > self.cfg.plan.pool_episodes:
+            gone = self.pool_ids.popleft() if self.pool_ids else self.pool_pinned.pop(0)
+            self._pool_blobs.pop(gone, None)
         self.outbox.append(("pool/new", blob))
 
     def pool_manifest(self) -> bytes:
-        return wire.json.dumps(list(self.pool_ids)).encode()
+        return wire.json.dumps([*self.pool_pinned, *self.pool_ids]).encode()
 
     def pool_blob(self, episode_id: bytes) -> bytes | None:
         """``pool/get/<id>``: the query payload carries the episode id."""

@@ -60,7 +60,8 @@ class LowLearner:
         self.T, self.D, self.A = config.horizon(), spec.obs_dim, spec.act_dim
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng([config.seed, 2])
-        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed)
+        self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed,
+                                    keep_pretrain=config.pretrain.keep_episodes)
         self.low = low_sac(config, self.D, act_low, act_high)
         self.phi = NumpyMLP(mlp([self.D, *config.phi.hidden, 2]).eval())
         self.phi_version = -1  # none yet: updates wait for φ round 0

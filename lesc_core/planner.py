@@ -1,7 +1,8 @@
 """The planner role: answers ``planner/select`` with Algorithm 1 + Eqs. 4–8 over a pool mirror.
 
 It keeps copies of φ, V and the RND pair (``weights/planner`` bundles) and the most recent
-``pool_episodes`` episodes (``pool/new``), with φ of every pool state (per φ version) and the
+``pool_episodes`` episodes (``pool/new``; with ``pretrain.keep_episodes`` the pretraining episodes are never
+evicted, R20), with φ of every pool state (per φ version) and the
 discounted novelty N (Eq. 6, per RND version). A request is answered ``warming`` until it holds a
 bundle and ``min_pool_episodes`` episodes. The computation itself is
 :func:`lesc_core.planner_core.plan_subgoal`.
@@ -109,9 +110,15 @@ class Planner:
         except Exception:  # noqa: BLE001 - a bad pool message is counted, never fatal (issue 10)
             self.counters["malformed_pool"] += 1
             return False
-        self.pool[header.episode] = {"obs": arrays["obs"].astype(np.float32), "xy": arrays["xy"], "ver": -1}
+        pinned = self.cfg.pretrain.keep_episodes and header.kind == "pretrain"  # R20: never evicted
+        self.pool[header.episode] = {"obs": arrays["obs"].astype(np.float32), "xy": arrays["xy"], "ver": -1,
+                                     "pinned": pinned}
         while len(self.pool) > self.cfg.plan.pool_episodes:
-            self.pool.popitem(last=False)
+            oldest = next((k for k, v in self.pool.items() if not v.get("pinned")), None)
+            if oldest is None:
+                self.pool.popitem(last=False)
+            else:
+                del self.pool[oldest]
         self._dirty = True
         return True
 

@@ -1,9 +1,10 @@
 """Episode replay buffer B with the φ cache (SPEC §3.2) and every sampler the learners need.
 
 Whole episodes live in preallocated float32 arrays keyed by an episode *slot*; slots are reused FIFO by
-episode. φ is never stored by the actors: the buffer keeps a cache φ(obs) for every stored state,
-computed on insert with the current φ and recomputed in full at each φ commit (``set_phi``). Every
-sampler reads φ from that cache, so nothing downstream can see a stale φ (SPEC §3.4, pitfall 3).
+episode (with ``keep_pretrain``, FIFO among the training episodes only: the random-start pretraining
+episodes stay for the whole run, R20). φ is never stored by the actors: the buffer keeps a cache φ(obs)
+for every stored state, computed on insert with the current φ and recomputed in full at each φ commit
+(``set_phi``). Every sampler reads φ from that cache, so nothing downstream can see a stale φ (SPEC §3.4, pitfall 3).
 
 Shapes: T = horizon (env steps per episode), D = obs_dim, A = act_dim, S = number of slots.
 """
@@ -77,9 +78,14 @@ class EpisodeReplay:
         D and A.
     seed : int
         Seed of the buffer's own generator (used when a sampler is called without ``rng``).
+    keep_pretrain : bool
+        R20: once the buffer is full, a new episode replaces the oldest *training* episode, so the
+        pretraining episodes (and their states in the planner pool, :meth:`pool_slots`) are never evicted.
+        False is plain FIFO (SPEC §3.2), under which they are all gone once the buffer has turned over.
     """
 
-    def __init__(self, capacity_transitions: int, horizon: int, obs_dim: int, act_dim: int, seed: int = 0):
+    def __init__(self, capacity_transitions: int, horizon: int, obs_dim: int, act_dim: int, seed: int = 0,
+                 keep_pretrain: bool = False):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         self.T, self.obs_dim, self.act_dim = int(horizon), int(obs_dim), int(act_dim)
@@ -100,13 +106,15 @@ class EpisodeReplay:
         self.insert_seq = np.full(S, -1, np.int64)  # −1 = empty slot
         self.actor = np.zeros(S, dtype="<U64")
         self.insert_count = 0
+        self.keep_pretrain = bool(keep_pretrain)
         self.rng = np.random.default_rng(seed)
         self._phi_fn: PhiFn | None = None
         self._refresh_slot_lists()
 
     # ------------------------------------------------------------------ insertion and bookkeeping
     def add(self, ep: Episode) -> int:
-        """Store ``ep`` in the oldest slot (FIFO by episode), fill its φ cache; returns the slot."""
+        """Store ``ep`` in the oldest slot (FIFO by episode; the oldest training slot with ``keep_pretrain``),
+        fill its φ cache; returns the slot."""
         T = self.T
         if ep.obs.shape != (T + 1, self.obs_dim) or np.shape(ep.action) != (T, self.act_dim):
             raise ValueError(
@@ -115,7 +123,7 @@ class EpisodeReplay:
             )
         if ep.kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {ep.kind!r}")
-        slot = self.insert_count % self.n_slots
+        slot = self._next_slot()
         for name in _STATE_FIELDS + _STEP_FIELDS:
             getattr(self, name)[slot] = getattr(ep, name)
         self.goal[slot] = np.zeros(2) if ep.goal is None else ep.goal
@@ -127,6 +135,14 @@ class EpisodeReplay:
         self.phi[slot] = 0.0 if self._phi_fn is None else self._apply_phi(self.obs[slot])
         self._refresh_slot_lists()
         return slot
+
+    def _next_slot(self) -> int:
+        """An empty slot while there is one, else the oldest episode's (the oldest training episode's with
+        ``keep_pretrain``, unless only pretraining episodes are stored)."""
+        if self._all.size < self.n_slots:
+            slot = self.insert_count % self.n_slots
+            return slot if self.insert_seq[slot] < 0 else int(np.flatnonzero(self.insert_seq < 0)[0])
+        return int(self._train[0] if self.keep_pretrain and self._train.size else self._all[0])
 
     def _refresh_slot_lists(self) -> None:
         filled = np.flatnonzero(self.insert_seq >= 0)
@@ -334,8 +350,16 @@ class EpisodeReplay:
 
     # ------------------------------------------------------------------ planner pool
     def pool_slots(self, max_episodes: int = 400) -> np.ndarray:
-        """Slots of the most recent ``max_episodes`` episodes (all kinds), oldest first."""
-        return self._all[-max_episodes:].copy() if max_episodes > 0 else self._all[:0].copy()
+        """Slots of the most recent ``max_episodes`` episodes (all kinds), oldest first; with ``keep_pretrain``
+        every pretraining episode first (up to ``max_episodes``), then the most recent training ones."""
+        if max_episodes <= 0:
+            return self._all[:0].copy()
+        if not self.keep_pretrain:
+            return self._all[-max_episodes:].copy()
+        pre = self._pretrain[-max_episodes:]
+        room = max_episodes - pre.size
+        keep = np.concatenate([pre, self._train[-room:] if room > 0 else self._train[:0]])
+        return keep[np.argsort(self.insert_seq[keep], kind="stable")]
 
     def pool_arrays(self, max_episodes: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The planner pool (SPEC §5.8, §3.14): every state of the most recent ``max_episodes`` episodes.
@@ -359,20 +383,28 @@ class EpisodeReplay:
         """Plain numpy arrays of the filled slots (oldest first) for ``np.savez`` without pickle."""
         s = self._all
         out = {k: getattr(self, k)[s] for k in _STATE_FIELDS + _STEP_FIELDS + _SLOT_FIELDS + ("phi",)}
+        out["slot"] = s.astype(np.int64)
         out["meta"] = np.array([self.n_slots * self.T, self.T, self.obs_dim, self.act_dim, self.insert_count])
         return out
 
     def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
         """Restore from :meth:`state_dict` (or an ``np.load`` of it). Shapes must match; if fewer slots
-        exist here, the newest episodes are kept. Insertion order and ``insert_count`` are preserved."""
-        _, T, D, A, count = (int(x) for x in d["meta"])
+        exist here, the newest episodes are kept. Insertion order and ``insert_count`` are preserved; so are
+        the slots when the capacity is the same (a buffer saved before slots were saved, or of another
+        capacity, gets slot = insert_seq mod S, or the first slots in order if those collide)."""
+        capacity, T, D, A, count = (int(x) for x in d["meta"])
         if (T, D, A) != (self.T, self.obs_dim, self.act_dim):
             want = (self.T, self.obs_dim, self.act_dim)
             raise ValueError(f"buffer shape (T, D, A) = {(T, D, A)} does not match {want}")
         seq = np.asarray(d["insert_seq"])[-self.n_slots :]
         self.insert_seq[:] = -1
-        slots = seq % self.n_slots
         n = seq.size
+        if "slot" in d and capacity == self.n_slots * self.T:
+            slots = np.asarray(d["slot"], np.int64)[-n:]
+        else:
+            slots = seq % self.n_slots
+            if np.unique(slots).size < n:
+                slots = np.arange(n)
         self._phi_fn = None  # call set_phi with the restored φ before adding new episodes
         for k in _STATE_FIELDS + _STEP_FIELDS + _SLOT_FIELDS + ("phi",):
             getattr(self, k)[slots] = np.asarray(d[k])[len(d[k]) - n :]

@@ -127,6 +127,10 @@ def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[s
         commits = commit_diagnostics(Path(d))
         axes["commits"].plot(commits["env_steps"], commits["phi_rms_move_rel"], "o", color=color)
         axes["commits"].plot(commits["env_steps"], commits["phi_scale_ratio"], "x", color=color)
+    for ax in axes.values():  # e.g. ‖a‖ of π_h when the planner makes every decision (explore.p_fixed = 1)
+        if not any(len(line.get_xdata()) for line in ax.get_lines()):
+            ax.text(0.5, 0.5, "no data in these runs", transform=ax.transAxes, ha="center", va="center")
+            ax.set_xlim(axes["success"].get_xlim())
     axes["outward_step"].axhline(0.0, color="k", linewidth=0.5)
     axes["commits"].axhline(1.0, color="k", linewidth=0.5)
     for key, title in PANELS:

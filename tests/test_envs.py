@@ -64,6 +64,9 @@ def test_table_numbers() -> None:
     assert w.is_wall((2, 9.01)) and not w.is_wall((2, 9.0))  # goal on the face of wall cell (6, 2)
     assert len(W_START_CELLS) == 50 and (4, 1) not in W_START_CELLS and (1, 1) in W_START_CELLS
     assert u.cell_of((8.0, 4.0)) == (2, 3) and u.cell_of((2.0, 0.0)) == (1, 1) and u.cell_of((2.01, 0)) == (1, 2)
+    probe = np.random.default_rng(0).uniform(-8, 20, (2000, 2))  # the vectorised test agrees, grid edges included
+    for g in (u, p, w, f):
+        np.testing.assert_array_equal(g.walls(probe), [g.is_wall(q) for q in probe])
 
 
 def test_truncation_at_T() -> None:

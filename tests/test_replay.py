@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -273,3 +275,60 @@ def test_learners_pass_low_relabel_to_the_replay() -> None:
     except Sampled:
         pass
     assert seen == [(0.25, cfg.task.c, 0.125)] * 2
+
+
+def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(tmp_path) -> None:
+    """R20 (pretrain.keep_episodes): a full buffer replaces its oldest *training* episode, the pool keeps every
+    pretraining episode, and a save / load into the same capacity keeps the slots so eviction goes on the same;
+    plain FIFO (the default of the class) evicts the pretraining episodes like any other."""
+    rng = np.random.default_rng(9)
+    T, c = 6, 3
+    kinds = ["pretrain", "pretrain"] + ["train"] * 5
+    fifo = filled_replay(kinds, T, c, rng, capacity_episodes=4)
+    assert [int(fifo.obs[s, 0, 0]) for s in fifo.all_slots()] == [3, 4, 5, 6]
+    kept = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
+    kept.set_phi(id_phi)
+    for i, kind in enumerate(kinds):
+        kept.add(make_episode(i, T, c, rng, kind=kind))
+    assert [int(kept.obs[s, 0, 0]) for s in kept.all_slots()] == [0, 1, 5, 6]
+    assert [int(kept.obs[s, 0, 0]) for s in kept.pool_slots(3)] == [0, 1, 6]
+    assert [int(kept.obs[s, 0, 0]) for s in kept.pool_slots(1)] == [1]
+    path = tmp_path / "kept.npz"
+    kept.save_npz(str(path))
+    again = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
+    again.load_npz(str(path))
+    np.testing.assert_array_equal(again.all_slots(), kept.all_slots())
+    again.add(make_episode(7, T, c, rng))
+    assert [int(again.obs[s, 0, 0]) for s in again.all_slots()] == [0, 1, 6, 7]
+    with np.load(path, allow_pickle=False) as f:  # a buffer saved before slots were: packed in order
+        old = {k: f[k] for k in f.files if k != "slot"}
+    packed = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
+    packed.load_state_dict(old)  # insert_seq 0, 1, 5, 6 collide mod 4
+    assert [int(packed.obs[s, 0, 0]) for s in packed.all_slots()] == [0, 1, 5, 6]
+    packed.add(make_episode(7, T, c, rng))
+    assert [int(packed.obs[s, 0, 0]) for s in packed.all_slots()] == [0, 1, 6, 7]
+
+
+def test_keep_pretrain_pins_the_pool_in_the_learner_and_the_planner() -> None:
+    """R20: the learner's pool manifest and the planner's pool mirror both keep the pretraining episodes past
+    ``plan.pool_episodes`` training ones; with ``pretrain.keep_episodes=false`` both are plain FIFO."""
+    from lesc_core.learner import Learner
+    from lesc_core.planner import Planner
+    from lesc_core.transport import InMemoryTransport
+    from tests.test_roles import make_cfg
+
+    T, rng = 50, np.random.default_rng(3)
+    for keep, want in ((True, ["p0", "p1", "t3", "t4"]), (False, ["t1", "t2", "t3", "t4"])):
+        cfg = make_cfg("plan.pool_episodes=4", f"pretrain.keep_episodes={str(keep).lower()}")
+        learner, planner = Learner(cfg, InMemoryTransport(), serial=True), Planner(cfg, InMemoryTransport())
+        names = ["p0", "p1"] + [f"t{i}" for i in range(5)]
+        for name in names:
+            ep = make_episode(len(learner.outbox), T, 5, rng, kind="pretrain" if name[0] == "p" else "train")
+            ep.obs, ep.xy = np.zeros((T + 1, 6), np.float32), np.zeros((T + 1, 2), np.float32)
+            learner._insert(name, ep)
+        assert json.loads(learner.pool_manifest()) == want
+        assert all(learner.pool_blob(n.encode()) is None for n in names if n not in want)
+        for key, blob in learner.outbox:
+            if key == "pool/new":
+                assert planner.add_pool_episode(blob)
+        assert list(planner.pool) == want

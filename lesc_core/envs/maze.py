@@ -87,6 +87,16 @@ class MazeGeometry:
         """True if the point lies in a wall cell (or outside the grid)."""
         return self.is_wall_cell(*self.cell_of(xy))
 
+    def walls(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`is_wall` of many points at once: (N, 2) → (N,) bool."""
+        xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        i = self.origin[0] + np.ceil(xy[:, 1] / self.cell_size - 0.5).astype(np.int64)
+        j = self.origin[1] + np.ceil(xy[:, 0] / self.cell_size - 0.5).astype(np.int64)
+        inside = (i >= 0) & (i < self.n_rows) & (j >= 0) & (j < self.n_cols)
+        out = np.ones(len(xy), bool)
+        out[inside] = self.wall_mask[i[inside], j[inside]]
+        return out
+
     def cells(self, token: str) -> list[tuple[int, int]]:
         """All cells (i, j) holding ``token``, row-major."""
         return [(int(i), int(j)) for i, j in np.argwhere(self.grid == token)]
@@ -187,12 +197,12 @@ class GeodesicField:
         x_min, x_max, y_min, y_max = geometry.extent
         gx, gy = np.meshgrid(np.arange(x_min + res / 2, x_max, res), np.arange(y_min + res / 2, y_max, res))
         pts = np.stack([gx.ravel(), gy.ravel()], 1)
-        free = np.array([not geometry.is_wall(q) for q in pts])
+        free = ~geometry.walls(pts)
         if clearance > 0:  # also drop points within ``clearance`` of a wall (16 directions around each)
             angles = np.linspace(0, 2 * np.pi, 16, endpoint=False)
             ring = clearance * np.stack([np.cos(angles), np.sin(angles)], 1)
             for offset in ring:
-                free &= np.array([not geometry.is_wall(q) for q in pts + offset])
+                free &= ~geometry.walls(pts + offset)
         index = np.full(len(pts), -1, np.int64)
         index[free] = np.arange(int(free.sum()))
         grid, (h, w) = index.reshape(gx.shape), gx.shape
