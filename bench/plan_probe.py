@@ -10,7 +10,8 @@ progress toward the goal *along the maze* (the geodesic distance of :class:`Geod
 of the chosen candidate: does prospect pull the agent along the route to the goal, and how far.
 ``segments_by_source`` adds the progress the agent actually made over each c-step segment of the newest
 training episodes, by who chose its subgoal, and ``reach_by_source`` how close in φ each segment came to its
-subgoal (the low level's share of the work).
+subgoal (the low level's share of the work), and ``progress_by_band`` where along the maze the episodes spend
+their segments and how far each one gets there.
 
     python bench/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
         --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
@@ -190,6 +191,35 @@ def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
             for src, g in sorted(gains.items())}
 
 
+LEFT_BANDS_M = ((14.0, 100.0), (12.0, 14.0), (10.0, 12.0), (8.0, 10.0), (0.0, 8.0))
+"""Bands of the distance left to the goal along the maze (m) for :func:`progress_by_band`; in the U the start
+is 17.8 m away, the bottom arm's far end about 10 m."""
+
+
+def progress_by_band(learner: Learner, geo: Geodesic, episodes: int = 200,
+                     bands: tuple[tuple[float, float], ...] = LEFT_BANDS_M) -> dict[str, dict[str, float]]:
+    """Where along the maze the newest ``episodes`` training episodes spend their time and how fast they go
+    there: the c-step segments binned by the distance left to the goal at the segment's start (m), with each
+    band's share of all segments and its mean progress per segment (m)."""
+    replay, c = learner.replay, learner.c
+    starts = np.arange(0, replay.T, c)
+    ends = np.minimum(starts + c, replay.T)
+    left, gain = [], []
+    for slot in replay.train_slots()[-episodes:]:
+        d0, d1 = geo.many(replay.xy[int(slot), starts]), geo.many(replay.xy[int(slot), ends])
+        left.append(d0)
+        gain.append(d0 - d1)
+    if not left:
+        return {}
+    start, step = np.concatenate(left), np.concatenate(gain)
+    out = {}
+    for lo, hi in bands:
+        m = (start >= lo) & (start < hi)
+        out[f"{lo:g}-{hi:g}"] = {"segments": int(m.sum()), "share": float(m.mean()),
+                                 "progress_m": float(step[m].mean()) if m.any() else float("nan")}
+    return out
+
+
 def episode_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, Any]:
     """How far along the maze each of the newest ``episodes`` training episodes got: its start's geodesic
     distance to the goal minus the least one it reached (metres; mean, p90, max), the share that got
@@ -291,13 +321,14 @@ def main() -> None:
     cfg, learner, planner = load_planner(ckpt)
     rows = probe(cfg, learner, planner, args.decisions, tuple(args.variant or DEFAULT_VARIANTS)) \
         if args.decisions > 0 else []
-    goal = next(learner.replay.episode(int(s)).goal for s in learner.replay.pool_slots(1))
+    goal = learner.replay.episode(int(learner.replay.all_slots()[-1])).goal
     geo = Geodesic(cfg.env, goal)
     segments = segment_progress(learner, geo, args.episodes)
     summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
                "paired_by_alpha": paired_by_alpha(rows),
                "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, args.episodes),
+               "progress_by_band": progress_by_band(learner, geo, args.episodes),
                "episode_progress": episode_progress(learner, geo, args.episodes)}
     print(json.dumps(summary, indent=1))
     if args.out is not None:

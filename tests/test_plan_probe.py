@@ -15,6 +15,7 @@ from bench.plan_probe import (
     paired_by_alpha,
     parse_variant,
     probe,
+    progress_by_band,
     segment_progress,
     subgoal_reach,
     summarise,
@@ -87,6 +88,13 @@ def test_episode_progress_is_measured_along_the_maze(tmp_path: Path) -> None:
     assert out["episodes"] == n_train
     assert 0.0 <= out["progress_mean_m"] <= out["progress_p90_m"] <= out["progress_max_m"]
     assert 0.0 <= out["within_8m_of_goal"] <= 1.0 and out["closest_m"] >= 0.0
+    geo = Geodesic(learner.cfg.env, learner.replay.episode(0).goal)
+    bands = progress_by_band(learner, geo, episodes=n_train)  # the bands cover [0, 100) m: every segment once
+    assert sum(b["segments"] for b in bands.values()) == n_train * -(-learner.replay.T // learner.c)
+    assert sum(b["share"] for b in bands.values()) == pytest.approx(1.0)
+    by_source = segment_progress(learner, geo, episodes=n_train)
+    total = sum(v["segments"] * v["progress_m"] for v in by_source.values())
+    assert sum(b["segments"] * b["progress_m"] for b in bands.values() if b["segments"]) == pytest.approx(total)
 
 
 def test_paired_by_alpha_bins_by_the_first_variants_alpha() -> None:
@@ -101,3 +109,25 @@ def test_paired_by_alpha_bins_by_the_first_variants_alpha() -> None:
     assert out["state_alpha_0-0.2"] == {"decisions": 1, "state": pytest.approx(0.2), "fixed": pytest.approx(0.3)}
     assert out["state_alpha_0.4-1"] == {"decisions": 1, "state": pytest.approx(0.1), "fixed": pytest.approx(2.0)}
     assert out["state_alpha_0.2-0.4"]["decisions"] == 0
+
+
+def test_progress_by_band_counts_each_segment_once_when_c_divides_t() -> None:
+    """T = 20, c = 5: four segments per episode, each from its start to min(t + c, T); their gains add up to
+    the episode's, here a walk along the U's bottom arm from (0, 0) to (4, 0)."""
+    from types import SimpleNamespace
+
+    from lesc_core.replay import Episode, EpisodeReplay
+
+    T, c = 20, 5
+    rb = EpisodeReplay(2 * T, T, 3, 2)
+    xy = np.stack([np.linspace(0.0, 4.0, T + 1), np.zeros(T + 1)], 1).astype(np.float32)
+    obs = np.concatenate([xy, np.zeros((T + 1, 1), np.float32)], 1)
+    zeros = np.zeros(T, np.float32)
+    rb.add(Episode(obs=obs, xy=xy, action=np.zeros((T, 2), np.float32), reward=zeros, success=zeros.astype(bool),
+                   hl_action=np.zeros((T, 2), np.float32), hl_t0=(np.arange(T) // c * c).astype(np.int32),
+                   hl_source=np.zeros(T, np.uint8), goal=np.array([0.0, 8.0], np.float32)))
+    geo = Geodesic("lesc/AntMaze-v0", np.array([0.0, 8.0]))
+    bands = progress_by_band(SimpleNamespace(replay=rb, c=c), geo, episodes=1)
+    assert sum(b["segments"] for b in bands.values()) == T // c
+    gained = sum(b["segments"] * b["progress_m"] for b in bands.values() if b["segments"])
+    assert gained == pytest.approx(geo(xy[0]) - geo(xy[-1]))
