@@ -174,21 +174,33 @@ def paired_by_alpha(rows: list[dict[str, Any]], edges: tuple[float, ...] = (0.0,
     return out
 
 
+def _segments(learner: Learner, geo: Geodesic, episodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every c-step segment of the newest ``episodes`` training episodes: the distance left to the goal along
+    the maze at its start (m), its progress (start minus end, to min(t + c, T)), and its ``hl_source`` code."""
+    replay, c = learner.replay, learner.c
+    starts = np.arange(0, replay.T, c)
+    ends = np.minimum(starts + c, replay.T)
+    slots = replay.train_slots()[-episodes:]
+    if not slots.size:
+        return np.zeros(0), np.zeros(0), np.zeros(0, np.uint8)
+    xy = replay.xy[slots]
+    d0 = geo.many(xy[:, starts].reshape(-1, 2))
+    d1 = geo.many(xy[:, ends].reshape(-1, 2))
+    return d0, d0 - d1, replay.hl_source[slots][:, starts].reshape(-1)
+
+
 def segment_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> dict[str, dict[str, float]]:
     """Geodesic progress over each c-step segment of the newest ``episodes`` training episodes, by who chose
     the segment's subgoal (π_h, the planner, random): which decisions move the agent along the maze."""
     from lesc_core.wire import SOURCE_CODES
 
-    replay, c = learner.replay, learner.c
-    names = {v: k for k, v in SOURCE_CODES.items()}
-    gains: dict[str, list[float]] = {}
-    for slot in replay.train_slots()[-episodes:]:
-        ep = replay.episode(int(slot))
-        d = geo.many(np.concatenate([ep.xy[::c], ep.xy[-1:]]))
-        for k, t in enumerate(range(0, replay.T, c)):
-            gains.setdefault(names[int(ep.hl_source[t])], []).append(float(d[k] - d[k + 1]))
-    return {src: {"segments": len(g), "progress_m": float(np.mean(g)), "gains_ground": float(np.mean(np.array(g) > 0))}
-            for src, g in sorted(gains.items())}
+    _, gain, source = _segments(learner, geo, episodes)
+    out = {}
+    for name, code in sorted(SOURCE_CODES.items()):
+        g = gain[source == code]
+        if g.size:
+            out[name] = {"segments": int(g.size), "progress_m": float(g.mean()), "gains_ground": float(np.mean(g > 0))}
+    return out
 
 
 LEFT_BANDS_M = ((14.0, 100.0), (12.0, 14.0), (10.0, 12.0), (8.0, 10.0), (0.0, 8.0))
@@ -201,17 +213,9 @@ def progress_by_band(learner: Learner, geo: Geodesic, episodes: int = 200,
     """Where along the maze the newest ``episodes`` training episodes spend their time and how fast they go
     there: the c-step segments binned by the distance left to the goal at the segment's start (m), with each
     band's share of all segments and its mean progress per segment (m)."""
-    replay, c = learner.replay, learner.c
-    starts = np.arange(0, replay.T, c)
-    ends = np.minimum(starts + c, replay.T)
-    left, gain = [], []
-    for slot in replay.train_slots()[-episodes:]:
-        d0, d1 = geo.many(replay.xy[int(slot), starts]), geo.many(replay.xy[int(slot), ends])
-        left.append(d0)
-        gain.append(d0 - d1)
-    if not left:
+    start, step, _ = _segments(learner, geo, episodes)
+    if not start.size:
         return {}
-    start, step = np.concatenate(left), np.concatenate(gain)
     out = {}
     for lo, hi in bands:
         m = (start >= lo) & (start < hi)

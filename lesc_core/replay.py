@@ -137,11 +137,11 @@ class EpisodeReplay:
         return slot
 
     def _next_slot(self) -> int:
-        """An empty slot while there is one, else the oldest episode's (the oldest training episode's with
-        ``keep_pretrain``, unless only pretraining episodes are stored)."""
+        """The first empty slot while there is one, else the oldest episode's (the oldest training episode's
+        with ``keep_pretrain``, unless only pretraining episodes are stored). Samplers index episodes through
+        the insertion-ordered slot lists, so which slot an episode occupies carries no meaning."""
         if self._all.size < self.n_slots:
-            slot = self.insert_count % self.n_slots
-            return slot if self.insert_seq[slot] < 0 else int(np.flatnonzero(self.insert_seq < 0)[0])
+            return int(np.flatnonzero(self.insert_seq < 0)[0])
         return int(self._train[0] if self.keep_pretrain and self._train.size else self._all[0])
 
     def _refresh_slot_lists(self) -> None:
@@ -383,28 +383,21 @@ class EpisodeReplay:
         """Plain numpy arrays of the filled slots (oldest first) for ``np.savez`` without pickle."""
         s = self._all
         out = {k: getattr(self, k)[s] for k in _STATE_FIELDS + _STEP_FIELDS + _SLOT_FIELDS + ("phi",)}
-        out["slot"] = s.astype(np.int64)
         out["meta"] = np.array([self.n_slots * self.T, self.T, self.obs_dim, self.act_dim, self.insert_count])
         return out
 
     def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
         """Restore from :meth:`state_dict` (or an ``np.load`` of it). Shapes must match; if fewer slots
-        exist here, the newest episodes are kept. Insertion order and ``insert_count`` are preserved; so are
-        the slots when the capacity is the same (a buffer saved before slots were saved, or of another
-        capacity, gets slot = insert_seq mod S, or the first slots in order if those collide)."""
-        capacity, T, D, A, count = (int(x) for x in d["meta"])
+        exist here, the newest episodes are kept. Insertion order and ``insert_count`` are preserved; the
+        episodes fill the first slots, oldest first (see :meth:`_next_slot`)."""
+        _, T, D, A, count = (int(x) for x in d["meta"])
         if (T, D, A) != (self.T, self.obs_dim, self.act_dim):
             want = (self.T, self.obs_dim, self.act_dim)
             raise ValueError(f"buffer shape (T, D, A) = {(T, D, A)} does not match {want}")
         seq = np.asarray(d["insert_seq"])[-self.n_slots :]
         self.insert_seq[:] = -1
         n = seq.size
-        if "slot" in d and capacity == self.n_slots * self.T:
-            slots = np.asarray(d["slot"], np.int64)[-n:]
-        else:
-            slots = seq % self.n_slots
-            if np.unique(slots).size < n:
-                slots = np.arange(n)
+        slots = np.arange(n)
         self._phi_fn = None  # call set_phi with the restored φ before adding new episodes
         for k in _STATE_FIELDS + _STEP_FIELDS + _SLOT_FIELDS + ("phi",):
             getattr(self, k)[slots] = np.asarray(d[k])[len(d[k]) - n :]

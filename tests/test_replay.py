@@ -279,7 +279,8 @@ def test_learners_pass_low_relabel_to_the_replay() -> None:
 
 def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(tmp_path) -> None:
     """R20 (pretrain.keep_episodes): a full buffer replaces its oldest *training* episode, the pool keeps every
-    pretraining episode, and a save / load into the same capacity keeps the slots so eviction goes on the same;
+    pretraining episode, and after a save / load (with or without the ``slot`` key buffers of session 11 hold)
+    eviction goes on the same;
     plain FIFO (the default of the class) evicts the pretraining episodes like any other."""
     rng = np.random.default_rng(9)
     T, c = 6, 3
@@ -297,13 +298,13 @@ def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(
     kept.save_npz(str(path))
     again = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
     again.load_npz(str(path))
-    np.testing.assert_array_equal(again.all_slots(), kept.all_slots())
+    assert [int(again.obs[s, 0, 0]) for s in again.all_slots()] == [0, 1, 5, 6]
     again.add(make_episode(7, T, c, rng))
     assert [int(again.obs[s, 0, 0]) for s in again.all_slots()] == [0, 1, 6, 7]
-    with np.load(path, allow_pickle=False) as f:  # a buffer saved before slots were: packed in order
-        old = {k: f[k] for k in f.files if k != "slot"}
+    with np.load(path, allow_pickle=False) as f:  # a buffer written in session 11 also holds each episode's slot
+        saved = {k: f[k] for k in f.files} | {"slot": np.array([2, 3, 0, 1])}
     packed = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
-    packed.load_state_dict(old)  # insert_seq 0, 1, 5, 6 collide mod 4
+    packed.load_state_dict(saved)  # insert_seq 0, 1, 5, 6: they would collide mod 4
     assert [int(packed.obs[s, 0, 0]) for s in packed.all_slots()] == [0, 1, 5, 6]
     packed.add(make_episode(7, T, c, rng))
     assert [int(packed.obs[s, 0, 0]) for s in packed.all_slots()] == [0, 1, 6, 7]
