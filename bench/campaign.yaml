@@ -190,6 +190,22 @@ runs:
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, pretrain.keep_episodes=false]}
+  # R21 (session 12): the low level on relative goals, and without its position. An oracle high level showed
+  # that π_l walks only where training episodes have been (session 10: 0.0–0.3 m from (8, 4) with subgoals 2 m
+  # ahead), and that the turn is where the episodes stall (session 11). φ is close to linear in xy on the
+  # Ant (bench/results/phi_jacobian_AntMaze_r20_1344k.json: a linear fit in xy has R² 0.95, and the local
+  # Jacobian turns by at most 29° between cells), so the offset g − φ(s) names about the same xy direction
+  # anywhere in the maze. Two arms from zero
+  # on R18_zero's setting, same seed; R18_zero below is the control at equal steps.
+  - {group: learn_AntMaze_R21, dir: ab/r21-relative/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true]}
+  - {group: learn_AntMaze_R21, dir: ab/r21-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
+            --set, low.egocentric=true]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
   # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
   # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms

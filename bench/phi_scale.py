@@ -7,6 +7,12 @@ Reads the committed φ and the replay buffer of one checkpoint (saved with ``--s
 ratio (pairs that moved ≥ 5 cm), for k = 1, c/4 and c; then the standard deviation of φ and of xy per
 dimension over every 50th stored state. δ, τ, r_g and the ±box of the run are φ-units, so this says what
 they mean in metres. Writes bench/results/phi_scale_<env>.json.
+
+``--cells`` also fits φ ≈ J·xy + b by least squares over all stored states and then per free maze cell
+(cells holding ≥ 500 states): R² of each fit, and per cell J's singular values and its rotation (the polar
+factor's angle, degrees). If the rotation hardly changes between cells, the offset g − φ(s) names the same xy
+direction everywhere, which is what a low level on relative goals without its position (R21) needs.
+``--out`` writes the JSON elsewhere.
 """
 
 from __future__ import annotations
@@ -24,8 +30,40 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from lesc_core.config import RunConfig  # noqa: E402
+from lesc_core.envs import geometry_of  # noqa: E402
 from lesc_core.networks import mlp  # noqa: E402
 from services.runio import find_checkpoint, load_config_file  # noqa: E402
+
+
+def _fit(xy: np.ndarray, phi: np.ndarray) -> dict[str, object]:
+    """Least squares φ ≈ J·xy + b over (N, 2) points: J (2, 2), R², singular values, rotation (degrees)."""
+    a = np.c_[xy, np.ones(len(xy))]
+    coef, *_ = np.linalg.lstsq(a, phi, rcond=None)
+    resid = phi - a @ coef
+    r2 = 1.0 - float((resid ** 2).sum() / ((phi - phi.mean(0)) ** 2).sum())
+    jac = coef[:2].T
+    u, sv, vt = np.linalg.svd(jac)
+    rot = u @ vt
+    return {"n": int(len(xy)), "r2": r2, "jacobian": jac.round(3).tolist(), "singular_values": sv.round(3).tolist(),
+            "rotation_deg": float(np.degrees(np.arctan2(rot[1, 0], rot[0, 0]))), "det": float(np.linalg.det(jac))}
+
+
+def linear_fits(xy: np.ndarray, phi: np.ndarray, env: str, min_states: int = 500) -> dict[str, object]:
+    """:func:`_fit` over all states and per free cell of ``env``'s maze with ≥ ``min_states`` states (printed)."""
+    geom = geometry_of(env)
+    out: dict[str, object] = {"all": _fit(xy, phi)}
+    print(f"all states: R² {out['all']['r2']:.3f}")  # type: ignore[index]
+    size = geom.cell_size
+    for i, j in geom.free_cells():
+        cx, cy = geom.cell_center(i, j)
+        inside = (np.abs(xy[:, 0] - cx) <= size / 2) & (np.abs(xy[:, 1] - cy) <= size / 2)
+        if inside.sum() < min_states:
+            continue
+        row = _fit(xy[inside], phi[inside])
+        out[f"cell ({cx:g}, {cy:g})"] = row
+        print(f"cell ({cx:5.1f}, {cy:5.1f}): n {row['n']:6d}, R² {row['r2']:.3f}, singular values "
+              f"{row['singular_values']}, rotation {row['rotation_deg']:6.1f}°")
+    return out
 
 
 def main() -> None:
@@ -33,6 +71,8 @@ def main() -> None:
     ap.add_argument("--run-dir", type=Path, required=True)
     ap.add_argument("--checkpoint", default=None, help="a ckpt-* name (default: the newest valid one)")
     ap.add_argument("--pairs", type=int, default=4000)
+    ap.add_argument("--cells", action="store_true", help="also fit φ against xy, globally and per maze cell")
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     ckpt = args.run_dir / "checkpoints" / args.checkpoint if args.checkpoint else find_checkpoint(args.run_dir)
     cfg = RunConfig.model_validate(load_config_file(ckpt / "config.json"))
@@ -65,9 +105,13 @@ def main() -> None:
         states = obs.reshape(-1, obs.shape[-1])[::50]
         out["phi_std"] = net(torch.as_tensor(states)).numpy().std(0).tolist()
         out["xy_std_m"] = xy.reshape(-1, 2)[::50].std(0).tolist()
+        if args.cells:
+            stride = max(1, obs.shape[0] * obs.shape[1] // 200_000)
+            states, where = obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
+            out["cells"] = linear_fits(where, net(torch.as_tensor(states)).numpy(), cfg.env)
     print(f"φ std per dimension {np.round(out['phi_std'], 2)}, xy std {np.round(out['xy_std_m'], 2)} m; "
           f"δ {cfg.value.delta}, τ {cfg.plan.tau}, r_g {cfg.task.r_g}, box ±{cfg.high.action_scale} (φ-units)")
-    dest = ROOT / "bench" / "results" / f"phi_scale_{cfg.env.split('/')[-1]}.json"
+    dest = args.out or ROOT / "bench" / "results" / f"phi_scale_{cfg.env.split('/')[-1]}.json"
     dest.write_text(json.dumps(out, indent=2))
     print(f"wrote {dest}")
 

@@ -85,7 +85,8 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
                 clipped += int(np.any(a_clip != a))
                 offsets.append(float(np.linalg.norm(a_clip)))
                 subgoal = (phi_s + a_clip).astype(np.float32)
-            action = actor.lo_pi.act(low_level_input(obs, phi_s, subgoal, cfg.low.relative_goal), not stochastic, rng)
+            x = low_level_input(obs, phi_s, subgoal, cfg.low.relative_goal, cfg.low.egocentric)
+            action = actor.lo_pi.act(x, not stochastic, rng)
             obs_d, _r, term, trunc, info = env.step(action)
             obs = obs_d["observation"].astype(np.float32)
             xy = np.asarray(obs_d["achieved_goal"], np.float64)
@@ -124,7 +125,7 @@ def finetune(learner: Learner, updates: int, relabel: float, seed: int = 0, pret
     cfg = learner.cfg
     for _ in range(updates):
         learner.low.update(learner.replay.sample_low(cfg.low.batch_size, rng, cfg.low.relative_goal, relabel,
-                                                     cfg.task.c, pretrain_share), stats=False)
+                                                     cfg.task.c, pretrain_share, cfg.low.egocentric), stats=False)
 
 
 class Oracle:

@@ -292,7 +292,7 @@ class Actor:
                     seg_start.append(float(np.linalg.norm(raw)))
                     sources[source] += 1
                     buf_t0 = t
-                x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal)
+                x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
                 action = self.lo_pi.act(x, False, self.noise_rng)
             next_d, reward, _term, _trunc, info = self.env.step(action)
             buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
@@ -440,7 +440,8 @@ class Actor:
                         subgoal = phi_s + a_h
                         if on_decision is not None:
                             on_decision(j, t, np.asarray(obs_d["achieved_goal"], np.float32), a_h)
-                    action = self.lo_pi.act(low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal), True)
+                    x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
+                    action = self.lo_pi.act(x, True)
                 obs_d, _r, term, trunc, info = env.step(action)
                 obs = obs_d["observation"].astype(np.float32)
                 t += 1

@@ -109,12 +109,22 @@ class HighConfig(SACSection):
 class LowConfig(SACSection):
     relative_goal: bool = Field(
         False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (SPEC §3.4)")
+    egocentric: bool = Field(
+        False, description="with relative_goal: the low level's input also has the robot's xy and φ(obs) set to "
+                           "zero, so the same offset from the same pose asks for the same walk anywhere (R21)")
     relabel: float = Field(
         0.0, ge=0, le=1, description="share of low-level samples whose subgoal is relabelled to a φ(s_k) reached "
                                      "later in the same segment (R18; HESS: 0)")
     pretrain_share: float = Field(
         0.0, ge=0, le=1, description="share of low-level samples drawn from the random-start pretraining episodes, "
                                      "relabelled the same way (R19; SPEC: 0, they are not SAC data)")
+
+    @model_validator(mode="after")
+    def _egocentric_needs_relative(self) -> LowConfig:
+        if self.egocentric and not self.relative_goal:
+            raise ValueError("low.egocentric=true needs low.relative_goal=true: without xy and φ(obs) an absolute "
+                             "subgoal says nothing about where to go")
+        return self
 
 
 class PhiConfig(_Section):

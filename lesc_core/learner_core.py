@@ -157,7 +157,8 @@ class LearnerCore:
                                   delta=cfg.value.delta, gamma=cfg.gamma, device=cfg.device)
         self.components = {
             "low": SACStep(self.low, lambda r, g: r.sample_low(cfg.low.batch_size, g, cfg.low.relative_goal,
-                                                                 cfg.low.relabel, cfg.task.c, cfg.low.pretrain_share)),
+                                                                 cfg.low.relabel, cfg.task.c, cfg.low.pretrain_share,
+                                                                 cfg.low.egocentric)),
             "high": SACStep(self.high, lambda r, g: r.sample_high(cfg.high.batch_size, self.c, g)),
             "rnd": self.rnd,
             "v": self.value,

@@ -157,7 +157,8 @@ class LowLearner:
         info: dict[str, float] = {}
         for i in range(n):
             batch = self.replay.sample_low(self.cfg.low.batch_size, self.rng, self.cfg.low.relative_goal,
-                                             self.cfg.low.relabel, self.cfg.task.c, self.cfg.low.pretrain_share)
+                                             self.cfg.low.relabel, self.cfg.task.c, self.cfg.low.pretrain_share,
+                                             self.cfg.low.egocentric)
             info = self.low.update(batch, stats=i == n - 1)
             self.updates_low += 1
             if self.updates_low % 1000 == 0:

@@ -28,12 +28,21 @@ PhiFn = Callable[[np.ndarray], np.ndarray]
 """Maps observations (N, D) float32 to φ (N, 2)."""
 
 
-def low_level_input(obs: np.ndarray, phi: np.ndarray, subgoal: np.ndarray, relative_goal: bool) -> np.ndarray:
+def low_level_input(obs: np.ndarray, phi: np.ndarray, subgoal: np.ndarray, relative_goal: bool,
+                    egocentric: bool = False) -> np.ndarray:
     """The low-level policy's input x_l (SPEC §3.4): obs ⊕ φ(obs) ⊕ g, with g the absolute subgoal, or
     obs ⊕ φ(obs) ⊕ (g − φ(obs)) when ``relative_goal`` (the HIRO-style offset, translation-invariant in φ).
+    ``egocentric`` (R21, with ``relative_goal``) also sets the robot's xy (obs[..., :2], in every maze here)
+    and φ(obs) to zero, so that nothing in x_l says where the robot is: the same offset from the same pose
+    asks for the same walk anywhere in the maze. Zeroed, not removed, so the input keeps its size.
     Shapes (..., D), (..., 2), (..., 2) → (..., D + 4) float32."""
     goal_part = subgoal - phi if relative_goal else subgoal
-    return np.concatenate([obs, phi, goal_part], axis=-1).astype(np.float32)
+    x = np.concatenate([obs, phi, goal_part], axis=-1).astype(np.float32)
+    if egocentric:
+        d = obs.shape[-1]
+        x[..., :2] = 0.0
+        x[..., d:d + 2] = 0.0
+    return x
 
 
 @dataclass
@@ -215,7 +224,8 @@ class EpisodeReplay:
         return self.phi[slot, self.hl_t0[slot, t]] + self.hl_action[slot, t]
 
     def sample_low(self, batch: int, rng: np.random.Generator | None = None, relative_goal: bool = False,
-                   relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0) -> dict[str, np.ndarray]:
+                   relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0,
+                   egocentric: bool = False) -> dict[str, np.ndarray]:
         """Low-level SAC batch from ``kind=train`` episodes (SPEC §3.4).
 
         Keys: ``obs`` (B, D+4) = :func:`low_level_input` (obs_t, φ(obs_t), g_t); ``action`` (B, A); ``reward`` (B,) =
@@ -227,7 +237,7 @@ class EpisodeReplay:
         the low level also learns from the directions it moved in rather than only the ones it was sent.
         ``pretrain_share`` > 0 (R19; SPEC: 0) draws that share of the batch from the random-start, random-action
         pretraining episodes instead, always relabelled so (their segments: t0 = ⌊t/c⌋·c): the only data from
-        the parts of the maze no training episode has reached yet."""
+        the parts of the maze no training episode has reached yet. ``egocentric``: see :func:`low_level_input`."""
         rng = rng or self.rng
         n_pre = int(rng.binomial(batch, pretrain_share)) if pretrain_share > 0 and self._pretrain.size else 0
         s = self._pick(self._train, batch - n_pre, rng, "train")
@@ -245,10 +255,10 @@ class EpisodeReplay:
             g = np.where(pick[:, None], self.phi[s, k], g).astype(np.float32)
         phi_next = self.phi[s, t + 1]
         return {
-            "obs": low_level_input(self.obs[s, t], self.phi[s, t], g, relative_goal),
+            "obs": low_level_input(self.obs[s, t], self.phi[s, t], g, relative_goal, egocentric),
             "action": self.action[s, t],
             "reward": -np.linalg.norm(phi_next - g, axis=1).astype(np.float32),
-            "next_obs": low_level_input(self.obs[s, t + 1], phi_next, g, relative_goal),
+            "next_obs": low_level_input(self.obs[s, t + 1], phi_next, g, relative_goal, egocentric),
             "mask": np.ones(batch, np.float32),
             "subgoal": g,
         }

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from lesc_core.config import ConfigError, resolve_config
 from lesc_core.replay import Episode, EpisodeReplay, low_level_input
 
 D, A = 5, 2
@@ -138,6 +139,29 @@ def test_low_level_relative_goal_input() -> None:
     assert x.shape == (D + 4,) and x.dtype == np.float32 and x[D:].tolist() == [1.0, 2.0, 3.0, 4.0]
 
 
+def test_low_level_egocentric_input_hides_the_position() -> None:
+    """low.egocentric (R21): xy (obs[:2]) and φ(obs) are zero in both inputs, the rest is the relative input;
+    so two states that differ only in where the robot is give the low level the same input."""
+    rng = np.random.default_rng(4)
+    T, c = 20, 5
+    rb = filled_replay(["train"] * 3, T, c, rng, capacity_episodes=4)
+    b_rel = rb.sample_low(500, np.random.default_rng(9), relative_goal=True)
+    b_ego = rb.sample_low(500, np.random.default_rng(9), relative_goal=True, egocentric=True)
+    for key in ("obs", "next_obs"):
+        assert (b_ego[key][:, :2] == 0).all() and (b_ego[key][:, D : D + 2] == 0).all()
+        np.testing.assert_allclose(b_ego[key][:, 2:D], b_rel[key][:, 2:D])
+        np.testing.assert_allclose(b_ego[key][:, D + 2 :], b_rel[key][:, D + 2 :])
+    np.testing.assert_allclose(b_ego["reward"], b_rel["reward"])
+    obs, phi, g = np.arange(D, dtype=np.float32), np.array([1.0, 2.0]), np.array([4.0, 6.0])
+    moved = obs.copy()
+    moved[:2] += 5.0
+    x = low_level_input(obs, phi, g, True, egocentric=True)
+    np.testing.assert_array_equal(x, low_level_input(moved, phi + 7.0, g + 7.0, True, egocentric=True))
+    assert x[D + 2 :].tolist() == [3.0, 4.0] and x.shape == (D + 4,)
+    with pytest.raises(ConfigError, match="relative_goal"):
+        resolve_config(overrides=["low.egocentric=true"], env="lesc/AntMaze-v0")
+
+
 def test_low_level_relabel_to_a_subgoal_reached_later_in_the_segment() -> None:
     """low.relabel (R18): the relabelled share's subgoal is φ(s_k) of the same episode, k in [t+1, t0+c]
     capped at T; the reward and next input use it; relabel 0 is the plain batch."""
@@ -244,22 +268,24 @@ def test_low_level_pretrain_share_draws_relabelled_pretraining_states() -> None:
 
 
 def test_learners_pass_low_relabel_to_the_replay() -> None:
-    """Both low-level learners (serial learner core and the split low learner) sample with ``low.relabel``."""
+    """Both low-level learners (serial learner core and the split low learner) sample with ``low.relabel``,
+    ``low.pretrain_share`` and ``low.egocentric``."""
     from lesc_core.learner import Learner
     from lesc_core.low_learner import LowLearner
     from lesc_core.transport import InMemoryTransport
     from tests.test_roles import make_cfg
 
-    cfg = make_cfg("low.relabel=0.25", "low.pretrain_share=0.125")
-    seen: list[tuple[float, int, float]] = []
+    cfg = make_cfg("low.relabel=0.25", "low.pretrain_share=0.125", "low.relative_goal=true", "low.egocentric=true")
+    seen: list[tuple[bool, float, int, float, bool]] = []
 
     class Sampled(Exception):
         pass
 
     class Spy(EpisodeReplay):
         def sample_low(self, batch: int, rng: np.random.Generator | None = None, relative_goal: bool = False,
-                       relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0) -> dict[str, np.ndarray]:
-            seen.append((relabel, c, pretrain_share))
+                       relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0,
+                       egocentric: bool = False) -> dict[str, np.ndarray]:
+            seen.append((relative_goal, relabel, c, pretrain_share, egocentric))
             raise Sampled
 
     learner = Learner(cfg, InMemoryTransport(), serial=True)
@@ -274,7 +300,7 @@ def test_learners_pass_low_relabel_to_the_replay() -> None:
         low.pump()
     except Sampled:
         pass
-    assert seen == [(0.25, cfg.task.c, 0.125)] * 2
+    assert seen == [(True, 0.25, cfg.task.c, 0.125, True)] * 2
 
 
 def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(tmp_path) -> None:
