@@ -197,7 +197,8 @@ runs:
   # Jacobian turns by at most 29° between cells), so the offset g − φ(s) names about the same xy direction
   # anywhere in the maze. Two arms from zero
   # on R18_zero's setting, same seed; R18_zero below is the control at equal steps.
-  - {group: learn_AntMaze_R21, dir: ab/r21-relative/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 249k (session 12): relative goals with xy in the input walk no further than R18_zero",
+     group: learn_AntMaze_R21, dir: ab/r21-relative/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true]}
@@ -206,6 +207,27 @@ runs:
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
             --set, low.egocentric=true]}
+  # R21 + Algorithm 1's own l_sel (nearest), forked from the egocentric arm at 245k: there the oracle walks the Ant
+  # 7.4–7.6 m with subgoals 2 m ahead but 3.0–3.8 m with subgoals 4 m ahead (route_walk_AntMaze_245k_
+  # r21-egocentric_leads.json), and farthest_reachable's candidates lie 4.0 m out (nearest: 2.0 m).
+  - {retired: "stopped at 280k (session 12): subgoals reached 0.69 but progress 4.30 m against the fork's 4.91 m",
+     group: learn_AntMaze_R21, dir: ab/r21-ego-nearest/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
+     fork: archive/r21-ego/checkpoints/ckpt-000245000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=nearest, --set, low.relabel=0.5, --set, low.relative_goal=true,
+            --set, low.egocentric=true]}
+  # The same fork with farthest_reachable kept and the candidate radius halved (r_g 20 → 10 φ-units ≈ 2 m).
+  - {group: learn_AntMaze_R21, dir: ab/r21-ego-rg10/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
+     fork: archive/r21-ego/checkpoints/ckpt-000245000,
+     args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
+            --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
+            --set, low.egocentric=true, --set, task.r_g=10]}
+  # R21 on `lesc` itself, from zero: the control at equal steps is s0 (long/AntMaze-v0-lesc-s0), the same seed.
+  - {group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
   # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
   # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms

@@ -33,7 +33,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.eval_checkpoint import learner_from_checkpoint  # noqa: E402
 from lesc_core.config import ConfigError, RunConfig, resolve_config  # noqa: E402
-from lesc_core.envs import GeodesicField, geometry_of  # noqa: E402
+from lesc_core.envs import GeodesicField, MazeGeometry, geometry_of  # noqa: E402
 from lesc_core.landmarks import LSelRule  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.planner import Planner  # noqa: E402
@@ -60,8 +60,26 @@ class Geodesic(GeodesicField):
     goal in metres, the progress measure for a U-shaped maze, where the straight-line distance misleads."""
 
     def __init__(self, env_id: str, goal: np.ndarray, res: float | None = None) -> None:
-        super().__init__(geometry_of(env_id), goal, res)
+        self.geometry = geometry_of(env_id)
+        super().__init__(self.geometry, goal, res)
 
+
+def inside_walls_m(geometry: MazeGeometry, points: np.ndarray, step: float = 0.05) -> np.ndarray:
+    """Per straight segment of the polyline ``points`` (K, 2): how many metres of it lie inside walls, sampled
+    every ``step`` m, shape (K − 1,). A graph edge whose segment runs metres through a wall is one that V
+    scores as short although the maze makes it long (a wormhole); near a corner a few centimetres are normal."""
+    out = np.zeros(max(len(points) - 1, 0))
+    for k in range(len(out)):
+        a, b = points[k], points[k + 1]
+        length = float(np.linalg.norm(b - a))
+        n = max(int(np.ceil(length / step)), 1)
+        t = (np.arange(n) + 0.5) / n
+        out[k] = geometry.walls(a + t[:, None] * (b - a)).mean() * length
+    return out
+
+
+WORMHOLE_M = 1.0
+"""An edge of the planned path counts as through a wall when more than this many metres of it lie inside one."""
 
 RULES: tuple[LSelRule, ...] = ("nearest", "farthest_reachable")
 DEFAULT_VARIANTS: tuple[str, ...] = tuple(f"{rule}:plan.l_sel={rule}" for rule in RULES)
@@ -113,6 +131,13 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
                 sel_is_goal = not d.path_found or _sel_node(d).kind == "goal"
                 sel_xy = goal if sel_is_goal else planner.pool_xy[_sel_node(d).index]
                 cand_xy = planner.pool_xy[d.chosen.index]
+                route = np.array([xy, *(goal if n.kind == "goal" else planner.pool_xy[n.index] for n in d.path)])
+                walled = inside_walls_m(geo.geometry, route) if d.path_found else np.zeros(0)
+                worst = int(np.argmax(walled)) if walled.size else -1  # edge worst → worst + 1 of the route
+                wall_v = float("nan")
+                if worst >= 0 and walled[worst] > WORMHOLE_M:
+                    src = obs if worst == 0 else planner.pool_obs[d.path[worst - 1].index]
+                    wall_v = float(planner.value_fn(src[None], d.path[worst].phi[None])[0])
                 rows.append({
                     "rule": name, "status": "ok", "t": t, "xy": xy.tolist(), "path_found": bool(d.path_found),
                     "path_nodes": len(d.path), "l_sel_is_goal": sel_is_goal,
@@ -120,6 +145,8 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
                     "v_sel": d.v_sel, "alpha": d.alpha,
                     "state_geo_m": geo(xy), "sel_geo_m": geo(sel_xy), "cand_geo_m": geo(cand_xy),
                     "cand_step_m": float(np.linalg.norm(cand_xy - xy)),
+                    "path_wall_m": float(walled.max(initial=0.0)), "wall_edge_v": wall_v,
+                    "cand_wall_m": float(inside_walls_m(geo.geometry, np.array([xy, cand_xy]))[0]),
                 })
             if len(rows) >= decisions * len(chosen):
                 return rows
@@ -133,13 +160,20 @@ def _sel_node(d: Any) -> Any:
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Per rule: path found, l_sel = g, V(s_t, g), α, and the geodesic progress (metres toward the goal
-    along the maze) of l_sel and of the chosen candidate, with the share of choices that gain ground."""
+    along the maze) of l_sel and of the chosen candidate, with the share of choices that gain ground; the
+    share of found paths with an edge through a wall, and of candidates straight through one from s_t
+    (more than :data:`WORMHOLE_M` inside), and the median V the planner gave the most walled edge of those
+    paths (−V is the step count V believes; the cut keeps edges with −V ≤ τ)."""
     out: dict[str, Any] = {}
     for rule in dict.fromkeys(r["rule"] for r in rows):
         ok = [r for r in rows if r["rule"] == rule and r["status"] == "ok"]
 
         def mean(vals: list[float]) -> float:
             return float(np.mean(vals)) if vals else float("nan")
+
+        def median(vals: list[float]) -> float:
+            finite = [v for v in vals if np.isfinite(v)]
+            return float(np.median(finite)) if finite else float("nan")
 
         out[rule] = {
             "decisions": sum(r["rule"] == rule for r in rows), "ok": len(ok),
@@ -150,6 +184,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "cand_progress_m": mean([r["state_geo_m"] - r["cand_geo_m"] for r in ok]),
             "cand_gains_ground": mean([r["cand_geo_m"] < r["state_geo_m"] for r in ok]),
             "cand_step_m": mean([r["cand_step_m"] for r in ok]),
+            "path_through_wall": mean([r.get("path_wall_m", 0.0) > WORMHOLE_M for r in ok if r["path_found"]]),
+            "cand_through_wall": mean([r.get("cand_wall_m", 0.0) > WORMHOLE_M for r in ok]),
+            "wall_edge_v_median": median([r.get("wall_edge_v", np.nan) for r in ok]),
         }
     return out
 

@@ -11,6 +11,7 @@ from bench.plan_probe import (
     RULES,
     Geodesic,
     episode_progress,
+    inside_walls_m,
     load_planner,
     paired_by_alpha,
     parse_variant,
@@ -34,6 +35,17 @@ def test_geodesic_follows_the_u_not_the_straight_line() -> None:
     assert along[-1] > 16.0  # around the wall, not through it
 
 
+def test_inside_walls_measures_the_metres_a_straight_edge_runs_through_walls() -> None:
+    """On the U (inner wall x ∈ [−2, 6], y ∈ [2, 6]): straight through it 4 m, along the bottom arm and
+    around the turn 0, one segment per pair of consecutive points."""
+    geom = Geodesic("lesc/AntMaze-v0", np.array([0.0, 8.0])).geometry
+    through = inside_walls_m(geom, np.array([[2.0, 0.0], [2.0, 8.0]]))
+    assert through.shape == (1,) and abs(through[0] - 4.0) < 0.06
+    around = inside_walls_m(geom, np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]]))
+    assert around.shape == (3,) and (around == 0.0).all()
+    assert inside_walls_m(geom, np.array([[1.0, 1.0]])).shape == (0,)
+
+
 def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
     train(tmp_path, cfg, save_buffer=True)
@@ -45,6 +57,8 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     for rule in RULES:
         s = summary[rule]
         assert s["decisions"] == 6 and 0.0 <= s["path_found"] <= 1.0 and s["state_geo_m"] > 0.0
+        assert 0.0 <= s["cand_through_wall"] <= 1.0
+    assert all(r["path_wall_m"] >= 0.0 and r["cand_wall_m"] >= 0.0 for r in rows if r["status"] == "ok")
     # both rules saw the same draws: the same path verdict, decision by decision
     ok = [(a, b) for a, b in zip(rows[::2], rows[1::2], strict=True) if a["status"] == b["status"] == "ok"]
     assert ok and all(a["path_found"] == b["path_found"] and a["path_nodes"] == b["path_nodes"] for a, b in ok)
