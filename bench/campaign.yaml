@@ -218,7 +218,8 @@ runs:
             --set, plan.l_sel=nearest, --set, low.relabel=0.5, --set, low.relative_goal=true,
             --set, low.egocentric=true]}
   # The same fork with farthest_reachable kept and the candidate radius halved (r_g 20 → 10 φ-units ≈ 2 m).
-  - {group: learn_AntMaze_R21, dir: ab/r21-ego-rg10/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 380k (session 12): 5.04 m over 245k–380k against the fork's 4.96 m",
+     group: learn_AntMaze_R21, dir: ab/r21-ego-rg10/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
      fork: archive/r21-ego/checkpoints/ckpt-000245000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
