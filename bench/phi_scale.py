@@ -53,10 +53,10 @@ def linear_fits(xy: np.ndarray, phi: np.ndarray, env: str, min_states: int = 500
     geom = geometry_of(env)
     out: dict[str, object] = {"all": _fit(xy, phi)}
     print(f"all states: R² {out['all']['r2']:.3f}")  # type: ignore[index]
-    size = geom.cell_size
+    rows, cols = geom.cells_of(xy)
     for i, j in geom.free_cells():
         cx, cy = geom.cell_center(i, j)
-        inside = (np.abs(xy[:, 0] - cx) <= size / 2) & (np.abs(xy[:, 1] - cy) <= size / 2)
+        inside = (rows == i) & (cols == j)
         if inside.sum() < min_states:
             continue
         row = _fit(xy[inside], phi[inside])

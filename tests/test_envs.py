@@ -67,6 +67,7 @@ def test_table_numbers() -> None:
     probe = np.random.default_rng(0).uniform(-8, 20, (2000, 2))  # the vectorised test agrees, grid edges included
     for g in (u, p, w, f):
         np.testing.assert_array_equal(g.walls(probe), [g.is_wall(q) for q in probe])
+        np.testing.assert_array_equal(np.stack(g.cells_of(probe), 1), [g.cell_of(q) for q in probe])
 
 
 def test_truncation_at_T() -> None:

@@ -87,13 +87,18 @@ class MazeGeometry:
         """True if the point lies in a wall cell (or outside the grid)."""
         return self.is_wall_cell(*self.cell_of(xy))
 
-    def walls(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`is_wall` of many points at once: (N, 2) → (N,) bool."""
+    def cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`cell_of` of many points at once: (N, 2) → rows i (N,), columns j (N,), int64."""
         xy = np.asarray(xy, np.float64).reshape(-1, 2)
         i = self.origin[0] + np.ceil(xy[:, 1] / self.cell_size - 0.5).astype(np.int64)
         j = self.origin[1] + np.ceil(xy[:, 0] / self.cell_size - 0.5).astype(np.int64)
+        return i, j
+
+    def walls(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`is_wall` of many points at once: (N, 2) → (N,) bool."""
+        i, j = self.cells_of(xy)
         inside = (i >= 0) & (i < self.n_rows) & (j >= 0) & (j < self.n_cols)
-        out = np.ones(len(xy), bool)
+        out = np.ones(len(i), bool)
         out[inside] = self.wall_mask[i[inside], j[inside]]
         return out
 
