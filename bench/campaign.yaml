@@ -79,15 +79,18 @@ runs:
   # R10 + R4 (session 7): the same warm-up with the ±8 box and r_g = 8. The evaluator's failures at 300k
   # (`bench/eval_checkpoint.py --trace`) end with π_h pinned at a box corner (a_h = (−20, −20)) next to the
   # goal; R3 + R4 together had reached 0.9 at 260k on this seed.
-  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8]}
-  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc,
      seed: 0, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8]}
-  - {group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R10_R4, dir: ab/r10-r4/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8]}
@@ -96,7 +99,8 @@ runs:
   # α_h = 0.2. With R10 + R4, seed 1 oscillates along the bottom corridor with π_h flipping between the box
   # corners (−8, 8) and (8, −8) (`bench/eval_checkpoint.py --trace 2` at 249k); a saturated tanh collapses
   # log π, so a tuned α pulls the mean off the corners, which a fixed 0.2 against −20-per-segment rewards does not.
-  - {group: learn_PointMaze_R11, dir: ab/r11/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R11, dir: ab/r11/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_R10_R4,
      args: [--set, eval.every=25000, --set, explore.hl_warmup_episodes=100, --set, high.action_scale=8,
             --set, task.r_g=8, --set, high.auto_entropy=true]}
@@ -106,10 +110,12 @@ runs:
   # (`bench/eval_checkpoint.py --swap-from ... --swap low|high`, `eval_swap_PointMaze_s2.jsonl`): the 300k π_l
   # drops the 282k agent to 0.58, the 300k π_h only to 0.88, so the low level moved most; a translation-
   # invariant goal input should keep π_l's behaviour when φ and the visited region shift.
-  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc,
      seed: 2, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
-  - {group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_PointMaze_R12, dir: ab/r12/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc,
      seed: 1, steps: 300000, baseline: learn_PointMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true]}
   - {retired: "not run: R12 not adopted on s1 and s2 (session 8)",
@@ -125,10 +131,12 @@ runs:
   # α = 0 and n_cov 40 (no path in 68 % of decisions, so l_sel = g and prospect pulls toward φ(g)).
   # The A/B window is 818k–868k (bench/results/learn_AntMaze_R14_ab.json: mean max travel 8.08 m against the
   # control's 6.82 m); the prospect-only branch then goes on to 1M as the paper's ablation on this seed.
-  - {group: learn_AntMaze_R14, dir: ab/r14-prospect/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R14, dir: ab/r14-prospect/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000, args: [--set, eval.every=25000]}
-  - {group: learn_AntMaze_R14, dir: ab/r14-prospect-ncov40/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R14, dir: ab/r14-prospect-ncov40/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, task.n_cov=40]}
@@ -136,7 +144,8 @@ runs:
   # In the R14 prospect branch π_h's segments (25 % of them at p = 0.73, no success yet) moved the Ant −0.25 m
   # along the maze each (`plan_probe.py --decisions 0 --episodes 100` on its 868k checkpoint), its exploratory
   # ones +0.37 m.
-  - {group: learn_AntMaze_R14, dir: ab/r15-prospect-p1/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R14, dir: ab/r15-prospect-p1/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0]}
@@ -145,7 +154,8 @@ runs:
   # checkpoint (200 decisions, same draws): candidate +2.15 m along the maze (84 % gain) against +1.54 m (67 %).
   # Result (learn_AntMaze_R14_ab.json, plan_probe --decisions 0 --episodes 100 at 868k): episode progress along
   # the maze 7.11 m (R15 6.89, R14 6.38, s0 before the fork 5.36), subgoals reached 0.33; no success.
-  - {group: learn_AntMaze_R14, dir: ab/r16-prospect-p1-far/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+  - {retired: "results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R14, dir: ab/r16-prospect-p1-far/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 868000, baseline: learn_AntMaze_final,
      fork: archive/AntMaze-v0-lesc-s0-818k/checkpoints/ckpt-000818000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
@@ -202,7 +212,8 @@ runs:
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true]}
-  - {group: learn_AntMaze_R21, dir: ab/r21-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 456k, results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R21, dir: ab/r21-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R18_zero,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
@@ -229,18 +240,27 @@ runs:
   - {group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true]}
+  # R22 (session 13): Algorithm 1's edges also need a pool episode that travelled them (plan.edges=experienced,
+  # lesc_core/reach.py); session 12 found 97-100 % of the planner's paths through the U's inner wall. On R21's
+  # `lesc` + egocentric arm above, from zero, the same seed: that arm is the control at equal steps.
+  - {group: learn_AntMaze_R22, dir: ab/r22-lesc-ego-reach/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
   # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
   # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms
   # from R18's 977k checkpoint (archive/r18-relabel-977k): R18 above goes on with FIFO, R20 keeps them.
-  - {group: learn_AntMaze_R20, dir: ab/r20-keep-pretrain/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
+  - {retired: "run directory and its fork (archive/r18-relabel-977k) lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R20, dir: ab/r20-keep-pretrain/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 2000000, baseline: learn_AntMaze_final,
      fork: archive/r18-relabel-977k/checkpoints/ckpt-000977000,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, pretrain.keep_episodes=true]}
   # R18's setting with R20 from zero (session 11): does it move the frontier without s0's first 818k of `lesc`?
   # The control at equal steps is s0 (`lesc`, long/AntMaze-v0-lesc-s0), the same seed.
-  - {group: learn_AntMaze_R18_zero, dir: long/AntMaze-v0-prospect-relabel-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 328.5k, results committed; run directory lost with ~/lesc-runs before session 13",
+     group: learn_AntMaze_R18_zero, dir: long/AntMaze-v0-prospect-relabel-s0, env: lesc/AntMaze-v0,
      preset: prospect-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5]}

@@ -147,6 +147,7 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
                     "cand_step_m": float(np.linalg.norm(cand_xy - xy)),
                     "path_wall_m": float(walled.max(initial=0.0)), "wall_edge_v": wall_v,
                     "cand_wall_m": float(inside_walls_m(geo.geometry, np.array([xy, cand_xy]))[0]),
+                    "reach_cut": d.reach_cut, "decide_ms": d.timings_ms.get("total", float("nan")),
                 })
             if len(rows) >= decisions * len(chosen):
                 return rows
@@ -163,7 +164,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     along the maze) of l_sel and of the chosen candidate, with the share of choices that gain ground; the
     share of found paths with an edge through a wall, and of candidates straight through one from s_t
     (more than :data:`WORMHOLE_M` inside), and the median V the planner gave the most walled edge of those
-    paths (−V is the step count V believes; the cut keeps edges with −V ≤ τ)."""
+    paths (−V is the step count V believes; the cut keeps edges with −V ≤ τ); under R22 the mean number of edges
+    within τ its reach check cut (``plan.edges=experienced``), and the median time of one decision."""
     out: dict[str, Any] = {}
     for rule in dict.fromkeys(r["rule"] for r in rows):
         ok = [r for r in rows if r["rule"] == rule and r["status"] == "ok"]
@@ -187,6 +189,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "path_through_wall": mean([r.get("path_wall_m", 0.0) > WORMHOLE_M for r in ok if r["path_found"]]),
             "cand_through_wall": mean([r.get("cand_wall_m", 0.0) > WORMHOLE_M for r in ok]),
             "wall_edge_v_median": median([r.get("wall_edge_v", np.nan) for r in ok]),
+            "reach_cut_mean": mean([r.get("reach_cut", 0) for r in ok]),
+            "decide_ms_median": median([r.get("decide_ms", np.nan) for r in ok]),
         }
     return out
 
@@ -352,6 +356,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=200, help="newest training episodes the summaries read")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
+    ap.add_argument("--no-rows", action="store_true", help="--out keeps only the summary, not every decision's row")
     ap.add_argument("--variant", action="append", default=None, metavar="NAME:KEY=VALUE[,KEY=VALUE]",
                     help="planner settings to compare on the same draws (repeatable; default: both l_sel rules), "
                          "e.g. ncov40:task.n_cov=40 or alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0")
@@ -365,7 +370,8 @@ def main() -> None:
     goal = learner.replay.episode(int(learner.replay.all_slots()[-1])).goal
     geo = Geodesic(cfg.env, goal)
     segments = segment_progress(learner, geo, args.episodes)
-    summary = {"checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
+    summary = {"command": "python bench/plan_probe.py " + " ".join(sys.argv[1:]),
+               "checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
                "paired_by_alpha": paired_by_alpha(rows),
                "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, args.episodes),
@@ -374,7 +380,7 @@ def main() -> None:
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({**summary, "rows": rows}, indent=1) + "\n")
+        args.out.write_text(json.dumps({**summary, **({} if args.no_rows else {"rows": rows})}, indent=1) + "\n")
     if args.png is not None:
         plot(planner, learner, cfg, args.png)
 

@@ -178,6 +178,21 @@ class PlanConfig(_Section):
     min_pool_episodes: int = Field(10, ge=1)
     l_sel: Literal["nearest", "farthest_reachable"] = Field(
         "nearest", description="l_sel on the path: Algorithm 1's node nearest s_t by V, or the last one within τ")
+    edges: Literal["value", "experienced"] = Field(
+        "value", description="R22: 'value' keeps an edge when -V ≤ τ (Algorithm 1); 'experienced' also needs a pool "
+                             "episode that went from the one place to the other within reach_steps (no wall "
+                             "crossings; lesc_core/reach.py)")
+    reach_cell: float = Field(1.0, gt=0, description="R22: side of a place (xy cell), metres")
+    reach_candidates: bool = Field(
+        False, description="R22 with edges=experienced: candidates too must be places the pool reached from s_t's")
+    reach_steps: int | None = Field(
+        None, ge=1, description="R22: most steps between an edge's two places; default k(τ), the steps τ stands for")
+
+    @model_validator(mode="after")
+    def _reach_candidates_need_experienced_edges(self) -> PlanConfig:
+        if self.reach_candidates and self.edges != "experienced":
+            raise ValueError("plan.reach_candidates=true needs plan.edges=experienced (the reach index is R22's)")
+        return self
 
 
 class ExploreConfig(_Section):

@@ -3,7 +3,8 @@
 It keeps copies of φ, V and the RND pair (``weights/planner`` bundles) and the most recent
 ``pool_episodes`` episodes (``pool/new``; with ``pretrain.keep_episodes`` the pretraining episodes are never
 evicted, R20), with φ of every pool state (per φ version) and the
-discounted novelty N (Eq. 6, per RND version). A request is answered ``warming`` until it holds a
+discounted novelty N (Eq. 6, per RND version), and under ``plan.edges = experienced`` (R22) the
+:class:`~lesc_core.reach.ReachIndex` of the pool's paths. A request is answered ``warming`` until it holds a
 bundle and ``min_pool_episodes`` episodes. The computation itself is
 :func:`lesc_core.planner_core.plan_subgoal`.
 """
@@ -26,6 +27,7 @@ from lesc_core.envs import env_spec
 from lesc_core.measures import discounted_novelty
 from lesc_core.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.planner_core import SubgoalDecision, plan_subgoal
+from lesc_core.reach import ReachIndex, steps_for_tau
 from lesc_core.transport import Transport
 
 Models = tuple[PhiNet, RNDNets, ValueNet]
@@ -59,6 +61,7 @@ class Planner:
         self.latencies_ms: list[float] = []
         self.refresh_on_query = True  # serial mode; a planner process refreshes from its own loop
         self._lock = threading.Lock()  # held by a query, or by the swap at the end of a refresh
+        self._reach: ReachIndex | None = None  # R22, built on first use and kept up to date with the pool
 
     def serve(self) -> None:
         self.tx.serve("planner/select", self.handle)
@@ -113,12 +116,15 @@ class Planner:
         pinned = self.cfg.pretrain.keep_episodes and header.kind == "pretrain"  # R20: never evicted
         self.pool[header.episode] = {"obs": arrays["obs"].astype(np.float32), "xy": arrays["xy"], "ver": -1,
                                      "pinned": pinned}
+        if self._reach is not None:
+            self._reach.add(header.episode, arrays["xy"])
         while len(self.pool) > self.cfg.plan.pool_episodes:
             oldest = next((k for k, v in self.pool.items() if not v.get("pinned")), None)
             if oldest is None:
-                self.pool.popitem(last=False)
-            else:
-                del self.pool[oldest]
+                oldest = next(iter(self.pool))
+            del self.pool[oldest]
+            if self._reach is not None:
+                self._reach.remove(oldest)
         self._dirty = True
         return True
 
@@ -164,6 +170,9 @@ class Planner:
         models = staged or (self.phi, self.rnd, self.value)
         ver = versions["bundle"] if versions else self.versions["bundle"]
         arrays = self._build_arrays(models, ver) if (staged or self._dirty) else None
+        reach = self.reach_index()
+        if reach is not None:
+            reach.table()  # the union, rebuilt here off the query lock
         with self._lock:
             if staged is not None and versions is not None:
                 self._back = (self.phi, self.rnd, self.value)
@@ -244,6 +253,29 @@ class Planner:
         """A bundle and ≥ ``min_pool_episodes`` episodes whose caches queries can use."""
         return self.versions["bundle"] >= 0 and self.versions["pool_episodes"] >= self.cfg.plan.min_pool_episodes
 
+    def reach_index(self) -> ReachIndex | None:
+        """R22's index of the pool's paths under the current ``plan`` settings, or None with ``edges = value``.
+
+        Built from the whole pool on first use (or when ``reach_cell`` / ``reach_steps`` change), then kept up to
+        date episode by episode."""
+        plan = self.cfg.plan
+        if plan.edges != "experienced":
+            return None
+        steps = plan.reach_steps or steps_for_tau(plan.tau, self.cfg.gamma)
+        if self._reach is None or (self._reach.cell, self._reach.steps) != (plan.reach_cell, steps):
+            index = ReachIndex(plan.reach_cell, steps)
+            for eid, ep in list(self.pool.items()):
+                index.add(eid, ep["xy"])
+            self._reach = index
+        return self._reach
+
+    def state_xy(self, obs: np.ndarray) -> np.ndarray:
+        """s_t's place for R22: obs[0:2], or (Images) the xy of the pool state nearest in φ."""
+        if self.xy_goal_space:
+            return np.asarray(obs[0:2], np.float64)
+        phi = self.phi.phi_numpy(obs[None])[0]
+        return self._pool_xy[int(np.argmin(np.linalg.norm(self._pool_phi - phi, axis=1)))].astype(np.float64)
+
     # ------------------------------------------------------------------ the query
     def goal_phi(self, obs: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
         """φ(g) (SPEC §3.8 step 3): s_t with obs[0:2] = g, or (Images) the pool state nearest g."""
@@ -258,12 +290,16 @@ class Planner:
         """One active choice from ``obs`` toward ``goal_xy`` under ``self.cfg`` (its ``plan.l_sel`` rule too)."""
         cfg = self.cfg
         fixed = cfg.explore.alpha_mode == "fixed"
+        reach = self.reach_index()
         return plan_subgoal(
             self.rng, obs, self.goal_phi(obs, goal_xy), self._pool_obs, self._pool_phi, self._pool_nov,
             self.phi.phi_numpy(obs[None])[0], self.value_fn, cfg.plan.tau, n_draw=cfg.plan.n_draw,
             n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g,
             alpha_mode=cfg.explore.alpha_mode, fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
-            want_candidates=want_candidates, l_sel_rule=cfg.plan.l_sel,
+            want_candidates=want_candidates, l_sel_rule=cfg.plan.l_sel, reach=reach,
+            pool_xy=self._pool_xy if reach is not None else None,
+            state_xy=self.state_xy(obs) if reach is not None else None,
+            goal_xy=goal_xy if reach is not None else None, reach_candidates=cfg.plan.reach_candidates,
         )
 
     def handle(self, payload: bytes) -> bytes:

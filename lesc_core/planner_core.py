@@ -3,7 +3,8 @@
 Given s_t, φ(g) and a pool of buffer states with cached φ and novelty, :func:`plan_subgoal`
 
 1. draws n pool states and picks n_cov landmarks among them by FPS in φ-space,
-2. builds the V tables of the graph s_t → landmarks → g in two batched ``value_fn`` calls,
+2. builds the V tables of the graph s_t → landmarks → g in two batched ``value_fn`` calls (under R22 an edge
+   also needs a pool episode that travelled it, :class:`~lesc_core.reach.ReachIndex`),
 3. selects l_sel on the shortest path (:func:`~lesc_core.landmarks.select_landmark`),
 4. computes α = Eq. 7 from V(s_t, l_sel) (or takes a preset's constant),
 5. draws M pool states as candidates within r_g of φ(s_t) and scores them by Eq. 8.
@@ -24,6 +25,7 @@ import numpy as np
 
 from lesc_core.landmarks import LSelRule, farthest_point_sampling, select_landmark
 from lesc_core.measures import balance_coefficient, normalize_unit, prospect, select_subgoal
+from lesc_core.reach import ReachIndex
 
 __all__ = ["CandidateSet", "ChosenCandidate", "PathNode", "SubgoalDecision", "plan_subgoal"]
 
@@ -127,6 +129,8 @@ class SubgoalDecision:
         ``fps``, ``graph``, ``path``, ``candidates``, ``total``.
     candidates : CandidateSet or None
         Only when requested.
+    reach_cut : int
+        Edges within τ that the reach check removed (R22; 0 without it).
     """
 
     status: Literal["ok", "no_candidates"]
@@ -143,6 +147,7 @@ class SubgoalDecision:
     landmark_index: np.ndarray
     timings_ms: dict[str, float] = field(default_factory=dict)
     candidates: CandidateSet | None = None
+    reach_cut: int = 0
 
 
 def _draw(rng: np.random.Generator, pool_size: int, n: int) -> np.ndarray:
@@ -171,6 +176,11 @@ def plan_subgoal(
     fixed_alpha: float | None = None,
     want_candidates: bool = False,
     l_sel_rule: LSelRule = "nearest",
+    reach: ReachIndex | None = None,
+    pool_xy: np.ndarray | None = None,
+    state_xy: np.ndarray | None = None,
+    goal_xy: np.ndarray | None = None,
+    reach_candidates: bool = False,
 ) -> SubgoalDecision:
     """One active subgoal choice: Algorithm 1, then Eqs. 4, 6, 7 and 8 (Algorithm 2, lines 8–14).
 
@@ -210,6 +220,11 @@ def plan_subgoal(
         Also return the whole candidate set.
     l_sel_rule : {"nearest", "farthest_reachable"}
         Which path node is l_sel (:data:`~lesc_core.landmarks.LSelRule`; Algorithm 1's is "nearest").
+    reach : ReachIndex, optional
+        R22: keep an edge only if the pool has travelled it too (s_t's place widened by one cell, as s_t is not
+        in the pool); needs ``pool_xy`` (P, 2), ``state_xy`` (2,) and ``goal_xy`` (2,), metres.
+    reach_candidates : bool
+        R22 for the candidates too: keep only those whose place the pool has reached from s_t's.
 
     Returns
     -------
@@ -252,10 +267,24 @@ def plan_subgoal(
         states = np.repeat(np.asarray(pool_obs[lm_index]), n_lm + 1, axis=0)  # row i*(L+1)+j: x_i
         goals = np.tile(node_phi, (n_lm, 1))  # row i*(L+1)+j: φ(n_j)
         v_between[:n_lm] = np.asarray(value_fn(states, goals), dtype=np.float64).reshape(n_lm, n_lm + 1)
+    v_graph_state, v_graph_between, reach_cut = v_from_state, v_between, 0
+    if reach is not None:  # R22: an edge no episode has travelled is cut, whatever V says
+        if pool_xy is None or state_xy is None or goal_xy is None:
+            raise ValueError("reach needs pool_xy, state_xy and goal_xy")
+        node_xy = np.concatenate([np.asarray(pool_xy)[lm_index], np.asarray(goal_xy).reshape(1, 2)], axis=0)
+        ok_state = reach.reached(np.asarray(state_xy).reshape(1, 2), node_xy, src_radius=1)[0]
+        ok_between = np.zeros((n_lm + 1, n_lm + 1), bool)
+        ok_between[:n_lm] = reach.reached(node_xy[:n_lm], node_xy)
+        v_graph_state = np.where(ok_state, v_from_state, -np.inf)
+        v_graph_between = np.where(ok_between, v_between, -np.inf)
+        within = np.zeros_like(ok_between)
+        within[:n_lm] = -v_between[:n_lm] <= tau
+        np.fill_diagonal(within, False)
+        reach_cut = int((within & ~ok_between).sum() + ((-v_from_state <= tau) & ~ok_state).sum())
     t_graph = time.perf_counter()
 
     # 3. Shortest path and l_sel (Algorithm 1).
-    choice = select_landmark(v_from_state, v_between, tau, l_sel_rule)
+    choice = select_landmark(v_graph_state, v_graph_between, tau, l_sel_rule)
     l_sel = node_phi[choice.index].copy()
     v_sel = float(v_from_state[choice.index])
     path = [
@@ -275,6 +304,10 @@ def plan_subgoal(
     cand_draw = _draw(rng, pool_size, n_candidates)
     dist = np.linalg.norm(pool_phi[cand_draw] - phi_state[None, :], axis=1)
     cand_index = cand_draw[(dist > 0.0) & (dist < r_g)]
+    if reach is not None and reach_candidates and cand_index.size:
+        assert pool_xy is not None and state_xy is not None  # checked with the edges above
+        cand_index = cand_index[reach.reached(np.asarray(state_xy).reshape(1, 2), np.asarray(pool_xy)[cand_index],
+                                              src_radius=1)[0]]
     common = dict(
         path_found=choice.reachable,
         l_sel=l_sel,
@@ -284,6 +317,7 @@ def plan_subgoal(
         n_candidates=int(cand_index.size),
         n_landmarks=n_lm,
         landmark_index=lm_index,
+        reach_cut=reach_cut,
     )
     if cand_index.size == 0:
         t_end = time.perf_counter()

@@ -77,12 +77,16 @@ def test_variants_change_only_the_settings_they_name(tmp_path: Path) -> None:
     cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
     train(tmp_path, cfg, save_buffer=True)
     _, learner, planner = load_planner(find_checkpoint(tmp_path, "latest"))
-    variants = ("own:", "alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0", "few:task.n_cov=3")
+    variants = ("own:", "alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0", "few:task.n_cov=3",
+                "reach:plan.edges=experienced,plan.reach_candidates=true")
     rows = probe(learner.cfg, learner, planner, decisions=4, variants=variants)
-    assert [r["rule"] for r in rows] == ["own", "alpha0", "few"] * 4
-    ok = {name: [r for r in rows if r["rule"] == name and r["status"] == "ok"] for name in ("own", "alpha0", "few")}
+    names = ("own", "alpha0", "few", "reach")
+    assert [r["rule"] for r in rows] == list(names) * 4
+    ok = {name: [r for r in rows if r["rule"] == name and r["status"] == "ok"] for name in names}
     assert ok["alpha0"] and all(r["alpha"] == 0.0 for r in ok["alpha0"])
     assert all(r["path_nodes"] <= 3 + 1 for r in ok["few"])  # at most the 3 landmarks and the goal
+    assert all(r["reach_cut"] == 0 for r in ok["own"]) and all(r["reach_cut"] >= 0 for r in ok["reach"])
+    assert planner.reach_index() is None  # the variant's index is not used under the checkpoint's own settings
     assert planner.cfg is not None and planner.cfg.task.n_cov == learner.cfg.task.n_cov  # restored after
     with pytest.raises(SystemExit, match="task.n_cov"):
         parse_variant("bad:task.n_cov=0", learner.cfg)
