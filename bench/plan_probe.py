@@ -122,7 +122,7 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
                 planner.rng.bit_generator.state = rng_state
                 planner.cfg = vcfg  # decide() reads its settings from here
                 try:
-                    d = planner.decide(obs, goal)
+                    d = planner.decide(obs, goal, count_reach_cut=True)
                 finally:
                     planner.cfg = own
                 if d.status != "ok" or d.chosen is None:

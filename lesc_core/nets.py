@@ -145,11 +145,13 @@ class ValueNet:
         return batched_numpy(self.net, x, self.device, chunk)[:, 0].clip(self.v_min, 0.0)
 
     def value_fn_for(self, phi_fn: Callable[[np.ndarray], np.ndarray]
-                     ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-        """A planner-facing V: ``fn(obs (B, D), goal (B, 2)) -> (B,)`` with φ(obs) from ``phi_fn``."""
+                     ) -> Callable[..., np.ndarray]:
+        """A planner-facing V: ``fn(obs (B, D), goal (B, 2), phi=None) -> (B,)`` with φ(obs) from ``phi_fn``
+        unless the caller already has it (``phi`` (B, 2): the planner's landmarks, whose φ is cached)."""
 
-        def fn(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        def fn(obs: np.ndarray, goal: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
             obs = np.asarray(obs, np.float32)
-            return self.value(obs, phi_fn(obs), np.asarray(goal, np.float32))
+            phi = phi_fn(obs) if phi is None else np.asarray(phi, np.float32)
+            return self.value(obs, phi, np.asarray(goal, np.float32))
 
         return fn

@@ -286,8 +286,10 @@ class Planner:
         j = int(np.argmin(np.linalg.norm(self._pool_xy - goal_xy, axis=1)))
         return self._pool_phi[j]
 
-    def decide(self, obs: np.ndarray, goal_xy: np.ndarray, want_candidates: bool = False) -> SubgoalDecision:
-        """One active choice from ``obs`` toward ``goal_xy`` under ``self.cfg`` (its ``plan.l_sel`` rule too)."""
+    def decide(self, obs: np.ndarray, goal_xy: np.ndarray, want_candidates: bool = False,
+               count_reach_cut: bool = False) -> SubgoalDecision:
+        """One active choice from ``obs`` toward ``goal_xy`` under ``self.cfg`` (its ``plan.l_sel`` rule too);
+        ``count_reach_cut`` (tools) also counts the edges R22 cut, at the cost of V on every pair."""
         cfg = self.cfg
         fixed = cfg.explore.alpha_mode == "fixed"
         reach = self.reach_index()
@@ -300,6 +302,7 @@ class Planner:
             pool_xy=self._pool_xy if reach is not None else None,
             state_xy=self.state_xy(obs) if reach is not None else None,
             goal_xy=goal_xy if reach is not None else None, reach_candidates=cfg.plan.reach_candidates,
+            count_reach_cut=count_reach_cut,
         )
 
     def handle(self, payload: bytes) -> bytes:

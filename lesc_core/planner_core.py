@@ -29,8 +29,9 @@ from lesc_core.reach import ReachIndex
 
 __all__ = ["CandidateSet", "ChosenCandidate", "PathNode", "SubgoalDecision", "plan_subgoal"]
 
-ValueFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
-"""V(s, g): states (B, D) and goals (B, 2) -> values (B,), clamped to [-1/(1-γ), 0]."""
+ValueFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""V(s, g): states (B, D), goals (B, 2) and φ(states) (B, 2), passed in because the planner has it cached
+(the V network's input is obs ⊕ φ(obs) ⊕ g) -> values (B,), clamped to [-1/(1-γ), 0]."""
 
 
 @dataclass
@@ -130,7 +131,7 @@ class SubgoalDecision:
     candidates : CandidateSet or None
         Only when requested.
     reach_cut : int
-        Edges within τ that the reach check removed (R22; 0 without it).
+        Edges within τ that the reach check removed (R22 with ``count_reach_cut``; 0 otherwise).
     """
 
     status: Literal["ok", "no_candidates"]
@@ -181,6 +182,7 @@ def plan_subgoal(
     state_xy: np.ndarray | None = None,
     goal_xy: np.ndarray | None = None,
     reach_candidates: bool = False,
+    count_reach_cut: bool = False,
 ) -> SubgoalDecision:
     """One active subgoal choice: Algorithm 1, then Eqs. 4, 6, 7 and 8 (Algorithm 2, lines 8–14).
 
@@ -201,7 +203,8 @@ def plan_subgoal(
     phi_state : np.ndarray, shape (2,)
         φ(s_t).
     value_fn : callable
-        V(states (B, D), goals (B, 2)) -> (B,), clamped to [-100, 0]. Called twice.
+        V(states (B, D), goals (B, 2), φ(states) (B, 2)) -> (B,), clamped to [-100, 0]. Called twice, with φ
+        from ``phi_state`` and ``pool_phi``, so the planner never recomputes φ of its own landmarks.
     tau : float
         Edge cut on -V and scale of α.
     n_draw : int
@@ -225,6 +228,9 @@ def plan_subgoal(
         in the pool); needs ``pool_xy`` (P, 2), ``state_xy`` (2,) and ``goal_xy`` (2,), metres.
     reach_candidates : bool
         R22 for the candidates too: keep only those whose place the pool has reached from s_t's.
+    count_reach_cut : bool
+        Also evaluate V on the untravelled pairs, to count the edges within τ that R22 cut (``reach_cut``);
+        otherwise V is evaluated only where the pool has travelled (the same decision, fewer V rows).
 
     Returns
     -------
@@ -259,28 +265,35 @@ def plan_subgoal(
 
     # 2. V tables. Node j < L: landmark lm_index[j]; node L: the goal.
     node_phi = np.concatenate([pool_phi[lm_index], goal_phi[None, :]], axis=0)  # (L+1, 2)
-    v_from_state = np.asarray(
-        value_fn(np.repeat(obs[None, :], n_lm + 1, axis=0), node_phi), dtype=np.float64
-    ).reshape(n_lm + 1)
-    v_between = np.full((n_lm + 1, n_lm + 1), np.nan)  # the goal row stays unused (sink)
-    if n_lm:
-        states = np.repeat(np.asarray(pool_obs[lm_index]), n_lm + 1, axis=0)  # row i*(L+1)+j: x_i
-        goals = np.tile(node_phi, (n_lm, 1))  # row i*(L+1)+j: φ(n_j)
-        v_between[:n_lm] = np.asarray(value_fn(states, goals), dtype=np.float64).reshape(n_lm, n_lm + 1)
-    v_graph_state, v_graph_between, reach_cut = v_from_state, v_between, 0
+    state_rows = np.repeat(obs[None, :], n_lm + 1, axis=0)
+    state_phi_rows = np.repeat(phi_state[None, :], n_lm + 1, axis=0)
+    v_from_state = np.asarray(value_fn(state_rows, node_phi, state_phi_rows), dtype=np.float64).reshape(n_lm + 1)
+    ok_state, ok_between = np.ones(n_lm + 1, bool), np.ones((n_lm, n_lm + 1), bool)
     if reach is not None:  # R22: an edge no episode has travelled is cut, whatever V says
         if pool_xy is None or state_xy is None or goal_xy is None:
             raise ValueError("reach needs pool_xy, state_xy and goal_xy")
         node_xy = np.concatenate([np.asarray(pool_xy)[lm_index], np.asarray(goal_xy).reshape(1, 2)], axis=0)
         ok_state = reach.reached(np.asarray(state_xy).reshape(1, 2), node_xy, src_radius=1)[0]
-        ok_between = np.zeros((n_lm + 1, n_lm + 1), bool)
-        ok_between[:n_lm] = reach.reached(node_xy[:n_lm], node_xy)
+        ok_between = reach.reached(node_xy[:n_lm], node_xy)
+    v_between = np.full((n_lm + 1, n_lm + 1), np.nan)  # the goal row stays unused (sink)
+    if n_lm:
+        # row i*(L+1)+j: x_i → φ(n_j); under R22 only the travelled pairs need V (the rest are cut anyway),
+        # unless the cut is to be counted
+        rows = np.arange(n_lm * (n_lm + 1)) if reach is None or count_reach_cut else np.flatnonzero(ok_between)
+        src, dst = rows // (n_lm + 1), rows % (n_lm + 1)
+        flat = np.full(n_lm * (n_lm + 1), np.nan)
+        if rows.size:
+            flat[rows] = value_fn(np.asarray(pool_obs[lm_index])[src], node_phi[dst], pool_phi[lm_index][src])
+        v_between[:n_lm] = flat.reshape(n_lm, n_lm + 1)
+    v_graph_state, v_graph_between, reach_cut = v_from_state, v_between, 0
+    if reach is not None:
         v_graph_state = np.where(ok_state, v_from_state, -np.inf)
-        v_graph_between = np.where(ok_between, v_between, -np.inf)
-        within = np.zeros_like(ok_between)
-        within[:n_lm] = -v_between[:n_lm] <= tau
-        np.fill_diagonal(within, False)
-        reach_cut = int((within & ~ok_between).sum() + ((-v_from_state <= tau) & ~ok_state).sum())
+        v_graph_between = v_between.copy()
+        v_graph_between[:n_lm] = np.where(ok_between, v_between[:n_lm], -np.inf)
+        if count_reach_cut:
+            within = -v_between[:n_lm] <= tau
+            within[np.arange(n_lm), np.arange(n_lm)] = False
+            reach_cut = int((within & ~ok_between).sum() + ((-v_from_state <= tau) & ~ok_state).sum())
     t_graph = time.perf_counter()
 
     # 3. Shortest path and l_sel (Algorithm 1).

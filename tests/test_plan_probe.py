@@ -149,3 +149,21 @@ def test_progress_by_band_counts_each_segment_once_when_c_divides_t() -> None:
     assert sum(b["segments"] for b in bands.values()) == T // c
     gained = sum(b["segments"] * b["progress_m"] for b in bands.values() if b["segments"])
     assert gained == pytest.approx(geo(xy[0]) - geo(xy[-1]))
+
+
+def test_plan_speed_times_both_edge_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """bench/plan_speed.py on a real checkpoint: both settings decide from the same starts, and the JSON holds
+    each one's stage times and their ratio."""
+    import json
+
+    from bench import plan_speed
+
+    cfg = make_cfg(steps=1000, extra=["eval.episodes=1", "plan.min_pool_episodes=1"])
+    train(tmp_path / "run", cfg, save_buffer=True)
+    out = tmp_path / "speed.json"
+    monkeypatch.setattr("sys.argv", ["plan_speed.py", "--run-dir", str(tmp_path / "run"), "--decisions", "3",
+                                     "--out", str(out)])
+    plan_speed.main()
+    got = json.loads(out.read_text())
+    assert got["decisions"] == 3 and set(got["median_ms"]) == {"value", "experienced"}
+    assert all(t["total"] > 0 for t in got["median_ms"].values()) and got["total_ratio"] > 0

@@ -14,8 +14,9 @@ class AnalyticV:
     def __init__(self):
         self.calls: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
 
-    def __call__(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def __call__(self, states: np.ndarray, goals: np.ndarray, states_phi: np.ndarray) -> np.ndarray:
         self.calls.append((states.shape, goals.shape))
+        assert np.allclose(states_phi, states[:, :2])  # the planner passes each state's own φ (here its xy)
         return -np.clip(np.linalg.norm(states[:, :2] - goals, axis=1), 0.0, 100.0)
 
 

@@ -69,7 +69,7 @@ class WallBlindV:
     """V from the straight-line distance at 0.1 m/step: 8 m between the two arms' centre lines is 80 steps, within
     τ = 63 (98 steps), although the corridor makes it at least 16 m."""
 
-    def __call__(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def __call__(self, states: np.ndarray, goals: np.ndarray, states_phi: np.ndarray) -> np.ndarray:
         k = np.linalg.norm(states[:, :2] - goals, axis=1) / 0.1
         return -(1 - GAMMA**k) / (1 - GAMMA)
 
@@ -99,7 +99,7 @@ def test_a_wall_blind_value_plans_through_the_wall_unless_edges_were_travelled(w
     state, goal = np.array([2.0, 0.0]), np.array([0.0, 8.0])
     d = plan_subgoal(np.random.default_rng(0), state, goal, pool_xy, pool_xy, np.zeros(len(pool_xy)), state,
                      WallBlindV(), TAU, n_draw=len(pool_xy), n_cov=40, r_g=20.0, reach=index if with_reach else None,
-                     pool_xy=pool_xy, state_xy=state, goal_xy=goal)
+                     pool_xy=pool_xy, state_xy=state, goal_xy=goal, count_reach_cut=True)
     assert d.path_found
     polyline = np.array([state] + [pool_xy[n.index] if n.index >= 0 else goal for n in d.path])
     worst = inside_walls_m(geometry, polyline).max()
@@ -170,3 +170,33 @@ def test_reach_candidates_without_experienced_edges_is_a_config_error() -> None:
 
     with pytest.raises(ConfigError, match="reach_candidates"):
         resolve_config({}, ["plan.reach_candidates=true"], env="lesc/PointMaze-v0", seed=0)
+
+
+def test_v_only_on_travelled_pairs_makes_the_same_decision() -> None:
+    """Under R22 the planner evaluates V only where the pool has travelled: the same path, l_sel, α and subgoal
+    as evaluating every pair, with far fewer V rows."""
+    episodes = u_route_episodes()
+    pool_xy = np.concatenate(episodes)
+    index = ReachIndex(1.0, steps_for_tau(TAU, GAMMA))
+    for k, ep in enumerate(episodes):
+        index.add(str(k), ep)
+    rows: dict[bool, int] = {}
+    decisions = {}
+    for count in (False, True):
+        seen: list[int] = []
+
+        def v(states: np.ndarray, goals: np.ndarray, states_phi: np.ndarray, seen: list[int] = seen) -> np.ndarray:
+            seen.append(len(states))
+            return WallBlindV()(states, goals, states_phi)
+
+        state = np.array([2.0, 0.0])
+        decisions[count] = plan_subgoal(np.random.default_rng(0), state, np.array([0.0, 8.0]), pool_xy, pool_xy,
+                                        np.zeros(len(pool_xy)), state, v, TAU, n_draw=len(pool_xy), n_cov=40,
+                                        reach=index, pool_xy=pool_xy, state_xy=state, goal_xy=np.array([0.0, 8.0]),
+                                        count_reach_cut=count)
+        rows[count] = sum(seen)
+    a, b = decisions[False], decisions[True]
+    assert [n.index for n in a.path] == [n.index for n in b.path] and a.path_found
+    assert np.array_equal(a.l_sel, b.l_sel) and a.alpha == b.alpha and np.array_equal(a.subgoal, b.subgoal)
+    assert a.reach_cut == 0 < b.reach_cut
+    assert rows[True] == 41 + 40 * 41 and rows[False] < rows[True] / 3

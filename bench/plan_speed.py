@@ -1,0 +1,65 @@
+"""How long one planner decision takes, Algorithm 1's edges (``plan.edges=value``) against R22's
+(``plan.edges=experienced``, V only on the pairs the pool has travelled), on one checkpoint with its buffer.
+
+Both settings decide from the same segment starts of the newest training episodes, interleaved, in one
+process, so the ratio holds even on a busy machine; the absolute times do not.
+
+    python bench/plan_speed.py --run-dir ~/lesc-runs/ab/r21-lesc-egocentric/AntMaze-v0-s0 \\
+        --out bench/results/plan_speed_AntMaze.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.machine import machine_info  # noqa: E402
+from bench.plan_probe import load_planner, parse_variant  # noqa: E402
+from services.checkpoints import find_checkpoint  # noqa: E402
+
+SETTINGS = ("value:plan.edges=value", "experienced:plan.edges=experienced")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run-dir", type=Path, required=True)
+    ap.add_argument("--checkpoint", default="latest", help="latest, a checkpoint name inside the run, or a path")
+    ap.add_argument("--decisions", type=int, default=50)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    which = args.checkpoint if args.checkpoint == "latest" or Path(args.checkpoint).is_dir() \
+        else str(args.run_dir / "checkpoints" / args.checkpoint)
+    ckpt = find_checkpoint(args.run_dir, which)
+    cfg, learner, planner = load_planner(ckpt)
+    settings = [parse_variant(s, cfg) for s in SETTINGS]
+    starts = [(ep.obs[t], ep.goal.astype(np.float32))
+              for slot in learner.replay.train_slots()[::-1][: args.decisions]
+              for ep in [learner.replay.episode(int(slot))] for t in range(0, learner.T, cfg.task.c)][: args.decisions]
+    times: dict[str, list[dict[str, float]]] = {name: [] for name, _ in settings}
+    for _name, vcfg in settings:  # warm-up: builds the reach index once
+        planner.cfg = vcfg
+        planner.decide(*starts[0])
+    for obs, goal in starts:
+        for name, vcfg in settings:
+            planner.cfg = vcfg
+            times[name].append(planner.decide(obs, goal).timings_ms)
+    out = {"command": "python bench/plan_speed.py " + " ".join(sys.argv[1:]), "checkpoint": str(ckpt),
+           "env_steps": learner.env_steps, "decisions": len(starts), "n_cov": cfg.task.n_cov,
+           "median_ms": {name: {k: float(np.median([t[k] for t in ts])) for k in ts[0]} for name, ts in times.items()},
+           "machine": machine_info()}
+    out["total_ratio"] = out["median_ms"]["value"]["total"] / out["median_ms"]["experienced"]["total"]
+    print(json.dumps({k: v for k, v in out.items() if k != "machine"}, indent=1))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
