@@ -316,8 +316,10 @@ def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, 
     return out
 
 
-def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path) -> None:
-    """The pool in xy, and one decision from the start of the newest training episode."""
+def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path,
+         variants: tuple[str, ...] = ("own:",)) -> None:
+    """The pool in xy, and one decision from the start of the newest training episode: one panel per variant
+    (:func:`parse_variant`), all on the same draws."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -326,23 +328,32 @@ def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path) -> None:
     slot = next(int(s) for s in learner.replay.pool_slots(cfg.plan.pool_episodes)[::-1]
                 if learner.replay.episode(int(s)).kind == "train")
     ep = learner.replay.episode(slot)
-    d = planner.decide(ep.obs[0], ep.goal.astype(np.float32))
-    fig, ax = plt.subplots(figsize=(6, 6))
-    xy = planner.pool_xy
-    ax.scatter(xy[:, 0], xy[:, 1], s=1, c="0.8", label="pool")
-    lm = planner.pool_xy[d.landmark_index]
-    ax.scatter(lm[:, 0], lm[:, 1], s=12, c="tab:blue", label=f"{len(lm)} landmarks (FPS in φ)")
-    path_xy = [ep.goal if n.kind == "goal" else planner.pool_xy[n.index] for n in d.path]
-    if path_xy:
-        pts = np.array([ep.xy[0], *path_xy])
-        ax.plot(pts[:, 0], pts[:, 1], "-o", c="tab:orange", ms=4, label="shortest path")
-    ax.scatter(*ep.goal, marker="*", s=200, c="tab:red", label="goal")
-    ax.scatter(*ep.xy[0], marker="s", s=60, c="k", label="s_t (start)")
-    if d.chosen is not None:
-        ax.scatter(*planner.pool_xy[d.chosen.index], marker="x", s=80, c="tab:green", label="chosen candidate")
-    ax.set_title(f"{cfg.env} at {learner.env_steps:,} steps: α = {d.alpha:.2f}, path {d.path_found}")
-    ax.set_aspect("equal")
-    ax.legend(fontsize=7, loc="best")
+    chosen = [parse_variant(v, cfg) for v in variants]
+    fig, axes = plt.subplots(1, len(chosen), figsize=(6 * len(chosen), 6), squeeze=False)
+    own, rng_state = planner.cfg, planner.rng.bit_generator.state
+    for ax, (name, vcfg) in zip(axes[0], chosen, strict=True):
+        planner.rng.bit_generator.state, planner.cfg = rng_state, vcfg
+        try:
+            d = planner.decide(ep.obs[0], ep.goal.astype(np.float32))
+        finally:
+            planner.cfg = own
+        xy = planner.pool_xy
+        ax.scatter(xy[:, 0], xy[:, 1], s=1, c="0.8", label="pool")
+        lm = planner.pool_xy[d.landmark_index]
+        ax.scatter(lm[:, 0], lm[:, 1], s=12, c="tab:blue", label=f"{len(lm)} landmarks (FPS in φ)")
+        path_xy = [ep.goal if n.kind == "goal" else planner.pool_xy[n.index] for n in d.path]
+        if path_xy:
+            pts = np.array([ep.xy[0], *path_xy])
+            ax.plot(pts[:, 0], pts[:, 1], "-o", c="tab:orange", ms=4, label="shortest path")
+        ax.scatter(*ep.goal, marker="*", s=200, c="tab:red", label="goal")
+        ax.scatter(*ep.xy[0], marker="s", s=60, c="k", label="s_t (start)")
+        if d.chosen is not None:
+            ax.scatter(*planner.pool_xy[d.chosen.index], marker="x", s=80, c="tab:green", label="chosen candidate")
+        label = "" if name == "own" else f"{name}: "
+        ax.set_title(f"{label}{cfg.env} at {learner.env_steps:,} steps: α = {d.alpha:.2f}, path {d.path_found}",
+                     fontsize=9)
+        ax.set_aspect("equal")
+        ax.legend(fontsize=7, loc="best")
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -382,7 +393,7 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({**summary, **({} if args.no_rows else {"rows": rows})}, indent=1) + "\n")
     if args.png is not None:
-        plot(planner, learner, cfg, args.png)
+        plot(planner, learner, cfg, args.png, tuple(args.variant or ("own:",)))
 
 
 if __name__ == "__main__":
