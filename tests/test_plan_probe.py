@@ -15,6 +15,7 @@ from bench.plan_probe import (
     load_planner,
     paired_by_alpha,
     parse_variant,
+    plot,
     probe,
     progress_by_band,
     segment_progress,
@@ -87,6 +88,8 @@ def test_variants_change_only_the_settings_they_name(tmp_path: Path) -> None:
     assert all(r["path_nodes"] <= 3 + 1 for r in ok["few"])  # at most the 3 landmarks and the goal
     assert all(r["reach_cut"] == 0 for r in ok["own"]) and all(r["reach_cut"] >= 0 for r in ok["reach"])
     assert planner.reach_index() is None  # the variant's index is not used under the checkpoint's own settings
+    plot(planner, learner, learner.cfg, tmp_path / "probe.png", ("own:", "reach:plan.edges=experienced"))
+    assert (tmp_path / "probe.png").stat().st_size > 10_000 and planner.cfg.plan.edges == "value"
     assert planner.cfg is not None and planner.cfg.task.n_cov == learner.cfg.task.n_cov  # restored after
     with pytest.raises(SystemExit, match="task.n_cov"):
         parse_variant("bad:task.n_cov=0", learner.cfg)
