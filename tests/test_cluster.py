@@ -60,6 +60,7 @@ TINY = [
     "utd.rate_slack=1000",
     "utd.low=0.1",
     f"env_kwargs.max_episode_steps={T}",
+    "plan.edges=experienced",  # R22 across processes: the planner's reach index follows the pool/new messages
 ]
 SETS = [arg for s in TINY for arg in ("--set", s)]
 GAP_COUNTERS = (
