@@ -247,6 +247,14 @@ runs:
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced]}
+  # R22 + the farthest path node within τ as l_sel (R16's rule), forked from the R22 arm at 250k: with R22 the path
+  # follows the corridor, so Algorithm 1's nearest node lies 0.7 m ahead and candidates gain 0.60 m per decision,
+  # the farthest one 1.7 m ahead and 1.20 m (plan_probe on the fork checkpoint, same draws).
+  - {group: learn_AntMaze_R22, dir: ab/r22-far/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r22/checkpoints/ckpt-000250000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, plan.l_sel=farthest_reachable]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
   # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
   # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms
