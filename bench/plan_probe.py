@@ -165,7 +165,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     share of found paths with an edge through a wall, and of candidates straight through one from s_t
     (more than :data:`WORMHOLE_M` inside), and the median V the planner gave the most walled edge of those
     paths (−V is the step count V believes; the cut keeps edges with −V ≤ τ); under R22 the mean number of edges
-    within τ its reach check cut (``plan.edges=experienced``), and the median time of one decision."""
+    within τ its reach check cut (``plan.edges=experienced``), and the median time of one decision (R22's cut
+    counted, so V is evaluated on every pair: ``bench/plan_speed.py`` times decisions as a run makes them)."""
     out: dict[str, Any] = {}
     for rule in dict.fromkeys(r["rule"] for r in rows):
         ok = [r for r in rows if r["rule"] == rule and r["status"] == "ok"]

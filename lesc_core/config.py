@@ -182,7 +182,8 @@ class PlanConfig(_Section):
         "value", description="R22: 'value' keeps an edge when -V ≤ τ (Algorithm 1); 'experienced' also needs a pool "
                              "episode that went from the one place to the other within reach_steps (no wall "
                              "crossings; lesc_core/reach.py)")
-    reach_cell: float = Field(1.0, gt=0, description="R22: side of a place (xy cell), metres")
+    reach_cell: float = Field(
+        1.0, gt=0, description="R22: side of a place (xy cell), metres; keep it well under the thinnest wall")
     reach_candidates: bool = Field(
         False, description="R22 with edges=experienced: candidates too must be places the pool reached from s_t's")
     reach_steps: int | None = Field(

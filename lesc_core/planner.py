@@ -61,7 +61,8 @@ class Planner:
         self.latencies_ms: list[float] = []
         self.refresh_on_query = True  # serial mode; a planner process refreshes from its own loop
         self._lock = threading.Lock()  # held by a query, or by the swap at the end of a refresh
-        self._reach: ReachIndex | None = None  # R22, built on first use and kept up to date with the pool
+        self._reach: ReachIndex | None = None  # R22, kept up to date with the pool
+        self.reach_index()  # built now, before any pool episode, so none can be missed between two threads
 
     def serve(self) -> None:
         self.tx.serve("planner/select", self.handle)
@@ -256,8 +257,8 @@ class Planner:
     def reach_index(self) -> ReachIndex | None:
         """R22's index of the pool's paths under the current ``plan`` settings, or None with ``edges = value``.
 
-        Built from the whole pool on first use (or when ``reach_cell`` / ``reach_steps`` change), then kept up to
-        date episode by episode."""
+        Built with the planner (or from the whole pool when a tool changes ``plan`` settings), then kept up to date
+        episode by episode."""
         plan = self.cfg.plan
         if plan.edges != "experienced":
             return None

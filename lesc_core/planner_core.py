@@ -269,11 +269,13 @@ def plan_subgoal(
     state_phi_rows = np.repeat(phi_state[None, :], n_lm + 1, axis=0)
     v_from_state = np.asarray(value_fn(state_rows, node_phi, state_phi_rows), dtype=np.float64).reshape(n_lm + 1)
     ok_state, ok_between = np.ones(n_lm + 1, bool), np.ones((n_lm, n_lm + 1), bool)
+    pool_xy_arr, state_xy_row = np.zeros((pool_size, 2)), np.zeros((1, 2))
     if reach is not None:  # R22: an edge no episode has travelled is cut, whatever V says
         if pool_xy is None or state_xy is None or goal_xy is None:
             raise ValueError("reach needs pool_xy, state_xy and goal_xy")
-        node_xy = np.concatenate([np.asarray(pool_xy)[lm_index], np.asarray(goal_xy).reshape(1, 2)], axis=0)
-        ok_state = reach.reached(np.asarray(state_xy).reshape(1, 2), node_xy, src_radius=1)[0]
+        pool_xy_arr, state_xy_row = np.asarray(pool_xy), np.asarray(state_xy).reshape(1, 2)
+        node_xy = np.concatenate([pool_xy_arr[lm_index], np.asarray(goal_xy).reshape(1, 2)], axis=0)
+        ok_state = reach.reached(state_xy_row, node_xy, src_radius=1)[0]
         ok_between = reach.reached(node_xy[:n_lm], node_xy)
     v_between = np.full((n_lm + 1, n_lm + 1), np.nan)  # the goal row stays unused (sink)
     if n_lm:
@@ -318,9 +320,7 @@ def plan_subgoal(
     dist = np.linalg.norm(pool_phi[cand_draw] - phi_state[None, :], axis=1)
     cand_index = cand_draw[(dist > 0.0) & (dist < r_g)]
     if reach is not None and reach_candidates and cand_index.size:
-        assert pool_xy is not None and state_xy is not None  # checked with the edges above
-        cand_index = cand_index[reach.reached(np.asarray(state_xy).reshape(1, 2), np.asarray(pool_xy)[cand_index],
-                                              src_radius=1)[0]]
+        cand_index = cand_index[reach.reached(state_xy_row, pool_xy_arr[cand_index], src_radius=1)[0]]
     common = dict(
         path_found=choice.reachable,
         l_sel=l_sel,

@@ -13,7 +13,9 @@ each pool state, as RND's input under R8). For one episode, the cell sequence c_
     E = {(c_t, c_t′) : 0 ≤ t < t′ ≤ t + K},
 
 and the index is the union over the pool. K = ``plan.reach_steps``, by default the steps a cut of τ allows,
-k(τ) = ln(1 − τ(1 − γ)) / ln γ (from −V(k) = (1 − γ^k)/(1 − γ), SPEC §3.7): ≈ 99 steps for τ = 63, γ = 0.99.
+k(τ) = ⌊ln(1 − τ(1 − γ)) / ln γ⌋ (from −V(k) = (1 − γ^k)/(1 − γ), SPEC §3.7): 98 steps for τ = 63, γ = 0.99.
+A cell should be well under the thinnest wall (the Ant U's is 4 m, W's and FourRooms' 2 m), since s_t's
+place is widened by one cell.
 
 Pure numpy; :class:`~lesc_core.planner.Planner` keeps one :class:`ReachIndex` of its pool.
 """
