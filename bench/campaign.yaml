@@ -236,13 +236,9 @@ runs:
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
             --set, low.egocentric=true, --set, task.r_g=10]}
-  # R21 on `lesc` itself, from zero: the control at equal steps is s0 (long/AntMaze-v0-lesc-s0), the same seed.
-  - {group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
-     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
-     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true]}
   # R22 (session 13): Algorithm 1's edges also need a pool episode that travelled them (plan.edges=experienced,
   # lesc_core/reach.py); session 12 found 97-100 % of the planner's paths through the U's inner wall. On R21's
-  # `lesc` + egocentric arm above, from zero, the same seed: that arm is the control at equal steps.
+  # `lesc` + egocentric setting, from zero, the same seed: ab/r21-lesc-egocentric (below) is the control at equal steps.
   - {group: learn_AntMaze_R22, dir: ab/r22-lesc-ego-reach/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
@@ -255,6 +251,11 @@ runs:
      fork: archive/r22/checkpoints/ckpt-000250000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, plan.l_sel=farthest_reachable]}
+  # R21 on `lesc` itself, from zero: the control at equal steps is s0 (long/AntMaze-v0-lesc-s0), the same seed.
+  # Also R22's control; after the two R22 arms since session 13 (rerun from zero, stopped at 314k there).
+  - {group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
   # they leave the 2000-episode buffer over 1.0–1.1M, and with them every landmark near the goal: s0's
   # path_found fell from 0.92 (950k–1M) to 0.17 (1.05M–1.1M) and 0.0 after. A/B on R18's setting, both arms
