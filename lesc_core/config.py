@@ -88,6 +88,15 @@ class TaskConfig(_Section):
     c: int = Field(20, ge=1, description="low-level horizon = high-level period")
     n_cov: int = Field(20, ge=1, description="number of FPS landmarks")
     r_g: float = Field(20.0, gt=0, description="candidate radius in φ-space")
+    r_min: float = Field(
+        0.0, ge=0, description="R23: candidates keep r_min < ‖φ(s) − φ(s_t)‖ < r_g (0: the spec's 0 <); a subgoal "
+                               "within δ of φ(s_t) counts as reached without moving")
+
+    @model_validator(mode="after")
+    def _r_min_below_r_g(self) -> TaskConfig:
+        if self.r_min >= self.r_g:
+            raise ValueError(f"task.r_min={self.r_min} must be below task.r_g={self.r_g}: no candidate could qualify")
+        return self
 
 
 class SACSection(_Section):

@@ -297,7 +297,7 @@ class Planner:
         return plan_subgoal(
             self.rng, obs, self.goal_phi(obs, goal_xy), self._pool_obs, self._pool_phi, self._pool_nov,
             self.phi.phi_numpy(obs[None])[0], self.value_fn, cfg.plan.tau, n_draw=cfg.plan.n_draw,
-            n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g,
+            n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g, r_min=cfg.task.r_min,
             alpha_mode=cfg.explore.alpha_mode, fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
             want_candidates=want_candidates, l_sel_rule=cfg.plan.l_sel, reach=reach,
             pool_xy=self._pool_xy if reach is not None else None,

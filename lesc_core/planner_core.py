@@ -173,6 +173,7 @@ def plan_subgoal(
     n_cov: int,
     n_candidates: int = 1000,
     r_g: float = 20.0,
+    r_min: float = 0.0,
     alpha_mode: Literal["state", "fixed"] = "state",
     fixed_alpha: float | None = None,
     want_candidates: bool = False,
@@ -214,7 +215,9 @@ def plan_subgoal(
     n_candidates : int
         M, candidate draws (independent of the FPS draw).
     r_g : float
-        Candidate radius: keep 0 < ‖φ(s) - φ(s_t)‖₂ < r_g.
+        Candidate radius: keep r_min < ‖φ(s) - φ(s_t)‖₂ < r_g.
+    r_min : float
+        Inner radius (R23; the spec's is 0, which only excludes s_t itself).
     alpha_mode : {"state", "fixed"}
         Eq. 7, or ``fixed_alpha`` (presets fixed-alpha-0.5 / novelty-only / prospect-only).
     fixed_alpha : float, optional
@@ -315,10 +318,10 @@ def plan_subgoal(
     alpha = balance_coefficient(v_sel, tau) if alpha_mode == "state" else float(fixed_alpha)
     t_path = time.perf_counter()
 
-    # 5. Candidates: M fresh pool draws with 0 < ‖φ(s) - φ(s_t)‖ < r_g, scored by Eq. 8.
+    # 5. Candidates: M fresh pool draws with r_min < ‖φ(s) - φ(s_t)‖ < r_g (r_min = 0: the spec), scored by Eq. 8.
     cand_draw = _draw(rng, pool_size, n_candidates)
     dist = np.linalg.norm(pool_phi[cand_draw] - phi_state[None, :], axis=1)
-    cand_index = cand_draw[(dist > 0.0) & (dist < r_g)]
+    cand_index = cand_draw[(dist > r_min) & (dist < r_g)]
     if reach is not None and reach_candidates and cand_index.size:
         cand_index = cand_index[reach.reached(state_xy_row, pool_xy_arr[cand_index], src_radius=1)[0]]
     common = dict(

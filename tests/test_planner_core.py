@@ -114,6 +114,18 @@ def test_candidates_lie_strictly_inside_r_g_and_exclude_s_t():
     assert 0 not in d.candidates.index
 
 
+def test_r_min_keeps_candidates_out_of_the_inner_disc():
+    """R23: with r_min = 2 no candidate lies within 2 φ-units of φ(s_t), and some lie just outside it."""
+    obs, phi, novelty = corridor_pool(100.0)
+    d = plan((obs, phi, novelty), want_candidates=True, r_g=5.0, r_min=2.0)
+    dist = np.linalg.norm(d.candidates.phi - np.array([0.5, 0.0]), axis=1)
+    assert dist.size and np.all((dist > 2.0) & (dist < 5.0)) and dist.min() < 3.0
+    with pytest.raises(Exception, match="r_min"):
+        from lesc_core.config import resolve_config
+
+        resolve_config({}, ["task.r_min=30"], env="lesc/PointMaze-v0", seed=0)
+
+
 def test_no_candidates_when_pool_is_far():
     obs, phi, novelty = corridor_pool(10.0)
     phi = phi + np.array([50.0, 0.0])
