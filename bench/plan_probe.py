@@ -294,25 +294,30 @@ def episode_progress(learner: Learner, geo: Geodesic, episodes: int = 200) -> di
 def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, float]]:
     """Per subgoal source over the newest ``episodes`` training episodes: the subgoal's distance ‖a‖, how far
     φ moved in the segment (median, p90), the distance left at its end (median) and the share of segments
-    ending within δ and 2δ of the subgoal, all in the checkpoint's committed φ (its units)."""
+    ending within δ and 2δ of the subgoal, all in the checkpoint's committed φ (its units); the share of
+    subgoals set within δ of φ(s_t) (``a_within_delta``: "reached" without moving) and the robot's median xy
+    move over the segment (metres)."""
     from lesc_core.wire import SOURCE_CODES
 
     replay, c, delta = learner.replay, learner.c, learner.cfg.value.delta
     names = {v: k for k, v in SOURCE_CODES.items()}
-    cols: dict[str, list[tuple[float, float, float]]] = {}
+    cols: dict[str, list[tuple[float, float, float, float]]] = {}
     for slot in replay.train_slots()[-episodes:]:
         ep, phi = replay.episode(int(slot)), replay.phi[int(slot)]  # the cache of the committed φ
         for t in range(0, replay.T, c):
-            moved, a = phi[min(t + c, replay.T)] - phi[t], ep.hl_action[t]
+            end = min(t + c, replay.T)
+            moved, a = phi[end] - phi[t], ep.hl_action[t]
             cols.setdefault(names[int(ep.hl_source[t])], []).append(
-                (float(np.linalg.norm(a)), float(np.linalg.norm(moved)), float(np.linalg.norm(moved - a))))
+                (float(np.linalg.norm(a)), float(np.linalg.norm(moved)), float(np.linalg.norm(moved - a)),
+                 float(np.linalg.norm(ep.xy[end] - ep.xy[t]))))
     out = {}
     for src, rows in sorted(cols.items()):
-        a, moved, left = np.array(rows).T
+        a, moved, left, xy_moved = np.array(rows).T
         out[src] = {
             "segments": len(rows), "a_norm_median": float(np.median(a)), "moved_median": float(np.median(moved)),
             "moved_p90": float(np.percentile(moved, 90)), "left_median": float(np.median(left)),
             "within_delta": float(np.mean(left < delta)), "within_2delta": float(np.mean(left < 2 * delta)),
+            "a_within_delta": float(np.mean(a < delta)), "xy_moved_median_m": float(np.median(xy_moved)),
         }
     return out
 

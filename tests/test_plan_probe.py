@@ -72,6 +72,7 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     reach = subgoal_reach(learner, episodes=n_train)
     assert {k: v["segments"] for k, v in reach.items()} == {k: v["segments"] for k, v in segments.items()}
     assert all(0.0 <= v["within_delta"] <= v["within_2delta"] <= 1.0 for v in reach.values())
+    assert all(0.0 <= v["a_within_delta"] <= 1.0 and v["xy_moved_median_m"] >= 0.0 for v in reach.values())
 
 
 def test_variants_change_only_the_settings_they_name(tmp_path: Path) -> None:
