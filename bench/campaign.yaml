@@ -236,6 +236,20 @@ runs:
      args: [--set, eval.every=25000, --set, explore.p_mode=fixed, --set, explore.p_fixed=1.0,
             --set, plan.l_sel=farthest_reachable, --set, low.relabel=0.5, --set, low.relative_goal=true,
             --set, low.egocentric=true, --set, task.r_g=10]}
+  # R23 on R22 (session 13): candidates at least 2δ = 6 φ-units from φ(s_t) (task.r_min). Under Algorithm 1's nearest
+  # l_sel 69 % of the R22 arm's exploratory subgoals lay within δ of φ(s_t), so they counted as reached while the
+  # Ant moved a median 0.22 m per segment (383k); on the same 200 decisions r_min 6 raises the chosen candidate's
+  # progress along the maze from +0.48 to +0.92 m (plan_probe_AntMaze_r22_383k_rmin.json). Forked at 250k like R22-far (below).
+  - {group: learn_AntMaze_R22, dir: ab/r23-rmin6/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r22/checkpoints/ckpt-000250000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6]}
+  # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
+  - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6]}
   # R22 (session 13): Algorithm 1's edges also need a pool episode that travelled them (plan.edges=experienced,
   # lesc_core/reach.py); session 12 found 97-100 % of the planner's paths through the U's inner wall. On R21's
   # `lesc` + egocentric setting, from zero, the same seed: ab/r21-lesc-egocentric (below) is the control at equal steps.
@@ -243,15 +257,6 @@ runs:
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced]}
-  # R23 on R22 (session 13): candidates at least 2δ = 6 φ-units from φ(s_t) (task.r_min). Under Algorithm 1's nearest
-  # l_sel 69 % of the R22 arm's exploratory subgoals lay within δ of φ(s_t), so they counted as reached while the
-  # Ant moved a median 0.22 m per segment (383k); on the same 200 decisions r_min 6 raises the chosen candidate's
-  # progress along the maze from +0.48 to +0.92 m (plan_probe_AntMaze_r22_383k_rmin.json). Forked at 250k like R22-far.
-  - {group: learn_AntMaze_R22, dir: ab/r23-rmin6/AntMaze-v0-s0, env: lesc/AntMaze-v0,
-     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
-     fork: archive/r22/checkpoints/ckpt-000250000,
-     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6]}
   # R22 + the farthest path node within τ as l_sel (R16's rule), forked from the R22 arm at 250k: with R22 the path
   # follows the corridor, so Algorithm 1's nearest node lies 0.7 m ahead and candidates gain 0.60 m per decision,
   # the farthest one 1.7 m ahead and 1.20 m (plan_probe on the fork checkpoint, same draws).
