@@ -98,6 +98,18 @@ def parse_variant(spec: str, cfg: RunConfig) -> tuple[str, RunConfig]:
         raise SystemExit(f"--variant {spec!r}: {exc}") from None
 
 
+def decide_under(planner: Planner, vcfg: RunConfig, rng_state: dict[str, Any], obs: np.ndarray, goal: np.ndarray,
+                 **kw: Any) -> Any:
+    """One :meth:`Planner.decide` under the settings ``vcfg`` from the generator state ``rng_state`` (so that
+    variants compare on the same draws); the planner's own settings are restored afterwards."""
+    own = planner.cfg
+    planner.rng.bit_generator.state, planner.cfg = rng_state, vcfg  # decide() reads its settings from here
+    try:
+        return planner.decide(obs, goal, **kw)
+    finally:
+        planner.cfg = own
+
+
 def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
           variants: tuple[str, ...] = DEFAULT_VARIANTS) -> list[dict[str, Any]]:
     """From each segment start of the newest training episodes (newest first), one active choice per
@@ -105,7 +117,6 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
     planner's generator. A row's ``rule`` is its variant's name."""
     replay, c = learner.replay, cfg.task.c
     chosen = [parse_variant(v, cfg) for v in variants]
-    own = planner.cfg
     slots = [int(s) for s in replay.pool_slots(cfg.plan.pool_episodes)][::-1]
     geo: Geodesic | None = None
     rows: list[dict[str, Any]] = []
@@ -119,12 +130,7 @@ def probe(cfg: RunConfig, learner: Learner, planner: Planner, decisions: int,
             obs, xy = ep.obs[t], ep.xy[t]
             rng_state = planner.rng.bit_generator.state
             for name, vcfg in chosen:
-                planner.rng.bit_generator.state = rng_state
-                planner.cfg = vcfg  # decide() reads its settings from here
-                try:
-                    d = planner.decide(obs, goal, count_reach_cut=True)
-                finally:
-                    planner.cfg = own
+                d = decide_under(planner, vcfg, rng_state, obs, goal, count_reach_cut=True)
                 if d.status != "ok" or d.chosen is None:
                     rows.append({"rule": name, "status": d.status})
                     continue
@@ -336,13 +342,9 @@ def plot(planner: Planner, learner: Learner, cfg: RunConfig, png: Path,
     ep = learner.replay.episode(slot)
     chosen = [parse_variant(v, cfg) for v in variants]
     fig, axes = plt.subplots(1, len(chosen), figsize=(6 * len(chosen), 6), squeeze=False)
-    own, rng_state = planner.cfg, planner.rng.bit_generator.state
+    rng_state = planner.rng.bit_generator.state
     for ax, (name, vcfg) in zip(axes[0], chosen, strict=True):
-        planner.rng.bit_generator.state, planner.cfg = rng_state, vcfg
-        try:
-            d = planner.decide(ep.obs[0], ep.goal.astype(np.float32))
-        finally:
-            planner.cfg = own
+        d = decide_under(planner, vcfg, rng_state, ep.obs[0], ep.goal.astype(np.float32))
         xy = planner.pool_xy
         ax.scatter(xy[:, 0], xy[:, 1], s=1, c="0.8", label="pool")
         lm = planner.pool_xy[d.landmark_index]

@@ -20,7 +20,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.machine import machine_info  # noqa: E402
-from bench.plan_probe import load_planner, parse_variant  # noqa: E402
+from bench.plan_probe import decide_under, load_planner, parse_variant  # noqa: E402
 from services.checkpoints import find_checkpoint  # noqa: E402
 
 SETTINGS = ("value:plan.edges=value", "experienced:plan.edges=experienced")
@@ -44,12 +44,11 @@ def main() -> None:
               for ep in [learner.replay.episode(int(slot))] for t in range(0, learner.T, cfg.task.c)][: args.decisions]
     times: dict[str, list[dict[str, float]]] = {name: [] for name, _ in settings}
     for _name, vcfg in settings:  # warm-up: builds the reach index once
-        planner.cfg = vcfg
-        planner.decide(*starts[0])
+        decide_under(planner, vcfg, planner.rng.bit_generator.state, *starts[0])
     for obs, goal in starts:
+        rng_state = planner.rng.bit_generator.state  # both settings on the same draws
         for name, vcfg in settings:
-            planner.cfg = vcfg
-            times[name].append(planner.decide(obs, goal).timings_ms)
+            times[name].append(decide_under(planner, vcfg, rng_state, obs, goal).timings_ms)
     out = {"command": "python bench/plan_speed.py " + " ".join(sys.argv[1:]), "checkpoint": str(ckpt),
            "env_steps": learner.env_steps, "decisions": len(starts), "n_cov": cfg.task.n_cov,
            "median_ms": {name: {k: float(np.median([t[k] for t in ts])) for k in ts[0]} for name, ts in times.items()},
