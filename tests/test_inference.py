@@ -45,7 +45,9 @@ def test_numpy_policy_matches_the_torch_actor() -> None:
             det = pi.net.deterministic(xt)[0].numpy()
             mean, log_std = pi.net.dist_params(xt)
             sto = pi.net.to_env(torch.tanh(mean + log_std.exp() * torch.as_tensor(eps)))[0].numpy()
-        np.testing.assert_allclose(pi.act(x, True), det, rtol=1e-5, atol=1e-5)
-        np.testing.assert_allclose(pi.act(x, False, eps=eps), sto, rtol=1e-5, atol=1e-5)
+        # float32 matmuls in another order (numpy's BLAS vs torch, thread splits under load): a CI run saw
+        # 1.0e-4 apart at |a| = 9.1 on the ±16 axis, 1.1e-5 relative; the policies agree far below any use
+        np.testing.assert_allclose(pi.act(x, True), det, rtol=1e-4, atol=2e-4)
+        np.testing.assert_allclose(pi.act(x, False, eps=eps), sto, rtol=1e-4, atol=2e-4)
         a = pi.act(x, False, rng)
         assert a.dtype == np.float32 and np.all(a >= low) and np.all(a <= high)
