@@ -86,16 +86,21 @@ def u_route_episodes(step: float = 0.0625, length: int = 96) -> list[np.ndarray]
     return [route[i:i + length] for i in range(0, len(route) - length // 2, length // 2)]
 
 
+def u_route_pool() -> tuple[np.ndarray, ReachIndex]:
+    """The U-route episodes as one pool, (P, 2) xy (also used as φ), and R22's index of them (K = k(τ))."""
+    episodes = u_route_episodes()
+    index = ReachIndex(1.0, steps_for_tau(TAU, GAMMA))
+    for k, ep in enumerate(episodes):
+        index.add(str(k), ep)
+    return np.concatenate(episodes), index
+
+
 @pytest.mark.parametrize("with_reach", [False, True])
 def test_a_wall_blind_value_plans_through_the_wall_unless_edges_were_travelled(with_reach: bool) -> None:
     """On the U with a V blind to walls, Algorithm 1's path from the bottom arm jumps the inner wall; with R22
     every edge of the path lies in the corridor and the path still reaches the goal."""
     geometry = geometry_of("lesc/AntMaze-v0")
-    episodes = u_route_episodes()
-    pool_xy = np.concatenate(episodes)
-    index = ReachIndex(1.0, steps_for_tau(TAU, GAMMA))
-    for k, ep in enumerate(episodes):
-        index.add(str(k), ep)
+    pool_xy, index = u_route_pool()
     state, goal = np.array([2.0, 0.0]), np.array([0.0, 8.0])
     d = plan_subgoal(np.random.default_rng(0), state, goal, pool_xy, pool_xy, np.zeros(len(pool_xy)), state,
                      WallBlindV(), TAU, n_draw=len(pool_xy), n_cov=40, r_g=20.0, reach=index if with_reach else None,
@@ -149,11 +154,7 @@ def test_candidates_behind_the_wall_are_dropped_with_reach_candidates() -> None:
     """From the bottom arm, the r_g disc reaches into the top arm through the wall; with ``reach_candidates``
     every candidate left is a place the pool has reached from s_t's (none behind the wall)."""
     geometry = geometry_of("lesc/AntMaze-v0")
-    episodes = u_route_episodes()
-    pool_xy = np.concatenate(episodes)
-    index = ReachIndex(1.0, steps_for_tau(TAU, GAMMA))
-    for k, ep in enumerate(episodes):
-        index.add(str(k), ep)
+    pool_xy, index = u_route_pool()
     state, goal = np.array([2.0, 1.5]), np.array([0.0, 8.0])
     walled = {}
     for flag in (False, True):
@@ -175,11 +176,7 @@ def test_reach_candidates_without_experienced_edges_is_a_config_error() -> None:
 def test_v_only_on_travelled_pairs_makes_the_same_decision() -> None:
     """Under R22 the planner evaluates V only where the pool has travelled: the same path, l_sel, α and subgoal
     as evaluating every pair, with far fewer V rows."""
-    episodes = u_route_episodes()
-    pool_xy = np.concatenate(episodes)
-    index = ReachIndex(1.0, steps_for_tau(TAU, GAMMA))
-    for k, ep in enumerate(episodes):
-        index.add(str(k), ep)
+    pool_xy, index = u_route_pool()
     rows: dict[bool, int] = {}
     decisions = {}
     for count in (False, True):
