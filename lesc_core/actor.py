@@ -175,6 +175,22 @@ class Actor:
         """Planner round-trip times (ms) of the current (or last) episode's exploratory decisions."""
         return list(self._planner_ms)
 
+    # ------------------------------------------------------------------ resume
+    def rng_state(self) -> dict[str, Any]:
+        """The random streams between two episodes, JSON-able: the decisions' (p draws, random subgoals,
+        pre-training actions), the policy noise's and the environment's (reset noise). With
+        :meth:`load_rng_state` a resumed serial run repeats the uninterrupted one (`services.serial`)."""
+        return {"rng": self.rng.bit_generator.state, "noise_rng": self.noise_rng.bit_generator.state,
+                "env_rng": self.env.unwrapped.np_random.bit_generator.state, "episodes_run": self.episodes_run}
+
+    def load_rng_state(self, state: dict[str, Any]) -> None:
+        """Continue the streams of :meth:`rng_state`; the environment is not reseeded at its next reset."""
+        self.rng.bit_generator.state = state["rng"]
+        self.noise_rng.bit_generator.state = state["noise_rng"]
+        self.env.unwrapped.np_random.bit_generator.state = state["env_rng"]
+        self.episodes_run = int(state["episodes_run"])
+        self._first_reset = False
+
     # ------------------------------------------------------------------ small helpers
     def phi_of(self, obs: np.ndarray) -> np.ndarray:
         """φ(obs) with the actor's current weights; (D,) → (2,)."""

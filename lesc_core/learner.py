@@ -96,6 +96,16 @@ class Learner(LearnerCore):
                 self.tx.publish(f"weights/{bundle}", blob)
             self._last_publish[bundle] = now
 
+    def publish_state(self) -> dict[str, Any]:
+        """When each bundle was last published (serial runs: in env steps) and which the core has marked
+        ``stale`` or ``urgent``: with :meth:`load_publish_state` a resumed serial run publishes the planner
+        bundle when the uninterrupted run would have, instead of at once."""
+        return {"last_publish": dict(self._last_publish), "stale": sorted(self.stale), "urgent": sorted(self.urgent)}
+
+    def load_publish_state(self, state: dict[str, Any]) -> None:
+        self._last_publish.update({k: float(v) for k, v in state["last_publish"].items()})
+        self.stale, self.urgent = set(state["stale"]), set(state["urgent"])
+
     def publish_status(self) -> None:
         self.tx.publish("status/learner/0", wire.encode_json(self.status()))
         self._last_status = self.clock()

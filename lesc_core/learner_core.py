@@ -551,6 +551,8 @@ class LearnerCore:
             "phi_round_due": self._phi_round_due, "numpy_rng": self.rng.bit_generator.state,
             "config_hash": self.cfg.config_hash(), "buffer_episodes": self.replay.n_episodes,
         }
+        if not self.flat:
+            state["phi_rng"] = self.phi.rng.bit_generator.state  # the next round's tie-breaking permutation
         return tensors, state
 
     def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any], with_buffer: bool) -> None:
@@ -573,6 +575,8 @@ class LearnerCore:
         self.versions.update(state["versions"])
         self._phi_round_due = bool(state.get("phi_round_due", False))
         self.rng.bit_generator.state = state["numpy_rng"]
+        if not self.flat and "phi_rng" in state:  # older checkpoints restart it from the seed
+            self.phi.rng.bit_generator.state = state["phi_rng"]
         if not self.flat:
             self.replay.set_phi(self.phi.committed_numpy)
         if not with_buffer:

@@ -108,6 +108,26 @@ class Planner:
             self._dirty = True
             return True
 
+    def resume_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The networks queries use (a bundle's tensors) and the versions and random stream, for a serial run's
+        checkpoint; the pool is not in it (a resumed planner fetches it from the learner, SPEC §5.8)."""
+        versions = {k: int(v) for k, v in self.versions.items() if k != "pool_episodes"}
+        tensors = B.pack({B.PHI: self.phi.net, B.VALUE: self.value.net, B.RND_PREDICTOR: self.rnd.predictor,
+                          B.RND_TARGET: self.rnd.target})
+        return tensors, {"rng": self.rng.bit_generator.state, "versions": versions}
+
+    def load_resume_state(self, tensors: dict[str, np.ndarray], state: dict[str, Any]) -> None:
+        """Continue from :meth:`resume_state`: the same networks and versions, so the bundle a resumed run plans
+        with is the one the uninterrupted run had, not the learner's newest."""
+        with self._lock:
+            load_into(self.phi.net, tensors, B.PHI)
+            load_into(self.value.net, tensors, B.VALUE)
+            load_into(self.rnd.predictor, tensors, B.RND_PREDICTOR)
+            load_into(self.rnd.target, tensors, B.RND_TARGET)
+            self.versions.update({k: int(v) for k, v in state["versions"].items()})
+            self.rng.bit_generator.state = state["rng"]
+            self._dirty = True
+
     def add_pool_episode(self, payload: bytes) -> bool:
         try:
             header, arrays = wire.decode_pool(payload, self.D)

@@ -32,8 +32,23 @@ class Terminated(BaseException):
     swallow it (a SIGTERM that landed inside a planner query was once lost that way)."""
 
 
-def _raise_terminated(_signum: int, _frame: Any) -> None:
-    raise Terminated
+class StopRequest:
+    """The SIGTERM / Ctrl-C handler of a serial run.
+
+    While ``defer`` is set (an actor episode and the learner pump after it, in the ``train`` phase) the first
+    signal only sets ``requested``: the loop stops at the next episode boundary, where a checkpoint resumes the
+    run exactly. Anywhere else (pre-training, the ``fit`` phase, an evaluation), and at a second signal, it
+    raises :class:`Terminated` at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.defer = False
+
+    def __call__(self, _signum: int, _frame: Any) -> None:
+        if self.defer and not self.requested:
+            self.requested = True
+            return
+        raise Terminated
 
 
 def run_serial(
@@ -62,6 +77,8 @@ def run_serial(
     metrics = MetricsWriter(run_dir / "metrics.jsonl")
     tx = InMemoryTransport()
     learner = Learner(cfg, tx, metrics=metrics, serial=True)
+    tensors: dict[str, torch.Tensor] = {}
+    state: dict[str, Any] = {}
     if resume:
         ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force,
                                  note=lambda m: console.print(f"[yellow]checkpoint:[/yellow] {m}"))
@@ -76,8 +93,11 @@ def run_serial(
     planner.serve()
     actor = Actor(cfg, tx, "actor-0", 0)
     evaluator = Actor(cfg, tx, "evaluator-0", 99)
-    learner.publish_status()
     next_eval = (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every
+    if resume:
+        next_eval = _load_roles(tensors, state, learner, planner, actor, next_eval,
+                                note=lambda m: console.print(f"[yellow]checkpoint:[/yellow] {m}"))
+    learner.publish_status()
     every_s = cfg.system.checkpoint_every_s if checkpoint_every_s is None else checkpoint_every_s
     last_ckpt = time.monotonic()
     t_start, steps_start = time.monotonic(), learner.env_steps
@@ -89,6 +109,7 @@ def run_serial(
                      "message": "non-finite weights; checkpoint skipped"})
             return None
         tensors, state = learner.state_dict()
+        _save_roles(tensors, state, learner, planner, actor, next_eval)
         extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
         return save_checkpoint(run_dir, tensors, state, extra=extra, config=cfg.model_dump(mode="json"))
 
@@ -99,14 +120,19 @@ def run_serial(
         TimeElapsedColumn(), console=console, disable=not progress, transient=False,
     )
     interrupted = False
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         with bar:
             task = bar.add_task("train", total=cfg.max_env_steps, completed=learner.env_steps, phase=learner.phase,
                                 sps=0.0, ups=0.0, eval="-")
             while not learner.done:
+                stop.defer = learner.phase == "train"
                 summary = actor.run_episode()
                 learner.pump()
+                stop.defer = False
+                if stop.requested:
+                    raise Terminated
                 if summary is None and learner.phase == "fit":
                     continue
                 if learner.env_steps >= next_eval or learner.done:
@@ -124,11 +150,46 @@ def run_serial(
     except (Terminated, KeyboardInterrupt):
         interrupted = True
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the final checkpoint
+        for sig in previous:  # a second signal must not cut the final checkpoint
+            signal.signal(sig, signal.SIG_IGN)
         checkpoint()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         metrics.close()
         actor.close()
         evaluator.close()
     return {"env_steps": learner.env_steps, "updates": dict(learner.updates), "phase": learner.phase,
             "eval_success_rate": last_eval, "wall_s": time.monotonic() - t_start, "interrupted": interrupted}
+
+
+# --------------------------------------------------------------------------- exact resume
+SERIAL_STATE = 1
+"""Version of the ``serial`` entry a serial run adds to its checkpoints' state."""
+
+
+def _save_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner: Learner, planner: Planner,
+                actor: Actor, next_eval: int) -> None:
+    """Add what the learner's own state lacks for an exact resume: the actor's random streams, the planner's
+    networks, versions and random stream, the learner's publish cadence, and the next evaluation's step."""
+    planner.refresh()  # take the bundle and pool episodes in flight, as its next query would
+    planner_tensors, planner_state = planner.resume_state()
+    tensors.update({f"serial_planner/{k}": torch.from_numpy(v) for k, v in planner_tensors.items()})
+    state["serial"] = {"version": SERIAL_STATE, "actor": actor.rng_state(), "planner": planner_state,
+                       "publish": learner.publish_state(), "next_eval": int(next_eval)}
+
+
+def _load_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner: Learner, planner: Planner,
+                actor: Actor, next_eval: int, note: Any) -> int:
+    """Restore :func:`_save_roles`' entries; returns the step of the next evaluation. A checkpoint without
+    them (an older one, or a distributed learner's) resumes as before: the streams restart from the seed."""
+    saved = state.get("serial")
+    if not saved or saved.get("version") != SERIAL_STATE:
+        note("no actor or planner state in this checkpoint: the resumed run will not repeat the uninterrupted one")
+        return next_eval
+    p = "serial_planner/"
+    planner.load_resume_state({k[len(p):]: v.numpy() for k, v in tensors.items() if k.startswith(p)},
+                              saved["planner"])
+    actor.load_rng_state(saved["actor"])
+    learner.load_publish_state(saved["publish"])
+    torch.set_rng_state(tensors["torch_rng"])  # building the roles' networks drew from it since the learner set it
+    return int(saved["next_eval"])
