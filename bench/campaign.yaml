@@ -245,6 +245,17 @@ runs:
      fork: archive/r22/checkpoints/ckpt-000250000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6]}
+  # R24 on R23 (session 14): every decision exploratory (p = 1). Over R23's newest 60 training episodes at 450k
+  # (~/notes/src_stats.py), the planner's segments gained +0.61 m along the maze each (0.82 gain ground) and π_h's
+  # lost 0.25 m each (0.36 gain ground; its subgoals lie near the ±20 box edge, median ‖a‖ 18.6, and Q_h sits at
+  # the −T clamp), while HESS's σ(1 − 20f) lowers p as successes come (0.65 at 450k). π_h still trains off-policy
+  # on the planner's actions and runs every evaluation. Forked from the R23 arm at 450k.
+  - {group: learn_AntMaze_R22, dir: ab/r24-p1/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r23-450k/checkpoints/ckpt-000450000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, explore.p_mode=fixed,
+            --set, explore.p_fixed=1.0]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
