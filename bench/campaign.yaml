@@ -256,6 +256,15 @@ runs:
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, explore.p_mode=fixed,
             --set, explore.p_fixed=1.0]}
+  # R25 on R24 (session 14): hindsight goals for π_h (high.relabel=0.5, EpisodeReplay.sample_high). With the eval
+  # goal reached in 4 of 437 training episodes, Q_h sits at the −T clamp and its subgoals lose ground; relabelled to
+  # an xy the episode did reach, half of each batch has a goal it attained. Forked with R24, from the R23 arm at 450k.
+  - {group: learn_AntMaze_R22, dir: ab/r25-p1-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r23-450k/checkpoints/ckpt-000450000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, explore.p_mode=fixed,
+            --set, explore.p_fixed=1.0, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,

@@ -113,6 +113,9 @@ class HighConfig(SACSection):
     auto_entropy: bool = False
     action_scale: float = Field(20.0, gt=0, description="subgoal action box ±scale in φ-space")
     min_transitions: int = Field(128, ge=1)
+    relabel: float = Field(
+        0.0, ge=0, le=1, description="share of high-level samples whose goal is relabelled to an xy the episode "
+                                     "reached later, reward and mask recomputed (R25, hindsight; HESS: 0)")
 
 
 class LowConfig(SACSection):

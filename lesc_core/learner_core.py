@@ -102,6 +102,7 @@ class LearnerCore:
         env = make_env(config.env, **config.env_kwargs)
         self.act_low = env.action_space.low.astype(np.float32)
         self.act_high = env.action_space.high.astype(np.float32)
+        self.success_radius = float(env.unwrapped.success_radius)  # r_succ, for the high level's relabel (R25)
         env.close()
         self.T, self.D, self.A, self.c = config.horizon(), spec.obs_dim, spec.act_dim, config.task.c
         self.flat = config.algo == "flat"
@@ -159,7 +160,8 @@ class LearnerCore:
             "low": SACStep(self.low, lambda r, g: r.sample_low(cfg.low.batch_size, g, cfg.low.relative_goal,
                                                                  cfg.low.relabel, cfg.task.c, cfg.low.pretrain_share,
                                                                  cfg.low.egocentric)),
-            "high": SACStep(self.high, lambda r, g: r.sample_high(cfg.high.batch_size, self.c, g)),
+            "high": SACStep(self.high, lambda r, g: r.sample_high(cfg.high.batch_size, self.c, g, cfg.high.relabel,
+                                                                   self.success_radius)),
             "rnd": self.rnd,
             "v": self.value,
         }

@@ -264,13 +264,19 @@ class EpisodeReplay:
         }
 
     def sample_high(
-        self, batch: int, c: int, rng: np.random.Generator | None = None
+        self, batch: int, c: int, rng: np.random.Generator | None = None, relabel: float = 0.0,
+        success_radius: float = 1.5,
     ) -> dict[str, np.ndarray]:
         """High-level SAC batch: one transition per c-step segment of ``kind=train`` episodes (SPEC §3.3).
 
         For t0 ∈ {0, c, 2c, …}: ``obs`` (B, D+2) = obs_t0 ⊕ goal; ``action`` (B, 2) = hl_action[t0];
         ``reward`` (B,) = Σ_{k=t0}^{min(t0+c, T)−1} r_k; ``next_obs`` = obs_{min(t0+c, T)} ⊕ goal (the last
-        segment ends at s_T, a time-limit cut); ``mask`` (B,) = 0 if any step of the segment succeeds."""
+        segment ends at s_T, a time-limit cut); ``mask`` (B,) = 0 if any step of the segment succeeds.
+
+        ``relabel`` > 0 (R25; HESS and SPEC: 0) replaces the goal, for that share of the batch, by the xy the
+        episode reached at a step t′ uniform in [t0 + 1, T] (hindsight, HER's "future"), and recomputes the
+        reward and mask as the environment would for that goal: r′_k = −1 while ‖xy_{k+1} − g′‖ ≥
+        ``success_radius`` else 0, plus the step's fall penalty (r_k + 1 − success_k)."""
         rng = rng or self.rng
         n_seg = -(-self.T // c)
         s = self._pick(self._train, batch, rng, "train")
@@ -282,6 +288,16 @@ class EpisodeReplay:
         ret = np.where(valid, self.reward[s[:, None], kc], 0.0).sum(axis=1)
         succ = np.where(valid, self.success[s[:, None], kc], False).any(axis=1)
         goal = self.goal[s]
+        if relabel > 0:
+            pick = rng.random(batch) < relabel
+            t_goal = t0 + 1 + (rng.random(batch) * (self.T - t0)).astype(np.int64)  # uniform in [t0 + 1, T]
+            new_goal = self.xy[s, t_goal]
+            hit = np.linalg.norm(self.xy[s[:, None], kc + 1] - new_goal[:, None, :], axis=2) < success_radius
+            fall = self.reward[s[:, None], kc] + 1.0 - self.success[s[:, None], kc]
+            new_ret = np.where(valid, fall - 1.0 + hit, 0.0).sum(axis=1)
+            goal = np.where(pick[:, None], new_goal, goal)
+            ret = np.where(pick, new_ret, ret)
+            succ = np.where(pick, (hit & valid).any(axis=1), succ)
         return {
             "obs": np.concatenate([self.obs[s, t0], goal], axis=1),
             "action": self.hl_action[s, t0],

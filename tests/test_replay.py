@@ -213,6 +213,35 @@ def test_high_level_return_and_mask_hand_checked() -> None:
     np.testing.assert_array_equal(f["next_obs"][:, 1], f["obs"][:, 1] + 1)
 
 
+def test_high_level_hindsight_relabel_hand_checked() -> None:
+    """R25: the goal becomes the xy reached at t′ ∈ [t0 + 1, T]; reward and mask are the environment's for it,
+    fall penalties kept. Here xy_t = (0, t), so g′ = (0, t′) is hit exactly at the step k with k + 1 = t′."""
+    rng = np.random.default_rng(8)
+    T, c = 10, 4
+    rb = EpisodeReplay(2 * T, T, D, A)
+    ep = make_episode(0, T, c, rng)
+    ep.reward[6] = -11.0  # a fall penalty at step 6 (no success anywhere for the episode's own goal)
+    rb.add(ep)
+    b = rb.sample_high(2000, c, np.random.default_rng(9), relabel=1.0, success_radius=0.5)
+    t0, t_goal = b["obs"][:, 1].astype(int), b["obs"][:, D + 1].astype(int)
+    np.testing.assert_array_equal(b["obs"][:, D], 0.0)
+    assert (t_goal >= t0 + 1).all() and (t_goal <= T).all() and t_goal.max() == T
+    np.testing.assert_array_equal(b["next_obs"][:, D:], b["obs"][:, D:])
+    for i in range(b["reward"].size):
+        t1 = min(t0[i] + c, T)
+        hit = t0[i] + 1 <= t_goal[i] <= t1
+        fall = -10.0 if t0[i] <= 6 < t1 else 0.0
+        assert b["reward"][i] == -(t1 - t0[i]) + int(hit) + fall, (t0[i], t_goal[i])
+        assert b["mask"][i] == (0.0 if hit else 1.0)
+    assert set(np.unique(b["mask"])) == {0.0, 1.0}
+    half = rb.sample_high(4000, c, np.random.default_rng(9), relabel=0.5, success_radius=0.5)
+    assert 0.4 < (half["obs"][:, D + 1] == 0.0).mean() < 0.6  # the episode's own goal (0, 0) kept; t′ ≥ 1
+    # relabel = 0 draws nothing extra: the batch is the one the sampler gave before R25
+    same = [rb.sample_high(64, c, np.random.default_rng(11), **kw) for kw in ({}, {"relabel": 0.0})]
+    for key in same[0]:
+        np.testing.assert_array_equal(same[0][key], same[1][key])
+
+
 def test_pool_and_triplets() -> None:
     rng = np.random.default_rng(4)
     T, c = 12, 4
