@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -131,7 +132,7 @@ def run_serial(
                 summary = actor.run_episode()
                 learner.pump()
                 stop.defer = False
-                if stop.requested:
+                if stop.requested and not learner.done:  # at the budget, the final evaluation still runs
                     raise Terminated
                 if summary is None and learner.phase == "fit":
                     continue
@@ -179,7 +180,7 @@ def _save_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner
 
 
 def _load_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner: Learner, planner: Planner,
-                actor: Actor, next_eval: int, note: Any) -> int:
+                actor: Actor, next_eval: int, note: Callable[[str], None]) -> int:
     """Restore :func:`_save_roles`' entries; returns the step of the next evaluation. A checkpoint without
     them (an older one, or a distributed learner's) resumes as before: the streams restart from the seed."""
     saved = state.get("serial")
