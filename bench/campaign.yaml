@@ -265,6 +265,22 @@ runs:
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, explore.p_mode=fixed,
             --set, explore.p_fixed=1.0, --set, high.relabel=0.5]}
+  # R4 on the Ant, on R23 (session 14): π_h's box ±8 and r_g 8 φ-units (≈ 1.45 m, what one 20-step segment can reach;
+  # R4 was measured on the Point only). On the R23 arm at 508.5k π_h's subgoals sit at the ±20 box's corners (median
+  # ‖a‖ 27.2, 0.2 % reached, plan_probe) and its evaluations swing 0.42 → 0.0 (500k → 525k); the planner's candidates
+  # (median ‖a‖ 6.3) already fit the smaller box. Forked from the R23 arm at 450k.
+  - {group: learn_AntMaze_R22, dir: ab/r26-box8/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r23-450k/checkpoints/ckpt-000450000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.action_scale=8, --set, task.r_g=8]}
+  # R25 without p = 1 (session 14): hindsight goals for π_h on R23 itself (adaptive p). The p = 1 arms (R24, R25)
+  # never evaluate above 0.0 (475k, 500k: π_h never acts in training), so HER is measured where π_h does act.
+  - {group: learn_AntMaze_R22, dir: ab/r27-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r23-450k/checkpoints/ckpt-000450000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
