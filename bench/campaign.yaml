@@ -250,7 +250,8 @@ runs:
   # lost 0.25 m each (0.36 gain ground; its subgoals lie near the ±20 box edge, median ‖a‖ 18.6, and Q_h sits at
   # the −T clamp), while HESS's σ(1 − 20f) lowers p as successes come (0.65 at 450k). π_h still trains off-policy
   # on the planner's actions and runs every evaluation. Forked from the R23 arm at 450k.
-  - {group: learn_AntMaze_R22, dir: ab/r24-p1/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 507.5k (session 14): training success 0.38 over 450-505k, evaluations 0.0 at 475k and 500k",
+     group: learn_AntMaze_R22, dir: ab/r24-p1/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
@@ -259,7 +260,8 @@ runs:
   # R25 on R24 (session 14): hindsight goals for π_h (high.relabel=0.5, EpisodeReplay.sample_high). With the eval
   # goal reached in 4 of 437 training episodes, Q_h sits at the −T clamp and its subgoals lose ground; relabelled to
   # an xy the episode did reach, half of each batch has a goal it attained. Forked with R24, from the R23 arm at 450k.
-  - {group: learn_AntMaze_R22, dir: ab/r25-p1-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "stopped at 505k (session 14): training success 0.43 over 450-505k, evaluations 0.0 at 475k and 500k",
+     group: learn_AntMaze_R22, dir: ab/r25-p1-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,

@@ -561,6 +561,10 @@ class LearnerCore:
         """Restore from :meth:`state_dict`. Without the buffer the UTD bases move to now, so the
         learner does not try to catch up on updates for data it no longer holds."""
         rnd_reinit = not self.flat and self._rnd_input_changed(tensors)
+        saved_box = tensors.get("high/actor.high")
+        if not self.flat and saved_box is not None and not torch.equal(saved_box, self.high.actor.high.cpu()):
+            self.emit({"role": "learner", "event": "high_box_changed", "env_steps": int(state["env_steps"]),
+                       "from": saved_box.tolist(), "to": self.high.actor.high.tolist()})
         for name, comp in self._checkpointed().items():
             if name == "rnd" and rnd_reinit:
                 continue

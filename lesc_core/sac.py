@@ -372,9 +372,14 @@ class SAC:
         return out
 
     def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+        """Restore :meth:`state_dict`. The actor's action bounds stay the ones this SAC was built with: they are
+        configuration (π_h's ``high.action_scale``), so a run resumed with another box gets that box, not the
+        checkpoint's."""
         for name in ("actor", "critic", "critic_target"):
             module: nn.Module = getattr(self, name)
             sub = {k[len(name) + 1 :]: v for k, v in state.items() if k.startswith(name + ".")}
+            if name == "actor":
+                sub.update(low=self.actor.low, high=self.actor.high)
             module.load_state_dict(sub)
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])

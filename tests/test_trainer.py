@@ -252,3 +252,20 @@ def test_phi_align_on_commit(tmp_path: Path) -> None:
     assert len(commits) >= 3 and "phi_align_rms_before" not in commits[0]
     for r in commits[1:]:
         assert 0.0 <= r["phi_align_rms_after"] <= r["phi_align_rms_before"] + 1e-6
+
+
+def test_a_forced_resume_takes_the_new_high_level_box(tmp_path: Path) -> None:
+    """π_h's box is configuration: resumed with ``--force`` and another ``high.action_scale``, the learner's π_h,
+    the bundles it ships and so the actor's decisions use the new box, not the checkpoint's (session 14: R26's
+    first fork kept ±20 that way)."""
+    train(tmp_path, make_cfg(steps=300), save_buffer=True)
+    out = train(tmp_path, make_cfg(steps=600, extra=["high.action_scale=2"]), save_buffer=True, resume="latest",
+                force=True)
+    assert out["env_steps"] == 600
+    new = read_metrics(tmp_path / "metrics.jsonl")
+    changed = [r for r in new if r.get("event") == "high_box_changed"]
+    assert len(changed) == 1 and changed[0]["from"] == [20.0, 20.0] and changed[0]["to"] == [2.0, 2.0]
+    norms = [r["hl_action_norm"] for r in actor_lines(new, "train") if r["env_steps"] > 300 and r.get("hl_action_norm")]
+    assert norms and max(norms) <= 2.0 * 2**0.5 + 1e-5  # before: up to 20·√2
+    tensors, _ = load_checkpoint(find_checkpoint(tmp_path, "latest"))
+    assert tensors["high/actor.high"].tolist() == [2.0, 2.0]
