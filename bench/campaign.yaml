@@ -271,6 +271,12 @@ runs:
   # R4 was measured on the Point only). On the R23 arm at 508.5k π_h's subgoals sit at the ±20 box's corners (median
   # ‖a‖ 27.2, 0.2 % reached, plan_probe) and its evaluations swing 0.42 → 0.0 (500k → 525k); the planner's candidates
   # (median ‖a‖ 6.3) already fit the smaller box. Forked from the R23 arm at 450k.
+  - {retired: "stopped at 489.5k (session 14): ran with r_g 8 but the checkpoint's ±20 box (the fork bug mended in SAC.load_state_dict)",
+     group: learn_AntMaze_R22, dir: ab/r26a-rg8/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
+     fork: archive/r23-450k/checkpoints/ckpt-000450000,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.action_scale=8, --set, task.r_g=8]}
   - {group: learn_AntMaze_R22, dir: ab/r26-box8/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
