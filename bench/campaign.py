@@ -108,7 +108,14 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
         if not rows:  # a run reported only once it has an evaluation
             continue
         dirs = [root / r["dir"] for r in rows]
-        plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv")
+        # seeds of one setting are averaged; the arms of an A/B (entries whose settings differ) get a line each
+        setting = [(r["preset"], tuple(r.get("args", []))) for r in rows]
+        labels = None
+        if len(set(setting)) > 1:  # label by the run's folder (its seeds share it), or by its whole dir if folders mix
+            labels = [Path(r["dir"]).parent.name for r in rows]
+            if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
+                labels = [r["dir"] for r in rows]
+        plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv", labels=labels)
         plot_training_diagnostics(dirs, out / f"{group}_diag.png")
         runs = []
         for r, d in zip(rows, dirs, strict=True):

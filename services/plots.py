@@ -87,15 +87,20 @@ def _group_stats(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarra
     return grid, mean, lo, hi, n
 
 
-def curve_rows(run_dirs: list[Path]) -> tuple[list[CurveRow], dict[str, dict[str, Any]]]:
-    """CSV rows for every (env, preset) group, and per env the title facts (r_succ, T, eval episodes)."""
+def curve_rows(run_dirs: list[Path], labels: list[str] | None = None
+               ) -> tuple[list[CurveRow], dict[str, dict[str, Any]]]:
+    """CSV rows for every (env, preset) group, and per env the title facts (r_succ, T, eval episodes).
+    ``labels`` (one per run) groups by label instead of preset: the arms of an A/B that share a preset; the rows'
+    ``preset`` field then holds the label."""
+    if labels is not None and len(labels) != len(run_dirs):
+        raise ValueError(f"{len(labels)} labels for {len(run_dirs)} runs")
     if not run_dirs:
         raise ValueError("plot_curves needs at least one run directory")
     groups: OrderedDict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = OrderedDict()
     env_info: dict[str, dict[str, Any]] = {}
-    for rd in run_dirs:
+    for i, rd in enumerate(run_dirs):
         cfg, steps, sr = load_eval_curve(rd)
-        groups.setdefault((cfg.env, cfg.preset), []).append((steps, sr))
+        groups.setdefault((cfg.env, labels[i] if labels else cfg.preset), []).append((steps, sr))
         spec = env_spec(cfg.env)
         info = env_info.setdefault(cfg.env, {"r_succ": spec.success_radius, "T": set(), "episodes": set()})
         info["T"].add(int(cfg.env_kwargs.get("max_episode_steps", spec.T)))
@@ -108,7 +113,7 @@ def curve_rows(run_dirs: list[Path]) -> tuple[list[CurveRow], dict[str, dict[str
     return rows, env_info
 
 
-def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None) -> None:
+def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None, labels: list[str] | None = None) -> None:
     """Eval success rate vs env steps: one subplot per env, one line per preset (mean over seeds)
     with a shaded 95 % t-interval (n ≥ 2; drawn clipped to [0, 1], written unclipped to ``csv``).
 
@@ -116,11 +121,12 @@ def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None) -> 
         run_dirs: run directories (any mix of envs, presets and seeds).
         output: the PNG to write.
         csv: optional CSV with columns env, preset, env_steps, mean, ci_low, ci_high, n_runs.
+        labels: optional, one per run: one line per label instead of per preset (see :func:`curve_rows`).
     Raises:
         ValueError: a run without evaluator lines (naming the run), or no runs.
         FileNotFoundError: a directory that is not a run directory.
     """
-    rows, env_info = curve_rows([Path(p) for p in run_dirs])
+    rows, env_info = curve_rows([Path(p) for p in run_dirs], labels)
     envs = list(env_info)
     fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
     for ax, env in zip(axes[0], envs, strict=True):
@@ -144,7 +150,8 @@ def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None) -> 
         ax.set_ylabel("eval success rate")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(True, linewidth=0.3, alpha=0.5)
-        ax.legend(fontsize=8, loc="upper left", title="preset (mean, 95% CI)", title_fontsize=7)
+        ax.legend(fontsize=8, loc="upper left", title=f"{'run' if labels else 'preset'} (mean, 95% CI)",
+                  title_fontsize=7)
     fig.tight_layout()
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)

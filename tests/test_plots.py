@@ -90,6 +90,20 @@ def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path) -
     _png(tmp_path / "abc.png")
 
 
+def test_curves_labelled_arms(runs: dict[str, Path], tmp_path: Path) -> None:
+    """The arms of an A/B share a preset; ``labels`` gives each its own line instead of one mean."""
+    a = _fake_run(runs["s1"], tmp_path / "a", [(1000, 0.2), (2000, 0.4)])
+    b = _fake_run(runs["s1"], tmp_path / "b", [(1000, 0.6), (2000, 1.0)])
+    plot_curves([a, b], tmp_path / "arms.png", csv=tmp_path / "arms.csv", labels=["control", "variant"])
+    rows = _read_csv(tmp_path / "arms.csv")
+    assert [(r["preset"], r["env_steps"], float(r["mean"]), r["n_runs"]) for r in rows] == [
+        ("control", "1000", 0.2, "1"), ("control", "2000", 0.4, "1"),
+        ("variant", "1000", 0.6, "1"), ("variant", "2000", 1.0, "1")]
+    _png(tmp_path / "arms.png")
+    with pytest.raises(ValueError, match="1 labels for 2 runs"):
+        plot_curves([a, b], tmp_path / "x.png", labels=["one"])
+
+
 def test_curves_without_eval_lines(runs: dict[str, Path], tmp_path: Path) -> None:
     bad = _fake_run(runs["s1"], tmp_path / "noeval", [])
     with pytest.raises(ValueError, match="no evaluator lines"):
