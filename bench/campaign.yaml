@@ -289,6 +289,12 @@ runs:
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  # R22 + R23 + R25's hindsight goals from zero on seed 1 (session 14): the candidate Ant setting, should R27's
+  # evaluations (0.74 / 0.96 at 500k / 525k, against R23's 0.42 / 0.0) hold.
+  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
