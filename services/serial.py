@@ -78,11 +78,16 @@ def run_serial(
     metrics = MetricsWriter(run_dir / "metrics.jsonl")
     tx = InMemoryTransport()
     learner = Learner(cfg, tx, metrics=metrics, serial=True)
-    tensors: dict[str, torch.Tensor] = {}
-    state: dict[str, Any] = {}
-    if resume:
-        ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force,
-                                 note=lambda m: console.print(f"[yellow]checkpoint:[/yellow] {m}"))
+    planner = Planner(cfg, tx)
+    planner.serve()
+    actor = Actor(cfg, tx, "actor-0", 0)
+    evaluator = Actor(cfg, tx, "evaluator-0", 99)
+    next_eval = (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every
+    if resume:  # after building the roles, whose networks draw from the torch RNG the learner's state restores
+        def note(m: str) -> None:
+            console.print(f"[yellow]checkpoint:[/yellow] {m}")
+
+        ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=note)
         tensors, state = load_checkpoint(ckpt, verify=False)  # resume_checkpoint verified it
         buffer_file = ckpt / "buffer.npz"
         if buffer_file.exists():
@@ -90,14 +95,8 @@ def run_serial(
         learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
         metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
                  "updates": sum(learner.updates.values())})
-    planner = Planner(cfg, tx)
-    planner.serve()
-    actor = Actor(cfg, tx, "actor-0", 0)
-    evaluator = Actor(cfg, tx, "evaluator-0", 99)
-    next_eval = (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every
-    if resume:
-        next_eval = _load_roles(tensors, state, learner, planner, actor, next_eval,
-                                note=lambda m: console.print(f"[yellow]checkpoint:[/yellow] {m}"))
+        next_eval = _load_roles(tensors, state, learner, planner, actor,
+                                (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every, note)
     learner.publish_status()
     every_s = cfg.system.checkpoint_every_s if checkpoint_every_s is None else checkpoint_every_s
     last_ckpt = time.monotonic()
@@ -192,5 +191,4 @@ def _load_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner
                               saved["planner"])
     actor.load_rng_state(saved["actor"])
     learner.load_publish_state(saved["publish"])
-    torch.set_rng_state(tensors["torch_rng"])  # building the roles' networks drew from it since the learner set it
     return int(saved["next_eval"])
