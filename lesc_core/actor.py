@@ -180,14 +180,19 @@ class Actor:
         """The random streams between two episodes, JSON-able: the decisions' (p draws, random subgoals,
         pre-training actions), the policy noise's and the environment's (reset noise). With
         :meth:`load_rng_state` a resumed serial run repeats the uninterrupted one (`services.serial`)."""
-        return {"rng": self.rng.bit_generator.state, "noise_rng": self.noise_rng.bit_generator.state,
-                "env_rng": self.env.unwrapped.np_random.bit_generator.state, "episodes_run": self.episodes_run}
+        state = {"rng": self.rng.bit_generator.state, "noise_rng": self.noise_rng.bit_generator.state,
+                 "env_rng": self.env.unwrapped.np_random.bit_generator.state, "episodes_run": self.episodes_run}
+        if hasattr(self.env.unwrapped, "inner_rng_state"):  # a gymnasium-robotics maze's own reset streams
+            state["env_inner_rng"] = self.env.unwrapped.inner_rng_state()
+        return state
 
     def load_rng_state(self, state: dict[str, Any]) -> None:
         """Continue the streams of :meth:`rng_state`; the environment is not reseeded at its next reset."""
         self.rng.bit_generator.state = state["rng"]
         self.noise_rng.bit_generator.state = state["noise_rng"]
         self.env.unwrapped.np_random.bit_generator.state = state["env_rng"]
+        if "env_inner_rng" in state and hasattr(self.env.unwrapped, "load_inner_rng_state"):
+            self.env.unwrapped.load_inner_rng_state(state["env_inner_rng"])
         self.episodes_run = int(state["episodes_run"])
         self._first_reset = False
 

@@ -43,7 +43,8 @@ def assert_same_tensors(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) 
     assert not differ, differ
 
 
-@pytest.mark.parametrize(("env", "extra"), [("lesc/PointMaze-v0", []), ("lesc/AntMaze-v0", R23)])
+@pytest.mark.parametrize(("env", "extra"), [("lesc/PointMaze-v0", []), ("lesc/AntMaze-v0", R23),
+                                            ("PointMaze_UMaze-v3", [])])  # its inner envs' own reset streams
 def test_a_run_continued_past_its_budget_repeats_the_uninterrupted_run(tmp_path: Path, env: str,
                                                                        extra: list[str]) -> None:
     full, split = tmp_path / "full", tmp_path / "split"

@@ -7,6 +7,7 @@ training on PointMaze_UMaze-v3 and AntMaze_UMaze-v5.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -105,6 +106,23 @@ def test_adapter_contract(env_id: str) -> None:
     np.testing.assert_array_equal(_raw(ev).compute_reward(np.stack([g, g + 1.0]), g), [0.0, -1.0])
     ev.close()
     env.close()
+
+
+@pytest.mark.parametrize("env_id", U_IDS)
+def test_reset_streams_continue_in_a_new_env(env_id: str) -> None:
+    """What a serial resume needs (`Actor.rng_state`): the adapter's stream and gymnasium-robotics' own two,
+    loaded into a fresh env, give the resets the first env would have made next."""
+    first = make_env(env_id)
+    first.reset(seed=3, options={"random_start": True})
+    saved = first.unwrapped.np_random.bit_generator.state, first.unwrapped.inner_rng_state()
+    fresh = make_env(env_id)
+    fresh.unwrapped.np_random.bit_generator.state = saved[0]
+    fresh.unwrapped.load_inner_rng_state(json.loads(json.dumps(saved[1])))  # as written to state.json
+    for random_start in (True, False, True):
+        a, b = (e.reset(options={"random_start": random_start})[0]["observation"] for e in (first, fresh))
+        np.testing.assert_array_equal(a, b)
+    first.close()
+    fresh.close()
 
 
 @pytest.mark.parametrize("env_id", U_IDS)

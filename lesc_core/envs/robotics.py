@@ -255,6 +255,24 @@ class RoboticsMazeEnv(gym.Env[Obs, np.ndarray]):
         obs, _, _, _, info = self._finish(o)
         return obs, info
 
+    def inner_rng_state(self) -> dict[str, Any]:
+        """The reset streams of gymnasium-robotics' own envs, JSON-able: the maze env's (start and goal noise)
+        and its robot env's (qpos/qvel noise). This adapter's own ``np_random`` is the caller's to save; with
+        :meth:`load_inner_rng_state` a resumed serial run repeats the uninterrupted one (`lesc_core.actor`)."""
+        return {"maze": self.inner.np_random.bit_generator.state,
+                "robot": self._robot_env.np_random.bit_generator.state}
+
+    def load_inner_rng_state(self, state: dict[str, Any]) -> None:
+        """Continue the streams of :meth:`inner_rng_state`; no pending constructor seed reseeds them after."""
+        self.inner.np_random.bit_generator.state = state["maze"]
+        self._robot_env.np_random.bit_generator.state = state["robot"]
+        self._pending_seed = None
+
+    @property
+    def _robot_env(self) -> Any:
+        """gymnasium-robotics' inner robot env (``ant_env`` or ``point_env``), which resets with its own stream."""
+        return self.inner.ant_env if self.is_ant else self.inner.point_env
+
     def step(self, action: np.ndarray) -> tuple[Obs, float, bool, bool, dict]:
         """One gymnasium-robotics step (its reward, termination and info are replaced)."""
         o, _r, _term, _trunc, _info = self.inner.step(action)
