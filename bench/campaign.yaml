@@ -303,6 +303,25 @@ runs:
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
+  # the R27 setting from zero on seeds 2 and 0 (session 15), so that its three seeds run the same setting from step 0
+  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s2, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R22,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R22,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  # the paper's two ablations on the R27 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps).
+  # With hindsight goals π_h may learn without the explorer: no-explore measures how much exploration adds.
+  - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+     preset: novelty-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
+     preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
