@@ -12,7 +12,9 @@ and ``low`` (π_l): which level's change between two checkpoints moved the succe
 and seeds as the run's evaluator (``evaluator-0``, deterministic π_h and π_l). Prints the success rate and,
 with ``--out``, appends one JSON line per evaluation. ``--trace K`` also prints, for the first K episodes,
 the xy at every high-level decision and the π_h action a_h taken there (where an evaluation goes, and
-whether π_h sits at a corner of its box).
+whether π_h sits at a corner of its box). ``--sample high`` (or ``low``, or both) draws that level's actions
+from its policy, as training does, instead of taking the mean: whether a deterministic evaluation fails
+where the sampled policy, which training measures, succeeds.
 """
 
 from __future__ import annotations
@@ -61,11 +63,12 @@ def learner_from_checkpoint(ckpt: Path, with_buffer: bool = False, swapped: dict
 
 
 def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
-                        trace: int = 0, swap: tuple[str, ...] = ("phi",)) -> dict[str, object]:
+                        trace: int = 0, swap: tuple[str, ...] = ("phi",),
+                        sample: tuple[str, ...] = ()) -> dict[str, object]:
     """Success rate, mean steps and final distance of ``episodes`` evaluation episodes of ``ckpt``; with
     ``trace`` > 0 also ``decisions``: (episode, t, xy, a_h) of every high-level decision of the first
     ``trace`` episodes. ``phi_from`` names the checkpoint the ``swap`` parts (keys of
-    :data:`SWAP_PREFIXES`) are taken from."""
+    :data:`SWAP_PREFIXES`) are taken from; ``sample`` the levels whose actions are sampled, not the mean."""
     unknown = set(swap) - set(SWAP_PREFIXES)
     if unknown:
         raise SystemExit(f"--swap takes {', '.join(SWAP_PREFIXES)}, not {', '.join(sorted(unknown))}")
@@ -92,12 +95,13 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
             decisions.append((j, t, [round(float(v), 2) for v in xy], [round(float(v), 2) for v in a_h]))
 
     try:
-        result = evaluator.evaluate(episodes, learner.env_steps, on_decision=record if trace else None)
+        result = evaluator.evaluate(episodes, learner.env_steps, on_decision=record if trace else None,
+                                    sample=sample)
     finally:
         evaluator.close()
     return {
         "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
-        "swapped": [] if phi_from is None else list(swap),
+        "swapped": [] if phi_from is None else list(swap), "sampled": list(sample),
         "phi_version": (other_state if phi_from is not None and "phi" in swap else state)["versions"].get("phi"),
         "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
         "steps_mean": sum(result.steps) / len(result.steps),
@@ -115,9 +119,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--out", type=Path, default=None, help="append the result as one JSON line")
     parser.add_argument("--trace", type=int, default=0, metavar="K", help="print the decisions of K episodes")
+    parser.add_argument("--sample", default="", help="comma-separated levels (high, low) that sample their "
+                        "actions as in training instead of taking the mean")
     args = parser.parse_args()
     swap = tuple(p.strip() for p in args.swap.split(",") if p.strip())
-    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from, args.trace, swap)
+    sample = tuple(p.strip() for p in args.sample.split(",") if p.strip())
+    row = evaluate_checkpoint(args.checkpoint, args.episodes, args.phi_from, args.trace, swap, sample)
     for j in range(args.trace):
         steps = [d for d in row.get("decisions", []) if d[0] == j]
         print(f"episode {j}: " + " ".join(f"t{t} ({x:.1f},{y:.1f}) a({a:.0f},{b:.0f})"

@@ -438,15 +438,22 @@ class Actor:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, episodes: int, env_steps: int,
-                 on_decision: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None) -> wire.EvalResult:
+                 on_decision: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
+                 sample: tuple[str, ...] = ()) -> wire.EvalResult:
         """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12).
         ``on_decision(episode, t, xy (2,), a_h (2,))`` is called at every high-level decision (tools that
-        trace where an evaluation goes; `bench/eval_checkpoint.py --trace`)."""
+        trace where an evaluation goes; `bench/eval_checkpoint.py --trace`). ``sample`` names the levels
+        (``"high"``, ``"low"``) whose actions are drawn from the policy, as in training, instead of its mean:
+        a diagnostic (`bench/eval_checkpoint.py --sample`), from a stream seeded per episode, so it repeats."""
+        unknown = set(sample) - {"high", "low"}
+        if unknown:
+            raise ValueError(f"sample takes 'high' and 'low', not {sorted(unknown)}")
         self.refresh()
         env = make_env(self.cfg.env, terminate_on_success=True, **self.cfg.env_kwargs)
         successes, steps, dists = 0, [], []
         for j in range(episodes):
             obs_d, info = env.reset(seed=self.cfg.seed + 100_000 + j)
+            noise = np.random.default_rng([self.cfg.seed + 100_000 + j, 2]) if sample else None
             goal = obs_d["desired_goal"].astype(np.float32)
             obs = obs_d["observation"].astype(np.float32)
             subgoal = np.zeros(2, np.float32)
@@ -457,12 +464,12 @@ class Actor:
                 else:
                     phi_s = self.phi_of(obs)
                     if t % self.c == 0:
-                        a_h = self.hi_pi.act(np.concatenate([obs, goal]), True)
+                        a_h = self.hi_pi.act(np.concatenate([obs, goal]), "high" not in sample, rng=noise)
                         subgoal = phi_s + a_h
                         if on_decision is not None:
                             on_decision(j, t, np.asarray(obs_d["achieved_goal"], np.float32), a_h)
                     x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
-                    action = self.lo_pi.act(x, True)
+                    action = self.lo_pi.act(x, "low" not in sample, rng=noise)
                 obs_d, _r, term, trunc, info = env.step(action)
                 obs = obs_d["observation"].astype(np.float32)
                 t += 1

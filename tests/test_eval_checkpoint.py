@@ -58,3 +58,19 @@ def test_swap_takes_each_level_from_the_other_checkpoint(tmp_path: Path) -> None
     assert low["decisions"][1][2] != base["decisions"][1][2]
     with pytest.raises(SystemExit, match="--swap takes"):
         evaluate_checkpoint(cks[0], episodes=1, phi_from=cks[1], swap=("critic",))
+
+
+def test_sample_draws_the_named_levels_from_their_policies(tmp_path: Path) -> None:
+    """``--sample high``: π_h's actions are drawn as in training (a new first action, repeatably); π_l's stay
+    the mean, so with ``--sample low`` the first decision is the deterministic one."""
+    train(tmp_path, make_cfg(steps=400, extra=["eval.episodes=2"]))
+    ckpt = find_checkpoint(tmp_path, "latest")
+    base = evaluate_checkpoint(ckpt, episodes=2, trace=1)
+    high = evaluate_checkpoint(ckpt, episodes=2, trace=1, sample=("high",))
+    again = evaluate_checkpoint(ckpt, episodes=2, trace=1, sample=("high",))
+    low = evaluate_checkpoint(ckpt, episodes=2, trace=1, sample=("low",))
+    assert high["sampled"] == ["high"] and high["decisions"] == again["decisions"]
+    assert high["decisions"][0][3] != base["decisions"][0][3]
+    assert low["decisions"][0][3] == base["decisions"][0][3] and low["decisions"][1][2] != base["decisions"][1][2]
+    with pytest.raises(ValueError, match="sample takes"):
+        evaluate_checkpoint(ckpt, episodes=1, sample=("critic",))
