@@ -299,10 +299,6 @@ runs:
   # evaluations swing after they first reach 0.8 (s2: 1.0 at 275k, 0.36 at 300k). s2 first, the seed that dipped.
   - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
-  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
-     steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
-  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
-     steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   # the R27 setting from zero on seeds 2 and 0 (session 15), so that its three seeds run the same setting from step 0
   - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s2, env: lesc/AntMaze-v0,
      preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R22,
@@ -322,6 +318,11 @@ runs:
      preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
+  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
+  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
   - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
