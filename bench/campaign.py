@@ -8,7 +8,8 @@ Each entry of ``bench/campaign.yaml`` is one ``lesc train --serial`` run in ``<r
 runs (a ``done`` event at the entry's ``steps`` or later in ``metrics.jsonl``) are skipped, unfinished ones
 resume from their newest valid checkpoint, which holds the replay buffer; raising an entry's ``steps``
 continues a finished run. An entry with ``retired: <reason>`` (an A/B whose run directory is gone, or
-one stopped on purpose) is never started again; its committed results stay. Keep ``--root`` outside the
+one stopped on purpose) is never started again; its committed results stay. ``resume_force: <reason>`` resumes
+an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
 ``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``.
 """
@@ -85,7 +86,8 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console)
                 continue
             console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} steps so far)")
             proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
-                          int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None)
+                          int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None,
+                          force=bool(r.get("resume_force")))
             running.append((proc, r))
         for proc, r in list(running):
             if proc.poll() is not None:
@@ -130,8 +132,20 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
                                                               "phi_scale_ratio")}
                                      for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
                             for d in dirs},
+            "evals": {d.name: eval_record(d) for d in dirs},
             "diagnostics": {d.name: summarize_diagnostics(d) for d in dirs}}, indent=2, default=str))
         console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
+
+
+def eval_record(run_dir: Path) -> dict[str, Any]:
+    """A run's evaluations as [env step, success rate] pairs, the lowest one after its first ≥ 0.8 (issue 8's
+    Point rule: none below 0.5 then), and the step of a ``freeze`` (HESS's early stop), if any."""
+    lines = read_metrics(run_dir / "metrics.jsonl")
+    evals = [[int(e["env_steps"]), float(e["eval_success_rate"])] for e in lines if "eval_success_rate" in e]
+    first = next((i for i, (_s, v) in enumerate(evals) if v >= 0.8), None)
+    freeze = next((int(e["env_steps"]) for e in lines if e.get("event") == "freeze"), None)
+    return {"evals": evals, "min_after_first_0.8": None if first is None else min(v for _s, v in evals[first:]),
+            "freeze_at": freeze}
 
 
 def status_table(plan: list[dict[str, Any]], root: Path) -> Table:

@@ -318,6 +318,18 @@ runs:
      preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+  # R28 (session 16): R27 on the Point plus HESS's early stop (freeze.success=0.9 over the last 2 evaluations of 50
+  # episodes; HESS: 5 of 10): once the pair works, phi and pi_l stop moving under pi_h. Session 8 found both levels
+  # move between evaluations. s2 repeats ab/r27/PointMaze-v0-lesc-s2 exactly until the freeze.
+  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2]}
+  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2]}
+  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
   - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}

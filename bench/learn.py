@@ -49,12 +49,13 @@ def done_at(rows: list[dict[str, Any]], steps: int) -> bool:
 
 
 def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
-           eval_episodes: int = 50, fork: Path | None = None) -> subprocess.Popen[bytes]:
+           eval_episodes: int = 50, fork: Path | None = None, force: bool = False) -> subprocess.Popen[bytes]:
     """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists.
 
     ``fork``: a checkpoint directory of another run. A run directory without checkpoints first gets a copy
     of it (so the run no longer depends on the source), then resumes from it: an A/B that branches two
-    variants from one training state."""
+    variants from one training state. ``force``: resume although the settings differ from the checkpoint's
+    (an entry whose settings were changed on purpose, e.g. an option added before it could act)."""
     if fork is not None and not any((run_dir / "checkpoints").glob("ckpt-*")):
         if not (fork / "state.json").is_file():
             raise FileNotFoundError(f"fork source {fork} is not a checkpoint directory")
@@ -66,7 +67,7 @@ def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: l
     if any((run_dir / "checkpoints").glob("ckpt-*")):  # find_checkpoint falls back past a damaged latest
         argv += ["--resume", "latest"]
         latest = run_dir / "checkpoints" / "latest"
-        if fork is not None and latest.is_file() and latest.read_text().strip() == fork.name:
+        if force or (fork is not None and latest.is_file() and latest.read_text().strip() == fork.name):
             argv += ["--force"]  # the branch's own settings differ from its source's by design
     run_dir.mkdir(parents=True, exist_ok=True)
     log = (run_dir.parent / f"{run_dir.name}.log").open("ab")

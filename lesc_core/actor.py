@@ -269,6 +269,7 @@ class Actor:
         if phase in ("fit", "done") or (phase == "train" and self.weights_version < 0):
             return None
         kind = "pretrain" if phase == "collect" and not self.flat else "train"
+        low_frozen = bool(self.status and self.status.low_frozen)
         obs_d, info = self._reset(random_start=kind == "pretrain")
         episode = f"{self.id}-{self.boot}-{self.episodes_run}"
         goal = obs_d["desired_goal"].astype(np.float32)
@@ -314,7 +315,7 @@ class Actor:
                     sources[source] += 1
                     buf_t0 = t
                 x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
-                action = self.lo_pi.act(x, False, self.noise_rng)
+                action = self.lo_pi.act(x, low_frozen, self.noise_rng)  # frozen: HESS's early stop
             next_d, reward, _term, _trunc, info = self.env.step(action)
             buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
             buf["reward"][t], buf["success"][t] = reward, bool(info["is_success"])

@@ -242,6 +242,16 @@ class EvalConfig(_Section):
     episodes: int = Field(10, ge=1)
 
 
+class FreezeConfig(_Section):
+    """HESS's early stop (its ``--early_stop``, on by default there; SPEC §8 row 20), off unless ``success``
+    is set: once the mean of the last ``window`` evaluations reaches ``success``, φ gets no more rounds and
+    π_l no more updates, and the actors' π_l acts on its mean in training too. π_h, V and RND go on
+    learning, now on a low level that no longer moves under them."""
+
+    success: float | None = Field(None, gt=0, le=1, description="eval success that freezes φ and π_l (HESS 0.9)")
+    window: int = Field(5, ge=1, description="evaluations averaged (HESS: 5 of 10 episodes each)")
+
+
 class SystemConfig(_Section):
     batch_steps: int = Field(100, ge=1, le=100)
     planner_timeout_s: float = Field(0.25, gt=0)
@@ -281,6 +291,7 @@ class RunConfig(_Section):
     pretrain: PretrainConfig = Field(default_factory=PretrainConfig)
     utd: UTDConfig = Field(default_factory=UTDConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
+    freeze: FreezeConfig = Field(default_factory=FreezeConfig)
     system: SystemConfig = Field(default_factory=SystemConfig)
 
     @model_validator(mode="after")

@@ -124,6 +124,8 @@ class LearnerCore:
         self.base_updates: Counter[str] = Counter()
         self.counters: Counter[str] = Counter()
         self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
+        self.evals: deque[float] = deque(maxlen=config.freeze.window)  # the newest eval success rates
+        self.low_frozen = False  # freeze.success reached (HESS's early stop): no φ round, no π_l update
         self.high_stats: dict[str, float] = {}  # the last π_h update's statistics, logged as high_* (not checkpointed)
         self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
         self.pool_ids: deque[str] = deque()  # the planner pool's evictable episode ids, oldest first
@@ -175,9 +177,13 @@ class LearnerCore:
             return {"flat": Ratio(cfg.utd.low, "train", "actor")}
         table = {"low": Ratio(cfg.utd.low, "train", "actor"), "high": Ratio(1.0 / self.c, "train", "actor"),
                  "rnd": Ratio(cfg.rnd.utd, "start", "planner"), "v": Ratio(cfg.value.utd, "train", "planner")}
-        if self.split:
-            del table["low"]  # paid by the low learner
+        if self.split or self.low_frozen:
+            del table["low"]  # paid by the low learner, or frozen
         return table
+
+    def _ratio(self, key: str) -> Ratio:
+        """``ratios()[key]``; a low SAC paid elsewhere (split) or frozen keeps its configured ratio."""
+        return self.ratios().get(key) or Ratio(self.cfg.utd.low, "train", "actor")
 
     def _ready(self, key: str) -> bool:
         return key != "high" or self.replay.n_high_transitions(self.c) >= self.cfg.high.min_transitions
@@ -206,11 +212,26 @@ class LearnerCore:
             return
         if isinstance(msg, wire.EpisodeSummary):
             self._log_episode(msg)
+        elif msg.run != self.cfg.run:
+            self._malformed(key, f"an evaluation of run {msg.run!r}")
         else:
             self.emit({"role": "evaluator", "id": msg.evaluator, "env_steps": msg.env_steps,
                        "updates": sum(self.updates.values()), "eval_success_rate": msg.success_rate,
                        "eval_steps_mean": float(np.mean(msg.steps)),
                        "eval_final_dist": float(np.mean(msg.final_dist)), "weights_version": msg.weights_version})
+            self._note_eval(msg.success_rate)
+
+    def _note_eval(self, success_rate: float) -> None:
+        """HESS's early stop (``freeze``): freeze φ and π_l once the mean of the last ``freeze.window``
+        evaluations reaches ``freeze.success``. For good: the run keeps its frozen low level."""
+        self.evals.append(float(success_rate))
+        target, window = self.cfg.freeze.success, self.cfg.freeze.window
+        if (target is None or self.flat or self.low_frozen or self.phase != "train" or len(self.evals) < window
+                or float(np.mean(self.evals)) < target):
+            return
+        self.low_frozen, self._phi_round_due = True, False
+        self.emit({"role": "learner", "event": "freeze", "env_steps": self.env_steps,
+                   "updates": sum(self.updates.values()), "evals": list(self.evals)})
 
     def ingest_low(self, key: str, payload: bytes) -> None:
         """Split learner: the low learner's status (its update count) or π_l (into ``self.low.actor``)."""
@@ -235,7 +256,7 @@ class LearnerCore:
         else:
             self.episodes_train += 1
             self.successes.append(bool(ep.success.any()))
-            if not self.flat and self.episodes_train % self.cfg.phi.round_interval == 0:
+            if not self.flat and not self.low_frozen and self.episodes_train % self.cfg.phi.round_interval == 0:
                 self._phi_round_due = True
         if not self.flat:
             self._add_to_pool(episode_id, ep)
@@ -314,11 +335,11 @@ class LearnerCore:
             return max(self.cfg.pretrain.episodes * self.T, self.env_steps + self.T)
         if self.phase in ("fit", "done"):
             return self.env_steps
-        utd = max(self.cfg.utd.low, 1e-9)
-        key = "flat" if self.flat else "low"
+        key = self._paced_by()
+        utd = max(self._ratio(key).utd, 1e-9)
         done = self.updates[key] - self.base_updates[key]
         allowed = max(self.train_start, self.base_steps) + int(done / utd) + self.cfg.utd.rate_slack
-        if self.split:  # the low learner keeps its own ratio base (it may have restarted)
+        if self.split and not self.low_frozen:  # the low learner keeps its own ratio base (it may have restarted)
             covered = self.low_status.env_steps_covered if self.low_status else self.train_start
             allowed = max(covered, self.train_start) + self.cfg.utd.rate_slack
         if self.idle_reason() is not None:
@@ -335,10 +356,9 @@ class LearnerCore:
             return None
         if self.replay.n_train_episodes == 0:
             return "waiting for the first training episode"
-        if self.split:
+        if self.split and not self.low_frozen:
             return None if self.low_status is not None else "waiting for the low learner"
-        key = "flat" if self.flat else "low"
-        if self._owed(key) == 0:
+        if self._owed(self._paced_by()) == 0:
             return "waiting for env steps (no update owed)"
         return None
 
@@ -350,8 +370,12 @@ class LearnerCore:
             env_steps_allowed=self.env_steps_allowed(), episodes_train=self.episodes_train, p=self.p,
             p_mode=self.cfg.explore.p_mode, updates=dict(self.updates), versions=dict(self.versions),
             buffer_transitions=len(self.replay), counters=dict(self.counters), stop=self.phase == "done",
-            idle_reason=self.idle_reason(), train_start=self.train_start,
+            idle_reason=self.idle_reason(), train_start=self.train_start, low_frozen=self.low_frozen,
         )
+
+    def _paced_by(self) -> str:
+        """The component whose updates pace the rate limit: the low SAC (or the flat one), π_h once frozen."""
+        return "flat" if self.flat else "high" if self.low_frozen else "low"
 
     @property
     def done(self) -> bool:
@@ -396,7 +420,7 @@ class LearnerCore:
     # ------------------------------------------------------------------ work
     def _owed(self, key: str, cap: int | None = None) -> int:
         """Updates component ``key`` is owed now, at most ``cap``."""
-        r = self.ratios()[key] if key in self.ratios() else Ratio(self.cfg.utd.low, "train", "actor")
+        r = self._ratio(key)
         since = self.train_start if r.since == "train" else 0
         steps = self.env_steps - max(since, self.base_steps)
         owed = max(0, int(r.utd * steps) - (self.updates[key] - self.base_updates[key]))
@@ -515,12 +539,13 @@ class LearnerCore:
         infos = {key: self._update(key, self._owed(key, max_updates)) for key in self.ratios() if self._ready(key)}
         if infos.get("high"):
             self.high_stats = infos["high"]  # π_h's last q_loss / pi_loss / alpha / entropy / q_mean
-        key = "flat" if self.flat else "low"
-        if infos.get(key) and self.updates[key] % 1000 < max(1, int(cfg.utd.low * self.T)):
+        key = self._paced_by()  # a line about every 1,000 env steps of its updates (π_h's once frozen)
+        utd = self._ratio(key).utd
+        if infos.get(key) and self.updates[key] % max(1, round(1000 * utd)) < max(1, int(utd * self.T)):
             self.emit({"role": "learner", "env_steps": self.env_steps, "updates": sum(self.updates.values()),
                        "p": self.p, "buffer_transitions": len(self.replay),
                        **{f"updates_{k}": v for k, v in self.updates.items()}, **dict(self.counters),
-                       **{f"{key}_{k}": v for k, v in infos[key].items()},
+                       **{f"{key}_{k}": v for k, v in infos[key].items() if key != "high"},
                        **{f"high_{k}": v for k, v in self.high_stats.items()}})
 
     def _pay_owed(self) -> None:
@@ -552,6 +577,7 @@ class LearnerCore:
             "counters": dict(self.counters), "successes": list(self.successes), "versions": dict(self.versions),
             "phi_round_due": self._phi_round_due, "numpy_rng": self.rng.bit_generator.state,
             "config_hash": self.cfg.config_hash(), "buffer_episodes": self.replay.n_episodes,
+            "freeze": {"low_frozen": self.low_frozen, "evals": list(self.evals)},
         }
         if not self.flat:
             state["phi_rng"] = self.phi.rng.bit_generator.state  # the next round's tie-breaking permutation
@@ -580,6 +606,10 @@ class LearnerCore:
         self.successes.extend(bool(s) for s in state["successes"])
         self.versions.update(state["versions"])
         self._phi_round_due = bool(state.get("phi_round_due", False))
+        freeze = state.get("freeze", {})  # older checkpoints: not frozen, no evaluations seen
+        self.low_frozen = bool(freeze.get("low_frozen", False))
+        self.evals.clear()
+        self.evals.extend(float(v) for v in freeze.get("evals", []))
         self.rng.bit_generator.state = state["numpy_rng"]
         if not self.flat and "phi_rng" in state:  # older checkpoints restart it from the seed
             self.phi.rng.bit_generator.state = state["phi_rng"]

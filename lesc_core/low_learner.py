@@ -132,12 +132,13 @@ class LowLearner:
 
     # ------------------------------------------------------------------ work
     def owed(self) -> int:
-        """Low updates owed now (capped per pump), 0 before training, before φ round 0 or without a training
-        episode. The ratio counts the main learner's env steps: this replay may lack episodes the main
-        learner holds (it joined late, or dropped some), and its own count would then never reach the
-        ratio's base (a deadlock seen under load)."""
+        """Low updates owed now (capped per pump); 0 before training, before φ round 0, once frozen (``freeze``)
+        or without a training episode. The ratio counts the main learner's env steps: this replay may lack
+        episodes the main learner holds (it joined late, or dropped some), and its own count would then never
+        reach the ratio's base (a deadlock seen under load)."""
         m = self.main
-        if m is None or m.phase not in ("train", "done") or self.phi_version < 1 or self.replay.n_train_episodes == 0:
+        if (m is None or m.phase not in ("train", "done") or m.low_frozen or self.phi_version < 1
+                or self.replay.n_train_episodes == 0):
             return 0
         if self._rebase:  # resumed: the ratio starts again from where the main learner is now
             self.base_steps, self.base_updates, self._rebase = m.env_steps, self.updates_low, False

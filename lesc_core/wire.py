@@ -361,6 +361,7 @@ class LearnerStatus(_Model):
     stop: bool = False
     idle_reason: str | None = None  # why the learner cannot progress on its own (None: it is working)
     train_start: int = 0  # env steps stored when the train phase began (the UTD base)
+    low_frozen: bool = False  # freeze.success reached: φ and π_l train no more, π_l acts on its mean
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 

@@ -82,7 +82,12 @@ def run_serial(
     planner.serve()
     actor = Actor(cfg, tx, "actor-0", 0)
     evaluator = Actor(cfg, tx, "evaluator-0", 99)
-    next_eval = (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every
+
+    def eval_after(env_steps: int) -> int:
+        """The first evaluation milestone past ``env_steps`` (every ``eval.every`` steps)."""
+        return (env_steps // cfg.eval.every + 1) * cfg.eval.every
+
+    next_eval = eval_after(learner.env_steps)
     if resume:  # after building the roles, whose networks draw from the torch RNG the learner's state restores
         def note(m: str) -> None:
             console.print(f"[yellow]checkpoint:[/yellow] {m}")
@@ -95,8 +100,7 @@ def run_serial(
         learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
         metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
                  "updates": sum(learner.updates.values())})
-        next_eval = _load_roles(tensors, state, learner, planner, actor,
-                                (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every, note)
+        next_eval = _load_roles(tensors, state, learner, planner, actor, eval_after(learner.env_steps), note)
     learner.publish_status()
     every_s = cfg.system.checkpoint_every_s if checkpoint_every_s is None else checkpoint_every_s
     last_ckpt = time.monotonic()
@@ -138,7 +142,7 @@ def run_serial(
                 if learner.env_steps >= next_eval or learner.done:
                     result = evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
                     last_eval = result.success_rate
-                    next_eval = (learner.env_steps // cfg.eval.every + 1) * cfg.eval.every
+                    next_eval = eval_after(learner.env_steps)
                     learner.pump()
                 if every_s >= 0 and time.monotonic() - last_ckpt >= every_s:
                     checkpoint()

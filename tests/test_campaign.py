@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.campaign import DEFAULT_PLAN, load_plan, pending, progress_of, select_entries
+from bench.campaign import DEFAULT_PLAN, eval_record, load_plan, pending, progress_of, select_entries
 from bench.learn import finished
 
 
@@ -43,3 +43,13 @@ def test_a_raised_budget_makes_a_finished_run_unfinished(tmp_path: Path) -> None
     plan = [{"dir": "long/AntMaze-v0-lesc-s0", "steps": 2000}, {"dir": "ab/gone", "steps": 10, "retired": "why"},
             {"dir": "long/new", "steps": 10}]
     assert [r["dir"] for r in pending(plan, tmp_path)] == ["long/AntMaze-v0-lesc-s0", "long/new"]
+
+
+def test_eval_record_finds_the_dip_after_the_first_high_and_the_freeze(tmp_path: Path) -> None:
+    lines = [{"role": "evaluator", "env_steps": s, "eval_success_rate": v}
+             for s, v in ((25_000, 0.1), (50_000, 0.9), (75_000, 0.4), (100_000, 1.0))]
+    lines.insert(3, {"role": "learner", "event": "freeze", "env_steps": 75_000})
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    rec = eval_record(tmp_path)
+    assert rec["evals"][0] == [25_000, 0.1] and len(rec["evals"]) == 4
+    assert rec["min_after_first_0.8"] == 0.4 and rec["freeze_at"] == 75_000

@@ -1,0 +1,149 @@
+"""HESS's early stop as an option (``freeze``, SPEC §8 row 20).
+
+Once the mean of the last ``freeze.window`` evaluations reaches ``freeze.success``: no more φ rounds and no
+more π_l updates (in the learner, and in a split low learner), π_h, V and RND go on, the rate limit follows
+π_h, actors act with π_l's mean in training, and a checkpoint keeps the state. Off by default."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lesc_core import wire
+from lesc_core.actor import Actor
+from lesc_core.config import RunConfig
+from lesc_core.learner import Learner
+from lesc_core.low_learner import LowLearner
+from lesc_core.transport import InMemoryTransport
+from tests.test_roles import make_cfg
+
+FREEZE = ["freeze.success=0.9", "freeze.window=2", "utd.profile=paper", "high.min_transitions=1"]
+
+
+def publish_eval(tx: InMemoryTransport, cfg: RunConfig, rate: float, env_steps: int, run: str | None = None) -> None:
+    result = wire.EvalResult(run=run or cfg.run, evaluator="evaluator-0", env_steps=env_steps, weights_version=1,
+                             episodes=2, success_rate=rate, steps=[10, 10], final_dist=[0.1, 0.1])
+    tx.publish("eval/evaluator-0", wire.encode_json(result))
+
+
+def to_training(cfg: RunConfig, episodes: int = 4, lines: list[dict] | None = None
+                ) -> tuple[InMemoryTransport, Learner, Actor]:
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True, metrics=None if lines is None else lines.append)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    while learner.episodes_train < episodes:
+        actor.run_episode()
+        learner.pump()
+    return tx, learner, actor
+
+
+def test_the_window_mean_freezes_phi_and_the_low_level_and_the_rest_goes_on() -> None:
+    cfg = make_cfg(*FREEZE)
+    lines: list[dict] = []
+    tx, learner, actor = to_training(cfg, lines=lines)
+    publish_eval(tx, cfg, 0.8, learner.env_steps)
+    publish_eval(tx, cfg, 0.9, learner.env_steps)  # mean 0.85 < 0.9
+    learner.pump()
+    assert not learner.low_frozen and not learner.status().low_frozen
+    publish_eval(tx, cfg, 1.0, learner.env_steps)  # the last two: mean 0.95
+    learner.pump()
+    assert learner.low_frozen and learner.status().low_frozen
+    assert [e["evals"] for e in lines if e.get("event") == "freeze"] == [[0.9, 1.0]]
+    before, n_lines = dict(learner.updates), len(lines)
+    phi_version = learner.versions["phi"]
+    deterministic: list[bool] = []
+    act = actor.lo_pi.act
+
+    def spy(x: np.ndarray, det: bool, rng: np.random.Generator | None = None) -> np.ndarray:
+        deterministic.append(det)
+        return act(x, det, rng)
+
+    actor.lo_pi.act = spy  # type: ignore[method-assign]
+    for _ in range(4):  # phi.round_interval = 2: two rounds would have been due
+        actor.run_episode()
+        learner.pump()
+    assert learner.updates["low"] == before["low"] and learner.updates["phi"] == before["phi"]
+    assert learner.versions["phi"] == phi_version
+    assert learner.updates["high"] > before.get("high", 0) and learner.updates["v"] > before["v"]
+    assert learner.updates["rnd"] > before["rnd"]
+    assert deterministic and all(deterministic)  # π_l's mean in training once frozen
+    for _ in range(40):  # the learner's lines go on, paced by π_h (about one per 1,000 env steps)
+        if any("high_q_loss" in e for e in lines[n_lines:]):
+            break
+        actor.run_episode()
+        learner.pump()
+    assert any("high_q_loss" in e and "updates_high" in e for e in lines[n_lines:])
+    st = learner.status()  # paced by π_h now: the low level's frozen count must not hold actors back
+    assert st.env_steps_allowed > st.env_steps
+    assert st.idle_reason == "waiting for env steps (no update owed)"
+
+
+def test_off_by_default_and_foreign_evaluations_do_not_count() -> None:
+    cfg = make_cfg("utd.profile=paper")
+    assert cfg.freeze.success is None
+    tx, learner, _actor = to_training(cfg, episodes=1)
+    for _ in range(6):
+        publish_eval(tx, cfg, 1.0, learner.env_steps)
+    learner.pump()
+    assert not learner.low_frozen
+    cfg = make_cfg(*FREEZE)
+    tx, learner, _actor = to_training(cfg, episodes=1)
+    publish_eval(tx, cfg, 1.0, learner.env_steps, run="another-run")
+    publish_eval(tx, cfg, 1.0, learner.env_steps, run="another-run")
+    learner.pump()
+    assert not learner.low_frozen and learner.counters["malformed_eval"] == 2
+
+
+def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
+    cfg = make_cfg(*FREEZE)
+    tx, learner, _actor = to_training(cfg, episodes=1)
+    publish_eval(tx, cfg, 0.95, learner.env_steps)
+    learner.pump()
+    tensors, state = learner.state_dict()
+    again = Learner(cfg, InMemoryTransport(), serial=True)
+    again.load_state_dict(tensors, state, with_buffer=False)
+    assert list(again.evals) == [0.95] and not again.low_frozen
+    publish_eval(tx, cfg, 0.95, learner.env_steps)
+    learner.pump()
+    tensors, state = learner.state_dict()
+    again = Learner(cfg, InMemoryTransport(), serial=True)
+    again.load_state_dict(tensors, state, with_buffer=False)
+    assert again.low_frozen and again.status().low_frozen
+    del state["freeze"]  # a checkpoint from before the option
+    older = Learner(cfg, InMemoryTransport(), serial=True)
+    older.load_state_dict(tensors, state, with_buffer=False)
+    assert not older.low_frozen and not older.evals
+
+
+def test_a_split_low_learner_stops_when_the_main_learner_freezes() -> None:
+    cfg = make_cfg(*FREEZE, "system.learner_split=true", "system.actor_weights_every_s=0",
+                   "system.planner_weights_every_s=0")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False)
+    low = LowLearner(cfg, tx)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    while learner.episodes_train < 2 or low.updates_low == 0:
+        actor.run_episode()
+        learner.pump(max_slices=1000)
+        for _ in range(20):
+            low.pump()
+    publish_eval(tx, cfg, 1.0, learner.env_steps)
+    publish_eval(tx, cfg, 1.0, learner.env_steps)
+    learner.pump(max_slices=1000)
+    assert learner.low_frozen
+    low.pump()
+    paid = low.updates_low
+    for _ in range(3):
+        actor.run_episode()
+        learner.pump(max_slices=1000)
+        for _ in range(20):
+            low.pump()
+    assert low.updates_low == paid and low.owed() == 0
+    st = learner.status()  # no longer waits on the low learner's covered steps
+    assert st.env_steps_allowed > st.env_steps
+
+
+@pytest.mark.parametrize("bad", ["freeze.success=0", "freeze.success=1.5", "freeze.window=0"])
+def test_bad_freeze_settings_fail_at_start_up(bad: str) -> None:
+    with pytest.raises(Exception, match="freeze"):
+        make_cfg(bad)
