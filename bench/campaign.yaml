@@ -291,10 +291,17 @@ runs:
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
   # R22 + R23 + R25's hindsight goals from zero on seed 1 (session 14): the candidate Ant setting, should R27's
   # evaluations (0.74 / 0.96 at 500k / 525k, against R23's 0.42 / 0.0) hold.
+  # Session 16 adds HESS's early stop (freeze, R28) to every Ant run of this setting; the runs that had begun resume
+  # with --force (resume_force). On s2 it cannot have fired before (every evaluation 0.0), so s2 stays step for step
+  # the run the setting with freeze gives from zero; s1 had evaluated 0.92-0.94 and freezes later than that run would.
   - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2],
+     resume_force: "session 16: freeze added at 700k, after evaluations of 0.94 / 0.92 / 0.94 at 625k-675k (from
+       zero with freeze it would have frozen at 650k); it freezes at the first two evaluations from 700k that average
+       0.9"}
   # R27's hindsight goals for pi_h on the Point (session 15), the chosen Point defaults otherwise: the baseline's
   # evaluations swing after they first reach 0.8 (s2: 1.0 at 275k, 0.36 at 300k). s2 first, the seed that dipped.
   - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
@@ -303,21 +310,26 @@ runs:
   - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s2, env: lesc/AntMaze-v0,
      preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2],
+     resume_force: "session 16: freeze added at 396.5k, every evaluation 0.0 before it"}
   - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2]}
   # the paper's two ablations on the R27 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps).
   # With hindsight goals π_h may learn without the explorer: no-explore measures how much exploration adds.
   - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
      preset: novelty-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2]}
   - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
      preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
-            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5]}
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2]}
   # R28 (session 16): R27 on the Point plus HESS's early stop (freeze.success=0.9 over the last 2 evaluations of 50
   # episodes; HESS: 5 of 10): once the pair works, phi and pi_l stop moving under pi_h. Session 8 found both levels
   # move between evaluations. s2 repeats ab/r27/PointMaze-v0-lesc-s2 exactly until the freeze.
@@ -331,7 +343,8 @@ runs:
      steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
-  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {retired: "session 16: ab/r28/PointMaze-v0-s0 never froze, so it is this run step for step",
+     group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
