@@ -132,20 +132,8 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
                                                               "phi_scale_ratio")}
                                      for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
                             for d in dirs},
-            "evals": {d.name: eval_record(d) for d in dirs},
             "diagnostics": {d.name: summarize_diagnostics(d) for d in dirs}}, indent=2, default=str))
         console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
-
-
-def eval_record(run_dir: Path) -> dict[str, Any]:
-    """A run's evaluations as [env step, success rate] pairs, the lowest one after its first ≥ 0.8 (issue 8's
-    Point rule: none below 0.5 then), and the step of a ``freeze`` (HESS's early stop), if any."""
-    lines = read_metrics(run_dir / "metrics.jsonl")
-    evals = [[int(e["env_steps"]), float(e["eval_success_rate"])] for e in lines if "eval_success_rate" in e]
-    first = next((i for i, (_s, v) in enumerate(evals) if v >= 0.8), None)
-    freeze = next((int(e["env_steps"]) for e in lines if e.get("event") == "freeze"), None)
-    return {"evals": evals, "min_after_first_0.8": None if first is None else min(v for _s, v in evals[first:]),
-            "freeze_at": freeze}
 
 
 def status_table(plan: list[dict[str, Any]], root: Path) -> Table:

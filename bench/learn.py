@@ -91,6 +91,10 @@ def summarise(run_dir: Path, target: float) -> dict[str, object]:
         "env_steps_per_s": rows[-1].get("env_steps", 0) / max(t1 - t0, 1e-9), "learner_updates_per_s": ups,
         "alpha_mean": float(np.mean(alphas)) if alphas else None,
         "path_found_fraction": float(np.mean(reach_frac)) if reach_frac else None,
+        "evals": [[int(st), float(v)] for st, v in evals],
+        # issue 8's Point rule: no evaluation below 0.5 once a seed first reaches the target
+        f"min_after_first_{target}": None if reach is None else min(v for st, v in evals if st >= reach),
+        "freeze_at": next((int(r["env_steps"]) for r in rows if r.get("event") == "freeze"), None),
     }
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from bench.campaign import DEFAULT_PLAN, eval_record, load_plan, pending, progress_of, select_entries
-from bench.learn import finished
+from bench.campaign import DEFAULT_PLAN, load_plan, pending, progress_of, select_entries
+from bench.learn import finished, summarise
 
 
 def test_committed_plan_loads_with_unique_dirs() -> None:
@@ -45,11 +45,11 @@ def test_a_raised_budget_makes_a_finished_run_unfinished(tmp_path: Path) -> None
     assert [r["dir"] for r in pending(plan, tmp_path)] == ["long/AntMaze-v0-lesc-s0", "long/new"]
 
 
-def test_eval_record_finds_the_dip_after_the_first_high_and_the_freeze(tmp_path: Path) -> None:
-    lines = [{"role": "evaluator", "env_steps": s, "eval_success_rate": v}
-             for s, v in ((25_000, 0.1), (50_000, 0.9), (75_000, 0.4), (100_000, 1.0))]
-    lines.insert(3, {"role": "learner", "event": "freeze", "env_steps": 75_000})
+def test_summarise_finds_the_dip_after_the_first_high_and_the_freeze(tmp_path: Path) -> None:
+    lines = [{"time": float(i), "role": "evaluator", "env_steps": s, "eval_success_rate": v}
+             for i, (s, v) in enumerate(((25_000, 0.1), (50_000, 0.9), (75_000, 0.4), (100_000, 1.0)))]
+    lines.insert(3, {"time": 2.5, "role": "learner", "event": "freeze", "env_steps": 75_000})
     (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
-    rec = eval_record(tmp_path)
-    assert rec["evals"][0] == [25_000, 0.1] and len(rec["evals"]) == 4
+    rec = summarise(tmp_path, 0.8)
+    assert rec["evals"][0] == [25_000, 0.1] and len(rec["evals"]) == 4 and rec["first_step_at_0.8"] == 50_000
     assert rec["min_after_first_0.8"] == 0.4 and rec["freeze_at"] == 75_000
