@@ -342,6 +342,22 @@ runs:
   - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2]}
+  # R29 (session 17): R28 with HESS's amount of random high-level data. HESS acts with random subgoals for its first
+  # 300 episodes (--start_epoch 300) and has no pretraining; here the 200 pretraining episodes came first, so pi_h
+  # first acted at 250k of the Point's 300k. hl_warmup_episodes=100 makes the total 300 episodes (150k steps) again.
+  # Every run is the R28 run of its seed, draw for draw, until training episode 100 (150k steps).
+  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, explore.hl_warmup_episodes=100]}
+  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, explore.hl_warmup_episodes=100]}
+  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, explore.hl_warmup_episodes=100]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
   - {retired: "session 16: ab/r28/PointMaze-v0-s0 never froze, so it is this run step for step",
      group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,

@@ -148,13 +148,22 @@ class MetricsWriter:
             self._tb.close()
 
 
-def read_metrics(path: Path) -> list[dict[str, Any]]:
-    out = []
+def read_metrics(path: Path, *, replayed: bool = False) -> list[dict[str, Any]]:
+    """The records of a ``metrics.jsonl`` in file order, skipping a torn last line.
+
+    A serial run killed after its newest checkpoint runs the steps past it again on ``--resume``: the file then
+    holds that span twice, first as the lost run wrote it. Unless ``replayed``, each ``resume`` event at env
+    step S drops the earlier records with ``env_steps`` > S, so curves and window means count every step once.
+    """
+    out: list[dict[str, Any]] = []
     for line in Path(path).read_text().splitlines():
         try:
-            out.append(json.loads(line))
+            rec = json.loads(line)
         except json.JSONDecodeError:
             continue  # a torn last line of a killed process
+        if not replayed and rec.get("event") == "resume" and isinstance(rec.get("env_steps"), int):
+            out = [r for r in out if not r.get("env_steps", 0) > rec["env_steps"]]
+        out.append(rec)
     return out
 
 

@@ -112,3 +112,35 @@ def test_checkpoints_do_not_change_the_run(tmp_path: Path) -> None:
     train(tmp_path / "often", make_cfg(steps=400), checkpoint_every_s=0)
     assert after(tmp_path / "often", 0) == after(tmp_path / "once", 0)
     assert_same_tensors(final_tensors(tmp_path / "once"), final_tensors(tmp_path / "often"))
+
+
+def test_a_resume_from_an_older_checkpoint_counts_the_replayed_steps_once(tmp_path: Path) -> None:
+    """A run killed after its newest checkpoint logs the steps past it twice; ``read_metrics`` keeps the replay."""
+    train(tmp_path / "once", make_cfg(steps=400))
+    run = tmp_path / "killed"
+    train(run, make_cfg(steps=400), checkpoint_every_s=0, save_buffer=True)
+    ckpts = sorted((run / "checkpoints").glob("ckpt-*"))
+    for newest in ckpts[1:]:  # as if killed after the older checkpoint, before the newer one was written
+        for f in newest.iterdir():
+            f.unlink()
+        newest.rmdir()
+    (run / "checkpoints" / "latest").write_text(ckpts[0].name + "\n")
+    train(run, make_cfg(steps=400), save_buffer=True, resume="latest")
+
+    raw = read_metrics(run / "metrics.jsonl", replayed=True)
+    resumed_at = next(r["env_steps"] for r in raw if r.get("event") == "resume")
+    assert resumed_at < 400
+    assert len([r for r in raw if r["role"] == "actor"]) > len(
+        [r for r in read_metrics(tmp_path / "once" / "metrics.jsonl") if r["role"] == "actor"])
+    assert after(run, 0) == after(tmp_path / "once", 0)  # each episode and evaluation once, as uninterrupted
+    assert sum(r.get("event") == "done" for r in read_metrics(run / "metrics.jsonl")) == 1
+
+
+def test_read_metrics_drops_only_what_a_resume_replays(tmp_path: Path) -> None:
+    lines = [{"role": "actor", "env_steps": s} for s in (100, 200, 300)] + [
+        {"role": "learner", "event": "resume", "env_steps": 200}, {"role": "actor", "env_steps": 300},
+        {"role": "evaluator", "time": 1.0}]
+    m = tmp_path / "metrics.jsonl"
+    m.write_text("".join(json.dumps(x) + "\n" for x in lines) + '{"torn')
+    assert [r.get("env_steps") for r in read_metrics(m)] == [100, 200, 200, 300, None]
+    assert len(read_metrics(m, replayed=True)) == 6
