@@ -358,6 +358,21 @@ runs:
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, explore.hl_warmup_episodes=100]}
+  # R30 (session 17): R28 plus phi.spread=10, Eq. 9's push on pairs of any two stored states. The seeds that never
+  # learn keep a phi that folds the goal's arm of the U onto the start's (bench/phi_scale.py --fold). Round 0 on seed
+  # 0's pretraining episodes folds without it (16.4 m) and much less with it (6.9 m; bench/phi_fold.py).
+  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, phi.spread=10]}
+  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, phi.spread=10]}
+  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
+                                                          --set, freeze.success=0.9, --set, freeze.window=2,
+                                                          --set, phi.spread=10]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
   - {retired: "session 16: ab/r28/PointMaze-v0-s0 never froze, so it is this run step for step",
      group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,

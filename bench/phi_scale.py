@@ -12,6 +12,13 @@ they mean in metres. Writes bench/results/phi_scale_<env>.json.
 (cells holding ≥ 500 states): R² of each fit, and per cell J's singular values and its rotation (the polar
 factor's angle, degrees). If the rotation hardly changes between cells, the offset g − φ(s) names the same xy
 direction everywhere, which is what a low level on relative goals without its position (R21) needs.
+``--fold`` asks whether φ keeps the maze's order (session 17): the maze's distance to the goal along the
+corridors (``GeodesicField``) against φ's distance to φ̄_g, the mean φ of the stored states within 1 m of the
+goal. It prints their Spearman correlation, the median along-maze distance to the goal of the 50 states φ puts
+nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a whole arm of the maze if it folds
+that arm onto the goal's), and the fraction of random state pairs closer than δ in φ that lie more than two
+cells apart along the maze. The planner's V(s, φ(g)), the prospect (Eq. 4) and π_h's subgoals all read φ, so a
+fold sends them to the wrong arm.
 ``--out`` writes the JSON elsewhere.
 """
 
@@ -66,12 +73,39 @@ def linear_fits(xy: np.ndarray, phi: np.ndarray, env: str, min_states: int = 500
     return out
 
 
+def fold_measures(xy: np.ndarray, phi: np.ndarray, goal: np.ndarray, env: str, delta: float,
+                  pairs: int = 20000, seed: int = 0) -> dict[str, float]:
+    """Does φ keep the maze's order? (N, 2) stored xy and their (N, 2) φ, the task's goal xy (2,). See ``--fold``."""
+    from scipy.stats import spearmanr
+
+    from lesc_core.envs.maze import GeodesicField
+
+    geom = geometry_of(env)
+    along = GeodesicField(geom, goal).many(xy)
+    at_goal = np.linalg.norm(xy - goal, axis=1) <= 1.0
+    if not at_goal.any():
+        raise ValueError("no stored state lies within 1 m of the goal: φ̄_g is undefined")
+    d_goal = np.linalg.norm(phi - phi[at_goal].mean(0), axis=1)
+    rest = np.flatnonzero(~at_goal)
+    nearest = rest[np.argsort(d_goal[rest])[:50]]
+    rng = np.random.default_rng(seed)
+    i, j = rng.integers(0, len(xy), (2, pairs))
+    close = np.linalg.norm(phi[i] - phi[j], axis=1) < delta
+    apart = np.abs(along[i] - along[j]) > 2 * geom.cell_size
+    return {"states": int(len(xy)), "goal_states": int(at_goal.sum()),
+            "spearman_phi_to_goal_vs_along": float(spearmanr(d_goal, along).statistic),
+            "median_along_m_of_50_phi_nearest_goal": float(np.median(along[nearest])),
+            "close_pairs": int(close.sum()),
+            "close_pairs_two_cells_apart": float(apart[close].mean()) if close.any() else float("nan")}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run-dir", type=Path, required=True)
     ap.add_argument("--checkpoint", default=None, help="a ckpt-* name (default: the newest valid one)")
     ap.add_argument("--pairs", type=int, default=4000)
     ap.add_argument("--cells", action="store_true", help="also fit φ against xy, globally and per maze cell")
+    ap.add_argument("--fold", action="store_true", help="also measure whether φ keeps the maze's order")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     ckpt = args.run_dir / "checkpoints" / args.checkpoint if args.checkpoint else find_checkpoint(args.run_dir)
@@ -109,6 +143,13 @@ def main() -> None:
             stride = max(1, obs.shape[0] * obs.shape[1] // 200_000)
             states, where = obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
             out["cells"] = linear_fits(where, net(torch.as_tensor(states)).numpy(), cfg.env)
+        if args.fold:
+            stride = max(1, obs.shape[0] * obs.shape[1] // 100_000)
+            states, where = obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
+            goals, counts = np.unique(buf["goal"][buf["kind"] == 1], axis=0, return_counts=True)
+            out["fold"] = fold_measures(where, net(torch.as_tensor(states)).numpy(), goals[counts.argmax()],
+                                        cfg.env, cfg.value.delta)
+            print("fold: " + ", ".join(f"{k} {v:.3g}" for k, v in out["fold"].items()))  # type: ignore[union-attr]
     print(f"φ std per dimension {np.round(out['phi_std'], 2)}, xy std {np.round(out['xy_std_m'], 2)} m; "
           f"δ {cfg.value.delta}, τ {cfg.plan.tau}, r_g {cfg.task.r_g}, box ±{cfg.high.action_scale} (φ-units)")
     dest = args.out or ROOT / "bench" / "results" / f"phi_scale_{cfg.env.split('/')[-1]}.json"

@@ -74,6 +74,12 @@ class PhiLearner(PhiNet):
     highest-loss ``anchor_frac`` and ``reg_batch_size`` regulariser states from the lowest-loss ``reg_frac``
     (``reg_pool="hess_code"``: the highest-loss ``reg_frac``) and minimises
     L = L_tri + λ·mean_b ½‖φ(s_b) − φ_old(s_b)‖², φ_old frozen at round start (no regulariser in round 0).
+
+    ``spread`` > 0 adds w·mean_b max(0, margin − ½‖φ(s_t) − φ(s'_b)‖²) with s'_b a state drawn uniformly from
+    the whole buffer (HESS form; ζ − ‖Δ‖ in the paper form): Eq. 9's push for pairs that no trajectory
+    relates. Eq. 9 only pushes apart states of one episode, so nothing keeps two arms of a maze that no
+    stored episode joins (the random-start pretraining patches of round 0) from landing on one another; this
+    term does, and is zero for every pair already a margin apart. Not in the paper (session 17, R30).
     """
 
     def __init__(
@@ -92,8 +98,12 @@ class PhiLearner(PhiNet):
         seed: int = 0,
         device: str | torch.device = "cpu",
         analytic_grads: bool = True,
+        spread: float = 0.0,
     ):
+        if spread < 0:
+            raise ValueError(f"spread must be >= 0, got {spread}")
         self.obs_dim, self.c, self.form, self.analytic_grads = obs_dim, int(c), form, analytic_grads
+        self.spread = float(spread)
         self.margin = margin if margin is not None else (1.0 if form == "hess" else math.sqrt(2.0))
         self.batch_size, self.reg_batch_size = batch_size, reg_batch_size
         self.anchor_frac, self.reg_frac, self.reg_pool = anchor_frac, reg_frac, reg_pool
@@ -162,7 +172,9 @@ class PhiLearner(PhiNet):
         r_s, r_t = self._reg
         c, B, R = self.c, self.batch_size, self.reg_batch_size
         use_reg = self.phi_old is not None and self.lam > 0.0
-        tot = np.zeros(3)
+        n_reg = R if use_reg else 0
+        slots = replay.all_slots() if self.spread > 0 else None
+        tot = np.zeros(4)
         for _ in range(n):
             i = rng.integers(0, a_s.size, B)
             s, t = a_s[i], a_t[i]
@@ -170,53 +182,75 @@ class PhiLearner(PhiNet):
             if use_reg:
                 j = rng.integers(0, r_s.size, R)
                 parts.append(replay.obs[r_s[j], r_t[j]])
+            if slots is not None:  # the spread term's partners: any stored state
+                parts.append(replay.obs[slots[rng.integers(0, slots.size, B)], rng.integers(0, replay.T + 1, B)])
             x = _to_tensor(np.concatenate(parts), self.device)
             if self.analytic_grads:
-                loss, l_tri, l_reg, per = self._analytic_step(x, use_reg)
+                loss, l_tri, l_reg, l_spread, per = self._analytic_step(x, use_reg)
             else:
                 out = self.net(x)
                 per = self._loss_terms(out[:B], out[B : 2 * B], out[2 * B : 3 * B])
                 l_tri = per.mean()
                 loss = l_tri
-                l_reg = torch.zeros(())
+                l_reg = l_spread = torch.zeros(())
                 if use_reg:
                     assert self.phi_old is not None
                     with torch.no_grad():
-                        old = self.phi_old(x[3 * B :])
-                    l_reg = stability_regulariser(out[3 * B :], old)
+                        old = self.phi_old(x[3 * B : 3 * B + R])
+                    l_reg = stability_regulariser(out[3 * B : 3 * B + R], old)
                     loss = l_tri + self.lam * l_reg
+                if slots is not None:
+                    l_spread = self._spread_terms(out[:B], out[3 * B + n_reg :]).mean()
+                    loss = loss + self.spread * l_spread
                 adam_step(self.opt, self._params, torch.autograd.grad(loss, self._params))
             keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
             self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
-            tot += (loss.item(), l_tri.item(), l_reg.item())
+            tot += (loss.item(), l_tri.item(), l_reg.item(), l_spread.item())
         self.round_steps += n
         tot /= max(n, 1)
-        return {
+        out = {
             "phi_loss": float(tot[0]),
             "phi_triplet": float(tot[1]),
             "phi_reg": float(tot[2]),
             "phi_round_steps": float(self.round_steps),
         }
+        if slots is not None:
+            out["phi_spread"] = float(tot[3])
+        return out
+
+    def _spread_terms(self, phi_a: torch.Tensor, phi_b: torch.Tensor) -> torch.Tensor:
+        """Per-pair hinge of the spread term (B,): Eq. 9's push, for (φ(s_t), φ(s'_b))."""
+        if self.form == "hess":
+            return torch.relu(self.margin - (phi_a - phi_b).pow(2).mean(dim=-1))
+        return torch.relu(self.margin - torch.linalg.vector_norm(phi_a - phi_b, dim=-1))
 
     @torch.no_grad()
     def _analytic_step(self, x: torch.Tensor, use_reg: bool) -> tuple[torch.Tensor, ...]:
         """`train_steps`' step with the hand-derived gradient (`lesc_core.grads`, issue 9): Eq. 9 by
-        :func:`triplet_loss_grad`, the regulariser λ·mean ½‖φ − φ_old‖² by 2λ(φ − φ_old)/(kR).
-        Returns (loss, triplet loss, regulariser, per-triplet losses (B,))."""
+        :func:`triplet_loss_grad`, the regulariser λ·mean ½‖φ − φ_old‖² by 2λ(φ − φ_old)/(kR), the spread
+        term by the push half of :func:`triplet_loss_grad` on (φ(s_t), φ(s'_b)).
+        Returns (loss, triplet loss, regulariser, spread term, per-triplet losses (B,))."""
         B = self.batch_size
+        R = self.reg_batch_size if use_reg else 0
         acts = grads.mlp_forward(self._layers, x)
         out = acts[-1]
         kw = {"margin": self.margin} if self.form == "hess" else {"zeta": self.margin}
         per, d_tri = triplet_loss_grad(out[:B], out[B : 2 * B], out[2 * B : 3 * B], form=self.form, **kw)
-        l_tri, l_reg = per.mean(), torch.zeros(())
-        d_out = torch.cat([d_tri, torch.zeros_like(out[3 * B :])]) if use_reg else d_tri
+        l_tri, l_reg, l_spread = per.mean(), torch.zeros(()), torch.zeros(())
+        d_out = torch.cat([d_tri, torch.zeros_like(out[3 * B :])])
         if use_reg:
             assert self.phi_old is not None
-            diff = out[3 * B :] - self.phi_old(x[3 * B :])
+            diff = out[3 * B : 3 * B + R] - self.phi_old(x[3 * B : 3 * B + R])
             l_reg = diff.pow(2).mean()
-            d_out[3 * B :] = diff * (2.0 * self.lam / diff.numel())
+            d_out[3 * B : 3 * B + R] = diff * (2.0 * self.lam / diff.numel())
+        if self.spread > 0:  # the push of Eq. 9 with φ(s'_b) in the place of φ(s_{t+c}); its pull term is 0
+            anchor, partner = out[:B], out[3 * B + R :]
+            push, d_push = triplet_loss_grad(anchor, anchor, partner, form=self.form, **kw)
+            l_spread = push.mean()
+            d_out[:B] += self.spread * d_push[:B]
+            d_out[3 * B + R :] += self.spread * d_push[2 * B :]
         adam_step(self.opt, self._params, grads.mlp_backward(self._layers, acts[:-1], d_out))
-        return l_tri + self.lam * l_reg, l_tri, l_reg, per
+        return l_tri + self.lam * l_reg + self.spread * l_spread, l_tri, l_reg, l_spread, per
 
     def end_round(self) -> dict[str, float]:
         """Close the round (the caller then runs the V catch-up and commits via ``replay.set_phi``)."""

@@ -154,6 +154,9 @@ class PhiConfig(_Section):
     align_on_commit: bool = Field(
         True, description="rigidly align each new φ to the previous one (orthogonal Procrustes) at a commit (R3)")
     batch_size: int = 100
+    spread: float = Field(0.0, ge=0, description=(
+        "weight of Eq. 9's push on pairs of any two stored states (PhiLearner): keeps arms of the maze that no "
+        "episode joins from landing on one another in φ (session 17, R30; 0 = the paper's loss)"))
 
 
 class NoveltyConfig(_Section):
