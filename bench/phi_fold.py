@@ -6,8 +6,8 @@ Session 17 found that the runs which never learn keep a φ that folds one arm of
 stored states φ puts nearest the goal lie a whole arm away along the corridors (``bench/phi_scale.py --fold``).
 This script asks where that comes from. It takes the ``kind=pretrain`` episodes of a checkpoint's buffer (the
 200 random-start episodes round 0 trains on), runs round 0 (``PhiLearner``, the run's settings, no
-regulariser; ``--spread`` sets ``phi.spread``) once per ``--seeds`` entry, and prints ``bench.phi_scale.fold_measures`` of each result and of
-the checkpoint's own φ. Writes ``bench/results/phi_fold_<env>.json`` (``--out`` elsewhere).
+regulariser; ``--spread`` sets ``phi.spread``) once per ``--seeds`` entry, and prints
+``bench.phi_scale.fold_measures`` of each result and of the checkpoint's own φ. Writes ``bench/results/phi_fold_<env>.json`` (``--out`` elsewhere).
 """
 
 from __future__ import annotations
@@ -52,7 +52,8 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=None, help="a ckpt-* name (default: the newest valid one)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--steps", type=int, default=None, help="round-0 steps (default: the run's phi.round0_steps)")
-    ap.add_argument("--spread", type=float, default=None, help="phi.spread of the retrained rounds (default: the run's)")
+    ap.add_argument("--spread", type=float, default=None,
+                    help="phi.spread of the retrained rounds (default: the run's)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     ckpt = args.run_dir / "checkpoints" / args.checkpoint if args.checkpoint else find_checkpoint(args.run_dir)
