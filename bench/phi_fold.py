@@ -7,7 +7,8 @@ stored states φ puts nearest the goal lie a whole arm away along the corridors 
 This script asks where that comes from. It takes the ``kind=pretrain`` episodes of a checkpoint's buffer (the
 200 random-start episodes round 0 trains on), runs round 0 (``PhiLearner``, the run's settings, no
 regulariser; ``--spread`` sets ``phi.spread``) once per ``--seeds`` entry, and prints
-``bench.phi_scale.fold_measures`` of each result and of the checkpoint's own φ. Writes ``bench/results/phi_fold_<env>.json`` (``--out`` elsewhere).
+``bench.phi_scale.fold_measures`` of each result and of the checkpoint's own φ. Writes
+``bench/results/phi_fold_<env>.json`` (``--out`` elsewhere).
 """
 
 from __future__ import annotations
@@ -82,8 +83,8 @@ def main() -> None:
     own.net.load_state_dict({k.removeprefix("phi/phi."): v for k, v in tensors.items()
                              if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")})
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
-                              "goal": goal.tolist(), "round0_steps": steps, "spread": spread, "checkpoint_phi": measure(own),
-                              "round0": {}}
+                              "goal": goal.tolist(), "round0_steps": steps, "spread": spread,
+                              "checkpoint_phi": measure(own), "round0": {}}
     print(f"{ckpt.name} φ: {out['checkpoint_phi']}")
     for seed in args.seeds:
         t0 = time.perf_counter()
