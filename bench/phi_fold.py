@@ -20,12 +20,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from safetensors.torch import load_file
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.phi_scale import fold_measures  # noqa: E402
+from bench.phi_scale import checkpoint_phi, fold_measures, stored_states  # noqa: E402
 from lesc_core.components import PhiLearner  # noqa: E402
 from lesc_core.config import RunConfig  # noqa: E402
 from lesc_core.replay import KINDS, Episode, EpisodeReplay  # noqa: E402
@@ -61,41 +62,31 @@ def main() -> None:
     cfg = RunConfig.model_validate(load_config_file(ckpt / "config.json"))
     with np.load(ckpt / "buffer.npz", allow_pickle=False) as f:
         buf = {k: f[k] for k in f.files}
-    train = buf["kind"] == KINDS.index("train")
-    goals, counts = np.unique(buf["goal"][train], axis=0, return_counts=True)
-    goal = goals[counts.argmax()]
-    stride = max(1, buf["obs"].shape[0] * buf["obs"].shape[1] // 100_000)
-    states, where = buf["obs"].reshape(-1, buf["obs"].shape[-1])[::stride], buf["xy"].reshape(-1, 2)[::stride]
+    states, where = stored_states(buf["obs"], buf["xy"], 100_000)
     steps = args.steps or cfg.phi.round0_steps
 
-    def measure(phi: PhiLearner) -> dict[str, float]:
-        return fold_measures(where, phi.phi_numpy(states), goal, cfg.env, cfg.value.delta)
+    def measure(phi: torch.nn.Module) -> dict[str, float]:
+        with torch.no_grad():
+            return fold_measures(where, phi(torch.as_tensor(states)).numpy(), cfg.env, cfg.value.delta)
 
     spread = cfg.phi.spread if args.spread is None else args.spread
 
-    def learner(seed: int, spread: float = 0.0) -> PhiLearner:
-        return PhiLearner(buf["obs"].shape[-1], c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden),
-                          form=cfg.phi.form, batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=seed,
-                          spread=spread)
-
-    own = learner(cfg.seed)
-    tensors = load_file(str(ckpt / "model.safetensors"))
-    own.net.load_state_dict({k.removeprefix("phi/phi."): v for k, v in tensors.items()
-                             if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")})
+    own = checkpoint_phi(load_file(str(ckpt / "model.safetensors")), buf["obs"].shape[-1], cfg)
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
-                              "goal": goal.tolist(), "round0_steps": steps, "spread": spread,
-                              "checkpoint_phi": measure(own), "round0": {}}
+                              "round0_steps": steps, "spread": spread, "checkpoint_phi": measure(own), "round0": {}}
     print(f"{ckpt.name} φ: {out['checkpoint_phi']}")
     for seed in args.seeds:
         t0 = time.perf_counter()
         replay = pretrain_replay(buf, seed)
-        phi = learner(seed, spread)
+        phi = PhiLearner(buf["obs"].shape[-1], c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden),
+                         form=cfg.phi.form, batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=seed,
+                         spread=spread)
         phi.begin_round(replay, lam=0.0)
         rng = np.random.default_rng(seed + 1)
         for _ in range(0, steps, 1000):
             loss = phi.train_steps(min(1000, steps - phi.round_steps), replay, rng)["phi_triplet"]
         phi.end_round()
-        row = {"triplet": loss, **measure(phi)}
+        row = {"triplet": loss, **measure(phi.net)}
         out["round0"][str(seed)] = row  # type: ignore[index]
         print(f"seed {seed}: {time.perf_counter() - t0:.0f} s, " + ", ".join(f"{k} {v:.3g}" for k, v in row.items()))
     dest = args.out or ROOT / "bench" / "results" / f"phi_fold_{cfg.env.split('/')[-1]}.json"

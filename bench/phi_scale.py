@@ -13,9 +13,9 @@ they mean in metres. Writes bench/results/phi_scale_<env>.json.
 factor's angle, degrees). If the rotation hardly changes between cells, the offset g − φ(s) names the same xy
 direction everywhere, which is what a low level on relative goals without its position (R21) needs.
 ``--fold`` asks whether φ keeps the maze's order (session 17): the maze's distance to the goal along the
-corridors (``GeodesicField``) against φ's distance to φ̄_g, the mean φ of the stored states within 1 m of the
-goal. It prints their Spearman correlation, the median along-maze distance to the goal of the 50 states φ puts
-nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a whole arm of the maze if it folds
+corridors (``GeodesicField``, to the centre of the goal cell) against φ's distance to φ̄_g, the mean φ of
+the stored states within 1 m of the goal. It prints their Spearman correlation, the median along-maze
+distance to the goal of the 50 states φ puts nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a whole arm of the maze if it folds
 that arm onto the goal's), and the fraction of random state pairs closer than δ in φ that lie more than two
 cells apart along the maze. The planner's V(s, φ(g)), the prospect (Eq. 4) and π_h's subgoals all read φ, so a
 fold sends them to the wrong arm.
@@ -73,14 +73,32 @@ def linear_fits(xy: np.ndarray, phi: np.ndarray, env: str, min_states: int = 500
     return out
 
 
-def fold_measures(xy: np.ndarray, phi: np.ndarray, goal: np.ndarray, env: str, delta: float,
+def checkpoint_phi(tensors: dict[str, torch.Tensor], obs_dim: int, cfg: RunConfig) -> torch.nn.Module:
+    """The committed φ network (obs_dim → hidden → 2) of a checkpoint's tensors."""
+    sd = {k.removeprefix("phi/phi."): v for k, v in tensors.items()
+          if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")}
+    hidden = [sd[f"{i}.weight"].shape[0] for i in range(0, 2 * len(cfg.phi.hidden), 2)]
+    net = mlp([obs_dim, *hidden, 2])
+    net.load_state_dict(sd)
+    return net
+
+
+def stored_states(obs: np.ndarray, xy: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """About ``n`` evenly strided (obs (n, D), xy (n, 2)) of a buffer's (slots, T + 1, ·) arrays."""
+    stride = max(1, obs.shape[0] * obs.shape[1] // n)
+    return obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
+
+
+def fold_measures(xy: np.ndarray, phi: np.ndarray, env: str, delta: float, goal: np.ndarray | None = None,
                   pairs: int = 20000, seed: int = 0) -> dict[str, float]:
-    """Does φ keep the maze's order? (N, 2) stored xy and their (N, 2) φ, the task's goal xy (2,). See ``--fold``."""
+    """Does φ keep the maze's order? (N, 2) stored xy and their (N, 2) φ; ``goal`` (2,) defaults to the centre
+    of the maze's goal cell. See ``--fold``."""
     from scipy.stats import spearmanr
 
     from lesc_core.envs.maze import GeodesicField
 
     geom = geometry_of(env)
+    goal = np.asarray(geom.goal_xy if goal is None else goal, np.float64)
     along = GeodesicField(geom, goal).many(xy)
     at_goal = np.linalg.norm(xy - goal, axis=1) <= 1.0
     if not at_goal.any():
@@ -113,11 +131,7 @@ def main() -> None:
     tensors = load_file(str(ckpt / "model.safetensors"))
     buf = np.load(ckpt / "buffer.npz")
     obs, xy = buf["obs"], buf["xy"]  # (slots, T + 1, D), (slots, T + 1, 2)
-    sd = {k.removeprefix("phi/phi."): v for k, v in tensors.items()
-          if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")}
-    hidden = [sd[f"{i}.weight"].shape[0] for i in range(0, 2 * len(cfg.phi.hidden), 2)]
-    net = mlp([obs.shape[-1], *hidden, 2])
-    net.load_state_dict(sd)
+    net = checkpoint_phi(tensors, obs.shape[-1], cfg)
     rng = np.random.default_rng(0)
     c = cfg.task.c
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
@@ -140,15 +154,11 @@ def main() -> None:
         out["phi_std"] = net(torch.as_tensor(states)).numpy().std(0).tolist()
         out["xy_std_m"] = xy.reshape(-1, 2)[::50].std(0).tolist()
         if args.cells:
-            stride = max(1, obs.shape[0] * obs.shape[1] // 200_000)
-            states, where = obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
+            states, where = stored_states(obs, xy, 200_000)
             out["cells"] = linear_fits(where, net(torch.as_tensor(states)).numpy(), cfg.env)
         if args.fold:
-            stride = max(1, obs.shape[0] * obs.shape[1] // 100_000)
-            states, where = obs.reshape(-1, obs.shape[-1])[::stride], xy.reshape(-1, 2)[::stride]
-            goals, counts = np.unique(buf["goal"][buf["kind"] == 1], axis=0, return_counts=True)
-            out["fold"] = fold_measures(where, net(torch.as_tensor(states)).numpy(), goals[counts.argmax()],
-                                        cfg.env, cfg.value.delta)
+            states, where = stored_states(obs, xy, 100_000)
+            out["fold"] = fold_measures(where, net(torch.as_tensor(states)).numpy(), cfg.env, cfg.value.delta)
             print("fold: " + ", ".join(f"{k} {v:.3g}" for k, v in out["fold"].items()))  # type: ignore[union-attr]
     print(f"φ std per dimension {np.round(out['phi_std'], 2)}, xy std {np.round(out['xy_std_m'], 2)} m; "
           f"δ {cfg.value.delta}, τ {cfg.plan.tau}, r_g {cfg.task.r_g}, box ±{cfg.high.action_scale} (φ-units)")

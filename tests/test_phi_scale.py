@@ -41,14 +41,13 @@ def test_fold_measures_tell_a_faithful_phi_from_one_that_folds_the_goal_arm_onto
     geom = geometry_of(env)
     rng = np.random.default_rng(0)
     xy = np.concatenate([c + rng.uniform(-1.9, 1.9, (600, 2)) for c in geom.centers(geom.free_cells())])
-    goal = np.array([0.0, 8.0])
-    faithful = fold_measures(xy, 3.0 * xy, goal, env, delta=0.5)
+    faithful = fold_measures(xy, 3.0 * xy, env, delta=0.5)  # the goal cell's centre, (0, 8)
     assert faithful["median_along_m_of_50_phi_nearest_goal"] < 2.0
     assert faithful["spearman_phi_to_goal_vs_along"] > 0.5
     assert faithful["close_pairs_two_cells_apart"] == 0.0
     mirrored = xy.copy()
     top = xy[:, 1] > 4.0
     mirrored[top, 1] = 8.0 - xy[top, 1]  # the goal's arm lies on the start's
-    folded = fold_measures(xy, 3.0 * mirrored, goal, env, delta=0.5)
+    folded = fold_measures(xy, 3.0 * mirrored, env, delta=0.5)
     assert folded["median_along_m_of_50_phi_nearest_goal"] > 10.0
     assert folded["close_pairs_two_cells_apart"] > 0.1 and folded["spearman_phi_to_goal_vs_along"] < 0.3
