@@ -13,12 +13,12 @@ they mean in metres. Writes bench/results/phi_scale_<env>.json.
 factor's angle, degrees). If the rotation hardly changes between cells, the offset g − φ(s) names the same xy
 direction everywhere, which is what a low level on relative goals without its position (R21) needs.
 ``--fold`` asks whether φ keeps the maze's order (session 17): the maze's distance to the goal along the
-corridors (``GeodesicField``, to the centre of the goal cell) against φ's distance to φ̄_g, the mean φ of
-the stored states within 1 m of the goal. It prints their Spearman correlation, the median along-maze
-distance to the goal of the 50 states φ puts nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a whole arm of the maze if it folds
-that arm onto the goal's), and the fraction of random state pairs closer than δ in φ that lie more than two
-cells apart along the maze. The planner's V(s, φ(g)), the prospect (Eq. 4) and π_h's subgoals all read φ, so a
-fold sends them to the wrong arm.
+corridors (``GeodesicField``, to the centre of the goal cell) against φ's distance to φ̄_g, the mean φ of the
+stored states within 1 m of the goal. It prints their Spearman correlation, the median along-maze distance to
+the goal of the 50 states φ puts nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a
+whole arm of the maze if it folds that arm onto the goal's), and the fraction of random state pairs closer
+than δ in φ that lie more than two cells apart along the maze. The planner's V(s, φ(g)), the prospect (Eq. 4)
+and π_h's subgoals all read φ, so a fold sends them to the wrong arm.
 ``--out`` writes the JSON elsewhere.
 """
 
