@@ -373,6 +373,26 @@ runs:
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, phi.spread=10]}
+  # R31 (session 18): R27 plus phi.xy_floor=1 (PhiLearner; lesc_core.representation.xy_floor_loss): a pair of stored
+  # states closer in phi than half the typical phi-units per metre of their xy distance pays. Round 0 on Ant seed 2's
+  # pretraining episodes lays the goal's arm on the start's without it (13.1 m along the maze from the goal, for the
+  # 50 states phi puts nearest it) and not with it (1.2 m; bench/phi_fold.py). Seed 2 first: under R27 it never
+  # left the fold (0.0 to 722.5k).
+  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s2, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+     preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
   - {retired: "session 16: ab/r28/PointMaze-v0-s0 never froze, so it is this run step for step",
      group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,

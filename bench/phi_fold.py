@@ -56,6 +56,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=None, help="round-0 steps (default: the run's phi.round0_steps)")
     ap.add_argument("--spread", type=float, default=None,
                     help="phi.spread of the retrained rounds (default: the run's)")
+    ap.add_argument("--xy-floor", type=float, default=None,
+                    help="phi.xy_floor of the retrained rounds (default: the run's)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     ckpt = args.run_dir / "checkpoints" / args.checkpoint if args.checkpoint else find_checkpoint(args.run_dir)
@@ -70,17 +72,19 @@ def main() -> None:
             return fold_measures(where, phi(torch.as_tensor(states)).numpy(), cfg.env, cfg.value.delta)
 
     spread = cfg.phi.spread if args.spread is None else args.spread
+    xy_floor = cfg.phi.xy_floor if args.xy_floor is None else args.xy_floor
 
     own = checkpoint_phi(load_file(str(ckpt / "model.safetensors")), buf["obs"].shape[-1], cfg)
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
-                              "round0_steps": steps, "spread": spread, "checkpoint_phi": measure(own), "round0": {}}
+                              "round0_steps": steps, "spread": spread, "xy_floor": xy_floor,
+                              "checkpoint_phi": measure(own), "round0": {}}
     print(f"{ckpt.name} φ: {out['checkpoint_phi']}")
     for seed in args.seeds:
         t0 = time.perf_counter()
         replay = pretrain_replay(buf, seed)
         phi = PhiLearner(buf["obs"].shape[-1], c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden),
                          form=cfg.phi.form, batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=seed,
-                         spread=spread)
+                         spread=spread, xy_floor=xy_floor, xy_floor_ratio=cfg.phi.xy_floor_ratio)
         phi.begin_round(replay, lam=0.0)
         rng = np.random.default_rng(seed + 1)
         for _ in range(0, steps, 1000):

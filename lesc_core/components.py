@@ -25,7 +25,13 @@ from lesc_core.nets import to_tensor as _to_tensor
 from lesc_core.networks import polyak_update
 from lesc_core.optim import adam_step
 from lesc_core.replay import EpisodeReplay
-from lesc_core.representation import stability_regulariser, triplet_loss, triplet_loss_grad
+from lesc_core.representation import (
+    stability_regulariser,
+    triplet_loss,
+    triplet_loss_grad,
+    xy_floor_grad,
+    xy_floor_loss,
+)
 
 __all__ = ["PhiLearner", "RNDLearner", "ValueLearner"]
 
@@ -80,6 +86,11 @@ class PhiLearner(PhiNet):
     relates. Eq. 9 only pushes apart states of one episode, so nothing keeps two arms of a maze that no
     stored episode joins (the random-start pretraining patches of round 0) from landing on one another; this
     term does, and is zero for every pair already a margin apart. Not in the paper (session 17, R30).
+
+    ``xy_floor`` > 0 adds w·:func:`~lesc_core.representation.xy_floor_loss` on the same pairs (φ(s_t), φ(s'_b)):
+    a pair closer in φ than ``xy_floor_ratio`` times the batch's typical φ-units per metre of xy distance pays.
+    It keeps a maze's arms apart at φ's own scale, where ``spread`` only does so up to the margin. Not in the
+    paper (session 18, R31).
     """
 
     def __init__(
@@ -99,9 +110,14 @@ class PhiLearner(PhiNet):
         device: str | torch.device = "cpu",
         analytic_grads: bool = True,
         spread: float = 0.0,
+        xy_floor: float = 0.0,
+        xy_floor_ratio: float = 0.5,
     ):
-        if spread < 0:
-            raise ValueError(f"spread must be >= 0, got {spread}")
+        if spread < 0 or xy_floor < 0:
+            raise ValueError(f"spread and xy_floor must be >= 0, got {spread}, {xy_floor}")
+        if not 0 < xy_floor_ratio <= 1:
+            raise ValueError(f"xy_floor_ratio must be in (0, 1], got {xy_floor_ratio}")
+        self.xy_floor, self.xy_floor_ratio = float(xy_floor), float(xy_floor_ratio)
         self.obs_dim, self.c, self.form, self.analytic_grads = obs_dim, int(c), form, analytic_grads
         self.spread = float(spread)
         self.margin = margin if margin is not None else (1.0 if form == "hess" else math.sqrt(2.0))
@@ -173,8 +189,9 @@ class PhiLearner(PhiNet):
         c, B, R = self.c, self.batch_size, self.reg_batch_size
         use_reg = self.phi_old is not None and self.lam > 0.0
         n_reg = R if use_reg else 0
-        slots = replay.all_slots() if self.spread > 0 else None
-        tot = np.zeros(4)
+        slots = replay.all_slots() if self.spread > 0 or self.xy_floor > 0 else None
+        xy_pair: tuple[torch.Tensor, torch.Tensor] | None = None
+        tot = np.zeros(5)
         for _ in range(n):
             i = rng.integers(0, a_s.size, B)
             s, t = a_s[i], a_t[i]
@@ -182,30 +199,36 @@ class PhiLearner(PhiNet):
             if use_reg:
                 j = rng.integers(0, r_s.size, R)
                 parts.append(replay.obs[r_s[j], r_t[j]])
-            if slots is not None:  # the spread term's partners: any stored state
-                parts.append(replay.obs[slots[rng.integers(0, slots.size, B)], rng.integers(0, replay.T + 1, B)])
+            if slots is not None:  # the spread and floor terms' partners: any stored state
+                ps, pt = slots[rng.integers(0, slots.size, B)], rng.integers(0, replay.T + 1, B)
+                parts.append(replay.obs[ps, pt])
+                if self.xy_floor > 0:
+                    xy_pair = (_to_tensor(replay.xy[s, t], self.device), _to_tensor(replay.xy[ps, pt], self.device))
             x = _to_tensor(np.concatenate(parts), self.device)
             if self.analytic_grads:
-                loss, l_tri, l_reg, l_spread, per = self._analytic_step(x, use_reg)
+                loss, l_tri, l_reg, l_spread, l_floor, per = self._analytic_step(x, use_reg, xy_pair)
             else:
                 out = self.net(x)
                 per = self._loss_terms(out[:B], out[B : 2 * B], out[2 * B : 3 * B])
                 l_tri = per.mean()
                 loss = l_tri
-                l_reg = l_spread = torch.zeros(())
+                l_reg = l_spread = l_floor = torch.zeros(())
                 if use_reg:
                     assert self.phi_old is not None
                     with torch.no_grad():
                         old = self.phi_old(x[3 * B : 3 * B + R])
                     l_reg = stability_regulariser(out[3 * B : 3 * B + R], old)
                     loss = l_tri + self.lam * l_reg
-                if slots is not None:
+                if self.spread > 0:
                     l_spread = self._spread_terms(out[:B], out[3 * B + n_reg :]).mean()
                     loss = loss + self.spread * l_spread
+                if xy_pair is not None:
+                    l_floor = xy_floor_loss(out[:B], out[3 * B + n_reg :], *xy_pair, ratio=self.xy_floor_ratio)
+                    loss = loss + self.xy_floor * l_floor
                 adam_step(self.opt, self._params, torch.autograd.grad(loss, self._params))
             keep = replay.insert_seq[s] == self.prio_seq[s]  # skip slots overwritten mid-round
             self.prio[s[keep], t[keep]] = per.detach().cpu().numpy()[keep]
-            tot += (loss.item(), l_tri.item(), l_reg.item(), l_spread.item())
+            tot += (loss.item(), l_tri.item(), l_reg.item(), l_spread.item(), l_floor.item())
         self.round_steps += n
         tot /= max(n, 1)
         out = {
@@ -214,8 +237,10 @@ class PhiLearner(PhiNet):
             "phi_reg": float(tot[2]),
             "phi_round_steps": float(self.round_steps),
         }
-        if slots is not None:
+        if self.spread > 0:
             out["phi_spread"] = float(tot[3])
+        if self.xy_floor > 0:
+            out["phi_xy_floor"] = float(tot[4])
         return out
 
     def _spread_terms(self, phi_a: torch.Tensor, phi_b: torch.Tensor) -> torch.Tensor:
@@ -225,18 +250,21 @@ class PhiLearner(PhiNet):
         return torch.relu(self.margin - torch.linalg.vector_norm(phi_a - phi_b, dim=-1))
 
     @torch.no_grad()
-    def _analytic_step(self, x: torch.Tensor, use_reg: bool) -> tuple[torch.Tensor, ...]:
+    def _analytic_step(
+        self, x: torch.Tensor, use_reg: bool, xy_pair: tuple[torch.Tensor, torch.Tensor] | None = None
+    ) -> tuple[torch.Tensor, ...]:
         """`train_steps`' step with the hand-derived gradient (`lesc_core.grads`, issue 9): Eq. 9 by
         :func:`triplet_loss_grad`, the regulariser λ·mean ½‖φ − φ_old‖² by 2λ(φ − φ_old)/(kR), the spread
-        term by the push half of :func:`triplet_loss_grad` on (φ(s_t), φ(s'_b)).
-        Returns (loss, triplet loss, regulariser, spread term, per-triplet losses (B,))."""
+        term by the push half of :func:`triplet_loss_grad` on (φ(s_t), φ(s'_b)), the xy floor by
+        :func:`xy_floor_grad` on the same pairs (``xy_pair``: their xy).
+        Returns (loss, triplet loss, regulariser, spread term, xy floor, per-triplet losses (B,))."""
         B = self.batch_size
         R = self.reg_batch_size if use_reg else 0
         acts = grads.mlp_forward(self._layers, x)
         out = acts[-1]
         kw = {"margin": self.margin} if self.form == "hess" else {"zeta": self.margin}
         per, d_tri = triplet_loss_grad(out[:B], out[B : 2 * B], out[2 * B : 3 * B], form=self.form, **kw)
-        l_tri, l_reg, l_spread = per.mean(), torch.zeros(()), torch.zeros(())
+        l_tri, l_reg, l_spread, l_floor = per.mean(), torch.zeros(()), torch.zeros(()), torch.zeros(())
         d_out = torch.cat([d_tri, torch.zeros_like(out[3 * B :])])
         if use_reg:
             assert self.phi_old is not None
@@ -249,8 +277,13 @@ class PhiLearner(PhiNet):
             l_spread = push.mean()
             d_out[:B] += self.spread * d_push[:B]
             d_out[3 * B + R :] += self.spread * d_push[2 * B :]
+        if xy_pair is not None:
+            l_floor, d_floor = xy_floor_grad(out[:B], out[3 * B + R :], *xy_pair, ratio=self.xy_floor_ratio)
+            d_out[:B] += self.xy_floor * d_floor[:B]
+            d_out[3 * B + R :] += self.xy_floor * d_floor[B:]
         adam_step(self.opt, self._params, grads.mlp_backward(self._layers, acts[:-1], d_out))
-        return l_tri + self.lam * l_reg + self.spread * l_spread, l_tri, l_reg, l_spread, per
+        loss = l_tri + self.lam * l_reg + self.spread * l_spread + self.xy_floor * l_floor
+        return loss, l_tri, l_reg, l_spread, l_floor, per
 
     def end_round(self) -> dict[str, float]:
         """Close the round (the caller then runs the V catch-up and commits via ``replay.set_phi``)."""

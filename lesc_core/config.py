@@ -157,6 +157,11 @@ class PhiConfig(_Section):
     spread: float = Field(0.0, ge=0, description=(
         "weight of Eq. 9's push on pairs of any two stored states (PhiLearner): keeps arms of the maze that no "
         "episode joins from landing on one another in φ (session 17, R30; 0 = the paper's loss)"))
+    xy_floor: float = Field(0.0, ge=0, description=(
+        "weight of the xy floor on pairs of any two stored states (PhiLearner): a pair closer in φ than "
+        "xy_floor_ratio times the typical φ-units per metre of xy distance pays, so no arm of the maze is laid "
+        "on another (session 18, R31; 0 = the paper's loss)"))
+    xy_floor_ratio: float = Field(0.5, gt=0, le=1)
 
 
 class NoveltyConfig(_Section):

@@ -152,7 +152,8 @@ class LearnerCore:
         self.low = low_sac(cfg, D, self.act_low, self.act_high)
         self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
                               batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed,
-                              device=cfg.device, spread=cfg.phi.spread)
+                              device=cfg.device, spread=cfg.phi.spread,
+                              xy_floor=cfg.phi.xy_floor, xy_floor_ratio=cfg.phi.xy_floor_ratio)
         self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
                               seed=cfg.seed + 1, device=cfg.device, input=cfg.rnd.input)
         self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,

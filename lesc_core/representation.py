@@ -11,7 +11,7 @@ from typing import Literal
 
 import torch
 
-__all__ = ["stability_regulariser", "triplet_loss", "triplet_loss_grad"]
+__all__ = ["stability_regulariser", "triplet_loss", "triplet_loss_grad", "xy_floor_grad", "xy_floor_loss"]
 
 
 def _half_sq(diff: torch.Tensor) -> torch.Tensor:
@@ -135,3 +135,65 @@ def stability_regulariser(
         Scalar, or shape (B,) with ``reduction="none"``.
     """
     return _reduce(_half_sq(phi_new - phi_old.detach()), reduction)
+
+
+def _floor_parts(
+    phi_a: torch.Tensor, phi_b: torch.Tensor, xy_a: torch.Tensor, xy_b: torch.Tensor, ratio: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(Δφ, ‖Δφ‖, the hinge's slack ρ·κ̂·d_xy − ‖Δφ‖, the normaliser κ̂·mean d_xy) of :func:`xy_floor_loss`."""
+    dphi = phi_a - phi_b
+    n_phi = torch.linalg.vector_norm(dphi, dim=-1)
+    d_xy = torch.linalg.vector_norm(xy_a - xy_b, dim=-1)
+    apart = d_xy > 1e-6
+    if not bool(apart.any()):
+        zero = torch.zeros_like(n_phi)
+        return dphi, n_phi, zero - 1.0, torch.ones(())
+    kappa = (n_phi.detach()[apart] / d_xy[apart]).median()  # φ-units per metre of a typical pair
+    scale = (kappa * d_xy.mean()).clamp_min(1e-12)
+    return dphi, n_phi, ratio * kappa * d_xy - n_phi, scale
+
+
+def xy_floor_loss(
+    phi_a: torch.Tensor, phi_b: torch.Tensor, xy_a: torch.Tensor, xy_b: torch.Tensor, ratio: float = 0.5
+) -> torch.Tensor:
+    """The xy floor (not in the paper; session 18, R31): φ may not bring together states the goal space holds
+    apart.
+
+    Along the maze, two states are at least their straight-line distance d_xy apart, so a φ that orders states
+    by the steps between them keeps ‖Δφ‖ ≥ κ·d_xy, with κ its φ-units per metre. With κ̂ the median of
+    ‖Δφ‖/d_xy over the batch's pairs (held constant),
+
+        L = mean_b max(0, ρ·κ̂·d_xy,b − ‖φ(a_b) − φ(b_b)‖) / (κ̂ · mean_b d_xy,b),
+
+    which is zero unless a pair lies closer in φ than ρ times the typical ratio, and does not change when φ is
+    scaled. A φ that lays one arm of a maze on another (states metres apart in xy, together in φ) pays it; a
+    φ that stretches the maze along its corridors does not.
+
+    Parameters
+    ----------
+    phi_a, phi_b : torch.Tensor, shape (B, k)
+        φ of the two states of each pair.
+    xy_a, xy_b : torch.Tensor, shape (B, 2)
+        Their achieved goals (xy).
+    ratio : float
+        ρ, the fraction of the typical ratio below which a pair pays.
+
+    Returns
+    -------
+    torch.Tensor
+        Scalar.
+    """
+    _, _, slack, scale = _floor_parts(phi_a, phi_b, xy_a, xy_b, ratio)
+    return slack.clamp_min(0.0).mean() / scale
+
+
+def xy_floor_grad(
+    phi_a: torch.Tensor, phi_b: torch.Tensor, xy_a: torch.Tensor, xy_b: torch.Tensor, ratio: float = 0.5
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`xy_floor_loss` and its gradient with respect to (φ(a), φ(b)), stacked as (2B, k): for each
+    pair with positive slack, ∂/∂φ(a) = −(Δφ/‖Δφ‖)/(B·κ̂·mean d_xy) and ∂/∂φ(b) its negative (κ̂ constant)."""
+    dphi, n_phi, slack, scale = _floor_parts(phi_a, phi_b, xy_a, xy_b, ratio)
+    active = (slack > 0) & (n_phi > 0)
+    unit = dphi / n_phi.clamp_min(1e-12)[:, None] * active[:, None]
+    g = unit * (-1.0 / (phi_a.shape[0] * scale))
+    return slack.clamp_min(0.0).mean() / scale, torch.cat([g, -g])

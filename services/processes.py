@@ -133,6 +133,9 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             learner.load_state_dict(tensors, state, with_buffer=with_buffer)
             log.info("resumed from %s at %d env steps (%s buffer)", ckpt, learner.env_steps,
                      "with its" if with_buffer else "without a")
+            # as the serial runner: readers drop the lost timeline's records past this step (runio.read_metrics)
+            metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
+                     "updates": sum(learner.updates.values())})
     control.counters = learner.counters
 
     def checkpoint() -> None:

@@ -180,10 +180,12 @@ def test_triplet_loss_grad_is_autograds(form: str) -> None:
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-7)
 
 
-@pytest.mark.parametrize(("form", "spread"), [("hess", 0.0), ("paper", 0.0), ("hess", 0.5), ("paper", 0.5)])
-def test_analytic_phi_round_follows_autograd(form: str, spread: float) -> None:
-    """A φ round with the stability regulariser (and the spread term): the same losses, priorities and
-    weights either way."""
+@pytest.mark.parametrize(("form", "spread", "xy_floor"), [("hess", 0.0, 0.0), ("paper", 0.0, 0.0),
+                                                       ("hess", 0.5, 0.0), ("paper", 0.5, 0.0),
+                                                       ("hess", 0.0, 2.0), ("paper", 0.0, 2.0)])
+def test_analytic_phi_round_follows_autograd(form: str, spread: float, xy_floor: float) -> None:
+    """A φ round with the stability regulariser (and the spread term, the xy floor): the same losses,
+    priorities and weights either way."""
     rng = np.random.default_rng(0)
     T, D = 30, 6
     rb = EpisodeReplay(8 * T, T, D, 2)
@@ -196,7 +198,7 @@ def test_analytic_phi_round_follows_autograd(form: str, spread: float) -> None:
                        hl_source=np.zeros(T, np.uint8), kind="train", goal=np.zeros(2, np.float32), actor="test",
                        weights_version=0))
     fast, slow = (PhiLearner(D, c=5, lr=1e-3, form=form, batch_size=16, reg_batch_size=8, seed=2,
-                             analytic_grads=flag, spread=spread) for flag in (True, False))
+                             analytic_grads=flag, spread=spread, xy_floor=xy_floor) for flag in (True, False))
     for lam in (0.0, 0.1):  # round 0 without φ_old, round 1 with the regulariser
         stats = []
         for learner in (fast, slow):
@@ -204,6 +206,7 @@ def test_analytic_phi_round_follows_autograd(form: str, spread: float) -> None:
             stats.append(learner.train_steps(40, rb, np.random.default_rng(int(lam * 10))))
             learner.end_round()
         assert ("phi_spread" in stats[0]) == (spread > 0)
+        assert ("phi_xy_floor" in stats[0]) == (xy_floor > 0)
         for key in stats[1]:
             assert stats[0][key] == pytest.approx(stats[1][key], rel=1e-4, abs=1e-6), (lam, key)
     np.testing.assert_allclose(fast.prio, slow.prio, rtol=1e-4, atol=1e-6)

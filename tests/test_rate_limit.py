@@ -168,3 +168,7 @@ def test_a_killed_learner_is_restarted_and_the_run_goes_on(tmp_path: Path) -> No
     assert out["learner"]["env_steps"] >= 4000
     log = (run_dir / "logs" / "learner-0.log").read_text()
     assert "with its buffer" in log
+    # the restarted learner marks where its timeline begins, as a resumed serial run does
+    resumed = [r for r in read_metrics(run_dir / "metrics.jsonl", replayed=True) if r.get("event") == "resume"]
+    assert len(resumed) == 1 and "ckpt-" in resumed[0]["checkpoint"]
+    assert f"resumed from {resumed[0]['checkpoint']} at {resumed[0]['env_steps']} env steps" in log

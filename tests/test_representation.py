@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from lesc_core.representation import stability_regulariser, triplet_loss
+from lesc_core.representation import stability_regulariser, triplet_loss, xy_floor_grad, xy_floor_loss
 
 
 def test_hess_form_zero_case():
@@ -70,3 +70,44 @@ def test_stability_regulariser():
     loss.backward()
     assert old.grad is None and new.grad is not None
     assert stability_regulariser(new, new).item() == 0.0
+
+
+def _u_maze(n: int = 64) -> torch.Tensor:
+    """xy of states along a U: up the left arm, across the top, down the right arm (arms 4 apart)."""
+    s = torch.linspace(0, 3, n)
+    left = torch.stack([torch.zeros(n), s * 3], 1)
+    top = torch.stack([s * 4 / 3, torch.full((n,), 9.0)], 1)
+    right = torch.stack([torch.full((n,), 4.0), 9 - s * 3], 1)
+    return torch.cat([left, top, right])
+
+
+def test_xy_floor_pays_for_a_fold_not_for_a_stretch():
+    xy = _u_maze()
+    n = xy.shape[0] // 3
+    along = torch.arange(xy.shape[0], dtype=torch.float32) * (9.0 / n)  # distance along the corridor
+    stretched = torch.stack([along, torch.zeros_like(along)], 1) * 3.0  # φ ∝ distance along the maze
+    folded = stretched.clone()
+    folded[2 * n :] = stretched[:n].flip(0)  # the right arm laid on the left one
+    i = torch.randperm(xy.shape[0], generator=torch.Generator().manual_seed(0))
+    pair = (i, i.roll(1))
+    for phi in (stretched, xy * 2.0):  # the corridor's own order, and φ = xy scaled
+        assert xy_floor_loss(phi[pair[0]], phi[pair[1]], xy[pair[0]], xy[pair[1]]) == 0.0
+    fold = xy_floor_loss(folded[pair[0]], folded[pair[1]], xy[pair[0]], xy[pair[1]])
+    assert fold > 0.01
+    # scale-free: the same φ ten times larger pays the same
+    big = xy_floor_loss(10 * folded[pair[0]], 10 * folded[pair[1]], xy[pair[0]], xy[pair[1]])
+    assert big.item() == pytest.approx(fold.item(), rel=1e-5)
+
+
+def test_xy_floor_gradient_matches_autograd():
+    torch.manual_seed(3)
+    a, b = torch.randn(40, 2), torch.randn(40, 2)
+    xy_a, xy_b = torch.randn(40, 2) * 3, torch.randn(40, 2) * 3
+    xy_b[0] = xy_a[0]  # a pair at one place: it never pays
+    pa, pb = a.clone().requires_grad_(True), b.clone().requires_grad_(True)
+    want = xy_floor_loss(pa, pb, xy_a, xy_b, ratio=0.8)
+    ga, gb = torch.autograd.grad(want, [pa, pb])
+    loss, got = xy_floor_grad(a, b, xy_a, xy_b, ratio=0.8)
+    assert loss.item() == pytest.approx(want.item())
+    assert want.item() > 0
+    torch.testing.assert_close(got, torch.cat([ga, gb]), rtol=1e-5, atol=1e-7)

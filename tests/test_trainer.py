@@ -269,3 +269,18 @@ def test_a_forced_resume_takes_the_new_high_level_box(tmp_path: Path) -> None:
     assert norms and max(norms) <= 2.0 * 2**0.5 + 1e-5  # before: up to 20·√2
     tensors, _ = load_checkpoint(find_checkpoint(tmp_path, "latest"))
     assert tensors["high/actor.high"].tolist() == [2.0, 2.0]
+
+
+@pytest.mark.parametrize(("key", "metric"), [("phi.spread=10", "phi_spread"), ("phi.xy_floor=1", "phi_xy_floor")])
+def test_phi_options_train_and_log_at_every_commit(tmp_path: Path, key: str, metric: str) -> None:
+    """The two φ terms not in the paper (R30, R31) run in a real serial run and log their mean at each commit;
+    the paper's loss logs neither."""
+    out = train(tmp_path, make_cfg(steps=400, extra=[key]))
+    assert out["phase"] == "done"
+    commits = [r for r in read_metrics(tmp_path / "metrics.jsonl") if r.get("event") == "phi_commit"]
+    assert len(commits) >= 2  # round 0 and at least one round in the train phase
+    assert all(r[metric] >= 0.0 and r[metric] == r[metric] for r in commits)
+    plain = train(tmp_path / "plain", make_cfg(steps=200))
+    assert plain["phase"] == "done"
+    plain_commits = [r for r in read_metrics(tmp_path / "plain" / "metrics.jsonl") if r.get("event") == "phi_commit"]
+    assert plain_commits and not any("phi_spread" in r or "phi_xy_floor" in r for r in plain_commits)
