@@ -161,7 +161,8 @@ class PhiConfig(_Section):
         "weight of the xy floor on pairs of any two stored states (PhiLearner): a pair closer in φ than "
         "xy_floor_ratio times the typical φ-units per metre of xy distance pays, so no arm of the maze is laid "
         "on another (session 18, R31; 0 = the paper's loss)"))
-    xy_floor_ratio: float = Field(0.5, gt=0, le=1)
+    xy_floor_ratio: float = Field(0.5, gt=0, le=1, description=(
+        "ρ of the xy floor: a pair pays when its φ-distance per metre of xy distance is below ρ times the median"))
 
 
 class NoveltyConfig(_Section):

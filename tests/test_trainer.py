@@ -271,16 +271,17 @@ def test_a_forced_resume_takes_the_new_high_level_box(tmp_path: Path) -> None:
     assert tensors["high/actor.high"].tolist() == [2.0, 2.0]
 
 
-@pytest.mark.parametrize(("key", "metric"), [("phi.spread=10", "phi_spread"), ("phi.xy_floor=1", "phi_xy_floor")])
-def test_phi_options_train_and_log_at_every_commit(tmp_path: Path, key: str, metric: str) -> None:
+@pytest.mark.parametrize(("key", "metric"), [("phi.spread=10", "phi_spread"), ("phi.xy_floor=1", "phi_xy_floor"),
+                                           (None, None)])
+def test_phi_options_train_and_log_at_every_commit(tmp_path: Path, key: str | None, metric: str | None) -> None:
     """The two φ terms not in the paper (R30, R31) run in a real serial run and log their mean at each commit;
-    the paper's loss logs neither."""
-    out = train(tmp_path, make_cfg(steps=400, extra=[key]))
+    the paper's loss (no option) logs neither."""
+    out = train(tmp_path, make_cfg(steps=400, extra=[key] if key else []))
     assert out["phase"] == "done"
     commits = [r for r in read_metrics(tmp_path / "metrics.jsonl") if r.get("event") == "phi_commit"]
     assert len(commits) >= 2  # round 0 and at least one round in the train phase
-    assert all(r[metric] >= 0.0 and r[metric] == r[metric] for r in commits)
-    plain = train(tmp_path / "plain", make_cfg(steps=200))
-    assert plain["phase"] == "done"
-    plain_commits = [r for r in read_metrics(tmp_path / "plain" / "metrics.jsonl") if r.get("event") == "phi_commit"]
-    assert plain_commits and not any("phi_spread" in r or "phi_xy_floor" in r for r in plain_commits)
+    for name in ("phi_spread", "phi_xy_floor"):
+        if name == metric:
+            assert all(r[name] >= 0.0 and r[name] == r[name] for r in commits)
+        else:
+            assert not any(name in r for r in commits)
