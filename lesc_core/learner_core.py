@@ -224,10 +224,13 @@ class LearnerCore:
 
     def _note_eval(self, success_rate: float) -> None:
         """HESS's early stop (``freeze``): freeze φ and π_l once the mean of the last ``freeze.window``
-        evaluations reaches ``freeze.success``. For good: the run keeps its frozen low level."""
+        evaluations of the train phase reaches ``freeze.success``. For good: the run keeps its frozen low level.
+        An evaluation of the pretraining policies (before the train phase) does not enter the window."""
+        if self.phase != "train":
+            return
         self.evals.append(float(success_rate))
         target, window = self.cfg.freeze.success, self.cfg.freeze.window
-        if (target is None or self.flat or self.low_frozen or self.phase != "train" or len(self.evals) < window
+        if (target is None or self.flat or self.low_frozen or len(self.evals) < window
                 or float(np.mean(self.evals)) < target):
             return
         self.low_frozen, self._phi_round_due = True, False

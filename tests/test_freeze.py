@@ -94,6 +94,26 @@ def test_off_by_default_and_foreign_evaluations_do_not_count() -> None:
     assert not learner.low_frozen and learner.counters["malformed_eval"] == 2
 
 
+def test_evaluations_before_the_train_phase_stay_out_of_the_window() -> None:
+    cfg = make_cfg(*FREEZE)
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=True)
+    assert learner.phase == "collect"
+    publish_eval(tx, cfg, 1.0, 0)  # an evaluation of the untrained policies, during pretraining
+    learner.pump()
+    assert list(learner.evals) == []
+    actor = Actor(cfg, tx, "actor-0", 0)
+    while learner.episodes_train < 1:
+        actor.run_episode()
+        learner.pump()
+    publish_eval(tx, cfg, 1.0, learner.env_steps)  # one train-phase evaluation: the window (2) is not full
+    learner.pump()
+    assert list(learner.evals) == [1.0] and not learner.low_frozen
+    publish_eval(tx, cfg, 0.9, learner.env_steps)
+    learner.pump()
+    assert learner.low_frozen
+
+
 def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
     cfg = make_cfg(*FREEZE)
     tx, learner, _actor = to_training(cfg, episodes=1)
