@@ -320,12 +320,14 @@ runs:
             --set, freeze.success=0.9, --set, freeze.window=2]}
   # the paper's two ablations on the R27 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps).
   # With hindsight goals π_h may learn without the explorer: no-explore measures how much exploration adds.
-  - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: never run; the ablations moved to the R31 setting (ab/r31abl/)",
+     group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
      preset: novelty-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2]}
-  - {group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: never run; the ablations moved to the R31 setting (ab/r31abl/)",
+     group: learn_AntMaze_R27_ablations, dir: ab/r27/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
      preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
@@ -390,6 +392,18 @@ runs:
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
   - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R27,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  # the paper's two ablations on the R31 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps);
+  # they replace the R27 ablations above, which never ran. Their own prefix keeps them out of `--only ab/r31/`.
+  - {group: learn_AntMaze_R31_ablations, dir: ab/r31abl/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+     preset: novelty-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R31,
+     args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  - {group: learn_AntMaze_R31_ablations, dir: ab/r31abl/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
+     preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R31,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
