@@ -135,8 +135,9 @@ def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None, lab
             pr = [r for r in env_rows if r["preset"] == preset]
             x = np.array([r["env_steps"] for r in pr])
             m = np.array([r["mean"] for r in pr])
-            n_max = max(r["n_runs"] for r in pr)
-            (line,) = ax.plot(x, m, marker="o", markersize=3, label=f"{preset} (n={n_max})")
+            n_min, n_max = min(r["n_runs"] for r in pr), max(r["n_runs"] for r in pr)
+            n_label = str(n_max) if n_min == n_max else f"{n_min}–{n_max}"  # runs of unequal length: n per step
+            (line,) = ax.plot(x, m, marker="o", markersize=3, label=f"{preset} (n={n_label})")
             if n_max >= 2:
                 lo = np.clip([r["ci_low"] for r in pr], 0.0, 1.0)
                 hi = np.clip([r["ci_high"] for r in pr], 0.0, 1.0)

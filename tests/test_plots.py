@@ -12,6 +12,7 @@ import pytest
 from scipy import stats
 
 from lesc_core.config import resolve_config
+from services import plots
 from services.plots import plot_curves, plot_measures
 from services.runio import find_checkpoint
 from services.serial import run_serial
@@ -71,7 +72,8 @@ def _fake_run(src: Path, dst: Path, evals: list[tuple[int, float]]) -> Path:
     return dst
 
 
-def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path) -> None:
+def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path,
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
     a = _fake_run(runs["s1"], tmp_path / "a", [(1000, 0.2), (2000, 0.4), (3000, 0.6)])
     b = _fake_run(runs["s1"], tmp_path / "b", [(1000, 0.4), (2000, 0.8), (3000, 1.0)])
     c = _fake_run(runs["s1"], tmp_path / "c", [(1500, 0.5), (3000, 0.8)])  # other milestones
@@ -81,7 +83,11 @@ def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path) -
     assert float(rows[0]["mean"]) == pytest.approx(0.3)
     assert float(rows[0]["ci_low"]) == pytest.approx(0.3 - half)
     assert float(rows[0]["ci_high"]) == pytest.approx(0.3 + half)
+    figures: list = []
+    monkeypatch.setattr(plots.plt, "close", figures.append)  # keep the figure to read its legend
     plot_curves([a, b, c], tmp_path / "abc.png", csv=tmp_path / "abc.csv")
+    legend = figures[0].axes[0].get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == ["lesc (n=2–3)"]  # n differs by step: its range
     rows = {int(r["env_steps"]): r for r in _read_csv(tmp_path / "abc.csv")}
     assert sorted(rows) == [1000, 1500, 2000, 3000]
     assert rows[1000]["n_runs"] == "2"  # c starts at 1500: not extrapolated
