@@ -1,0 +1,14 @@
+# The Point Maze setting that learns (R29, issue 8): `lesc train --serial --env lesc/PointMaze-v0 --preset lesc
+#   --config configs/point-maze.yaml --seed S --max-env-steps 300000 --save-buffer`.
+# The same run as bench/campaign.yaml's `ab/r29/PointMaze-v0-s*` entries (tests/test_configs.py holds them equal).
+# Every key names the revision and the measurement behind it (docs/design.md, bench/results/).
+eval:
+  every: 25000      # R6: 50-episode evaluations every 25k env steps for reported curves
+  episodes: 50
+high:
+  relabel: 0.5      # R27: hindsight goals for π_h (learn_PointMaze_R27.*)
+freeze:             # R28: HESS's early stop, φ and π_l stop once two evaluations average 0.9 (learn_PointMaze_R28.*)
+  success: 0.9
+  window: 2
+explore:
+  hl_warmup_episodes: 100   # R29: π_h acts from 150k, HESS's 300 random-subgoal episodes in all (learn_PointMaze_R29.*)
