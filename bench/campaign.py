@@ -8,10 +8,14 @@ Each entry of ``bench/campaign.yaml`` is one ``lesc train --serial`` run in ``<r
 runs (a ``done`` event at the entry's ``steps`` or later in ``metrics.jsonl``) are skipped, unfinished ones
 resume from their newest valid checkpoint, which holds the replay buffer; raising an entry's ``steps``
 continues a finished run. An entry with ``retired: <reason>`` (an A/B whose run directory is gone, or
-one stopped on purpose) is never started again; its committed results stay. ``resume_force: <reason>`` resumes
+one stopped on purpose) is never started again; its committed results stay. An entry with ``parked: <reason>``
+keeps its run directory and resumes only when ``--only`` names its ``dir`` exactly (a run set aside, not
+given up). ``resume_force: <reason>`` resumes
 an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
-``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``.
+``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``; a committed report is kept as it is while
+any run it was made from is missing under ``--root`` (a removed A/B arm), so a report never loses a run, and
+once every entry of its group is retired (the record of a closed question).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import json
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,13 +74,15 @@ def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
     return steps, "finished" if done_at(rows, budget) else "unfinished"
 
 
-def pending(plan: list[dict[str, Any]], root: Path) -> list[dict[str, Any]]:
-    """The entries a run would start or resume, in plan order: not retired, not finished at their budget."""
-    return [r for r in plan if not r.get("retired") and not finished(root / r["dir"], int(r["steps"]))]
+def pending(plan: list[dict[str, Any]], root: Path, named: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """The entries a run would start or resume, in plan order: not retired, not parked unless ``named`` holds
+    their exact ``dir``, not finished at their budget."""
+    return [r for r in plan if not r.get("retired") and (not r.get("parked") or r["dir"] in named)
+            and not finished(root / r["dir"], int(r["steps"]))]
 
 
-def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console) -> None:
-    queue = pending(plan, root)
+def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = ()) -> None:
+    queue = pending(plan, root, named)
     running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
     while queue or running:
         while queue and len(running) < jobs:
@@ -102,12 +109,27 @@ def _has_eval(run_dir: Path) -> bool:
     return metrics.exists() and any("eval_success_rate" in e for e in read_metrics(metrics))
 
 
-def report(plan: list[dict[str, Any]], root: Path, console: Console) -> None:
-    out = ROOT / "bench" / "results"
+def missing_runs(report_json: Path, root: Path) -> list[str]:
+    """The dirs a committed group report was made from that have no evaluation under ``root`` now."""
+    if not report_json.exists():
+        return []
+    entries = json.loads(report_json.read_text()).get("entries", [])
+    return [e["dir"] for e in entries if not _has_eval(root / e["dir"])]
+
+
+def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results") -> None:
     out.mkdir(parents=True, exist_ok=True)
     for group in dict.fromkeys(r["group"] for r in plan):
         rows = [r for r in plan if r["group"] == group and _has_eval(root / r["dir"])]
         if not rows:  # a run reported only once it has an evaluation
+            continue
+        if (out / f"{group}.json").exists() and all(r.get("retired") for r in plan if r["group"] == group):
+            console.print(f"kept the committed {group} report: every run of it is retired")
+            continue
+        gone = missing_runs(out / f"{group}.json", root)
+        if gone:
+            console.print(f"kept the committed {group} report: {len(gone)} of its runs are not under {root} "
+                          f"({', '.join(gone)})")
             continue
         dirs = [root / r["dir"] for r in rows]
         # seeds of one setting are averaged; the arms of an A/B (entries whose settings differ) get a line each
@@ -143,7 +165,8 @@ def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
     for r in plan:
         rd = root / r["dir"]
         steps, state = progress_of(rd, int(r["steps"]))
-        state = f"retired: {r['retired']}" if r.get("retired") and state != "finished" else state
+        for mark in ("retired", "parked"):
+            state = f"{mark}: {r[mark]}" if r.get(mark) and state != "finished" else state
         evals = [e["eval_success_rate"] for e in read_metrics(rd / "metrics.jsonl")
                  if "eval_success_rate" in e] if (rd / "metrics.jsonl").exists() else []
         table.add_row(r["group"], r["dir"], f"{steps:,}", f"{int(r['steps']):,}", state,
@@ -169,7 +192,7 @@ def main() -> None:
         console.print(status_table(plan, args.root))
         return
     if not args.report_only:
-        run_all(plan, args.root, args.jobs, console)
+        run_all(plan, args.root, args.jobs, console, named=args.only or ())
     report(plan, args.root, console)
 
 

@@ -240,7 +240,8 @@ runs:
   # l_sel 69 % of the R22 arm's exploratory subgoals lay within δ of φ(s_t), so they counted as reached while the
   # Ant moved a median 0.22 m per segment (383k); on the same 200 decisions r_min 6 raises the chosen candidate's
   # progress along the maze from +0.48 to +0.92 m (plan_probe_AntMaze_r22_383k_rmin.json). Forked at 250k like R22-far (below).
-  - {group: learn_AntMaze_R22, dir: ab/r23-rmin6/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R22, dir: ab/r23-rmin6/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r22/checkpoints/ckpt-000250000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
@@ -277,14 +278,16 @@ runs:
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.action_scale=8, --set, task.r_g=8]}
-  - {group: learn_AntMaze_R22, dir: ab/r26-box8/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R22, dir: ab/r26-box8/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.action_scale=8, --set, task.r_g=8]}
   # R25 without p = 1 (session 14): hindsight goals for π_h on R23 itself (adaptive p). The p = 1 arms (R24, R25)
   # never evaluate above 0.0 (475k, 500k: π_h never acts in training), so HER is measured where π_h does act.
-  - {group: learn_AntMaze_R22, dir: ab/r27-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R22, dir: ab/r27-her/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r23-450k/checkpoints/ckpt-000450000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
@@ -294,7 +297,8 @@ runs:
   # Session 16 adds HESS's early stop (freeze, R28) to every Ant run of this setting; the runs that had begun resume
   # with --force (resume_force). On s2 it cannot have fired before (every evaluation 0.0), so s2 stays step for step
   # the run the setting with freeze gives from zero; s1 had evaluated 0.92-0.94 and freezes later than that run would.
-  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+  - {retired: "session 19: finished at its budget, results committed; a superseded setting, so a fresh root does not rerun it",
+     group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
@@ -304,16 +308,19 @@ runs:
        0.9"}
   # R27's hindsight goals for pi_h on the Point (session 15), the chosen Point defaults otherwise: the baseline's
   # evaluations swing after they first reach 0.8 (s2: 1.0 at 275k, 0.36 at 300k). s2 first, the seed that dipped.
-  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "session 19: finished at its budget, results committed; a superseded setting, so a fresh root does not rerun it",
+     group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   # the R27 setting from zero on seeds 2 and 0 (session 15), so that its three seeds run the same setting from step 0
-  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s2, env: lesc/AntMaze-v0,
+  - {parked: "session 18: R31 (the xy floor) replaces R27 from zero; s2 folded, 0.0 to 750k",
+     group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s2, env: lesc/AntMaze-v0,
      preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2],
      resume_force: "session 16: freeze added at 396.5k, every evaluation 0.0 before it"}
-  - {group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {parked: "session 18: R31 (the xy floor) replaces R27 from zero; kept as R31 s0's control",
+     group: learn_AntMaze_R27, dir: ab/r27/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
@@ -335,13 +342,16 @@ runs:
   # R28 (session 16): R27 on the Point plus HESS's early stop (freeze.success=0.9 over the last 2 evaluations of 50
   # episodes; HESS: 5 of 10): once the pair works, phi and pi_l stop moving under pi_h. Session 8 found both levels
   # move between evaluations. s2 repeats ab/r27/PointMaze-v0-lesc-s2 exactly until the freeze.
-  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "session 19: finished at its budget, results committed; a superseded setting, so a fresh root does not rerun it",
+     group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2]}
-  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {retired: "session 19: finished at its budget, results committed; a superseded setting, so a fresh root does not rerun it",
+     group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2]}
-  - {group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {retired: "session 19: finished at its budget, results committed; a superseded setting, so a fresh root does not rerun it",
+     group: learn_PointMaze_R28, dir: ab/r28/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_R27, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2]}
   # R29 (session 17): R28 with HESS's amount of random high-level data. HESS acts with random subgoals for its first
@@ -363,15 +373,18 @@ runs:
   # R30 (session 17): R28 plus phi.spread=10, Eq. 9's push on pairs of any two stored states. The seeds that never
   # learn keep a phi that folds the goal's arm of the U onto the start's (bench/phi_scale.py --fold). Round 0 on seed
   # 0's pretraining episodes folds without it (16.4 m) and much less with it (6.9 m; bench/phi_fold.py).
-  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {parked: "session 19: R29 reached 0.98 on s0 and s1 without phi.spread; resume if R29 s2 fails",
+     group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, phi.spread=10]}
-  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {parked: "session 19: R29 reached 0.98 on s0 and s1 without phi.spread; resume if R29 s2 fails",
+     group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, phi.spread=10]}
-  - {group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {parked: "session 19: R29 reached 0.98 on s0 and s1 without phi.spread; resume if R29 s2 fails",
+     group: learn_PointMaze_R30, dir: ab/r30/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, phi.spread=10]}
@@ -407,35 +420,50 @@ runs:
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  # issue 8, after the Ant Maze U runs: Ant Push and Ant FourRooms with `lesc` on the R31 setting, seed 0, as far as the
+  # budget goes (the task's own c, n_cov, T; FourRooms' T = 1000 doubles an evaluation, so every 50k).
+  - {group: learn_AntPush_R31, dir: ab/r31tasks/AntPush-v0-s0, env: lesc/AntPush-v0, preset: lesc, seed: 0,
+     steps: 1000000, args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
+                            --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+                            --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
+  - {group: learn_AntFourRooms_R31, dir: ab/r31tasks/AntFourRooms-v0-s0, env: lesc/AntFourRooms-v0, preset: lesc,
+     seed: 0, steps: 3000000, args: [--set, eval.every=50000, --set, low.relative_goal=true, --set, low.egocentric=true,
+                                     --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
+                                     --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
   # Point seeds 0 and 1 of R27 after the Ant runs (session 15: s2 reached 1.0 again at 300k but dipped to 0.08 at 250k)
   - {retired: "session 16: ab/r28/PointMaze-v0-s0 never froze, so it is this run step for step",
      group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
-  - {group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {retired: "session 19: superseded on the Point by R28 and R29",
+     group: learn_PointMaze_R27, dir: ab/r27/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_final, args: [--set, eval.every=25000, --set, high.relabel=0.5]}
   # R23 from zero on another seed (session 13): is the fork's gain a property of the setting or of one run?
-  - {group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R23, dir: ab/r23/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R22,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6]}
   # R22 (session 13): Algorithm 1's edges also need a pool episode that travelled them (plan.edges=experienced,
   # lesc_core/reach.py); session 12 found 97-100 % of the planner's paths through the U's inner wall. On R21's
   # `lesc` + egocentric setting, from zero, the same seed: ab/r21-lesc-egocentric (below) is the control at equal steps.
-  - {group: learn_AntMaze_R22, dir: ab/r22-lesc-ego-reach/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R22, dir: ab/r22-lesc-ego-reach/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced]}
   # R22 + the farthest path node within τ as l_sel (R16's rule), forked from the R22 arm at 250k: with R22 the path
   # follows the corridor, so Algorithm 1's nearest node lies 0.7 m ahead and candidates gain 0.60 m per decision,
   # the farthest one 1.7 m ahead and 1.20 m (plan_probe on the fork checkpoint, same draws).
-  - {group: learn_AntMaze_R22, dir: ab/r22-far/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R22, dir: ab/r22-far/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R21_lesc,
      fork: archive/r22/checkpoints/ckpt-000250000,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, plan.l_sel=farthest_reachable]}
   # R21 on `lesc` itself, from zero: the control at equal steps is s0 (long/AntMaze-v0-lesc-s0), the same seed.
   # Also R22's control; after the two R22 arms since session 13 (rerun from zero, stopped at 314k there).
-  - {group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: an A/B arm whose question is answered (docs/design.md); its directory stays for its report",
+     group: learn_AntMaze_R21_lesc, dir: ab/r21-lesc-egocentric/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_final,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true]}
   # R20 (session 11): keep the pretraining episodes (pretrain.keep_episodes, now the default). With plain FIFO
@@ -462,30 +490,40 @@ runs:
      args: [--set, eval.every=25000, --set, low.relabel=0.5]}
   # 50-episode evaluations every 25k (R6)
   # interleaved Point / Ant so that with --jobs 2 an Ant run starts as soon as the A/B runs end
-  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, args: [--set, eval.every=25000]}
   # s0 had no eval success by 1M, so it goes on to 2M as issue 8 asks (session 9)
-  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0, preset: lesc, seed: 0,
      steps: 2000000, args: [--set, eval.every=25000]}
   # issue 11: gymnasium-robotics' PointMaze_UMaze-v3 (see the note at the end)
   - {retired: "results committed, run directory removed",
      group: learn_PointMazeUMazeV3, dir: long/PointMaze_UMaze-v3-lesc-s0, env: PointMaze_UMaze-v3, preset: lesc,
      seed: 0, steps: 300000, args: [--set, eval.every=25000]}
-  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, args: [--set, eval.every=25000]}
-  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s1, env: lesc/AntMaze-v0, preset: lesc, seed: 1,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s1, env: lesc/AntMaze-v0, preset: lesc, seed: 1,
      steps: 1000000, args: [--set, eval.every=25000]}
-  - {group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_PointMaze_final, dir: long/PointMaze-v0-lesc-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, args: [--set, eval.every=25000]}
-  - {group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s2, env: lesc/AntMaze-v0, preset: lesc, seed: 2,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntMaze_final, dir: long/AntMaze-v0-lesc-s2, env: lesc/AntMaze-v0, preset: lesc, seed: 2,
      steps: 1000000, args: [--set, eval.every=25000]}
-  - {group: learn_AntMaze_ablations, dir: long/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntMaze_ablations, dir: long/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
      preset: novelty-only, seed: 0, steps: 1000000, args: [--set, eval.every=25000]}
-  - {group: learn_AntMaze_ablations, dir: long/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0, preset: no-explore,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntMaze_ablations, dir: long/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0, preset: no-explore,
      seed: 0, steps: 1000000, args: [--set, eval.every=25000]}
-  - {group: learn_AntPush_final, dir: long/AntPush-v0-lesc-s0, env: lesc/AntPush-v0, preset: lesc, seed: 0,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntPush_final, dir: long/AntPush-v0-lesc-s0, env: lesc/AntPush-v0, preset: lesc, seed: 0,
      steps: 1000000, args: [--set, eval.every=25000]}
-  - {group: learn_AntFourRooms_final, dir: long/AntFourRooms-v0-lesc-s0, env: lesc/AntFourRooms-v0, preset: lesc,
+  - {retired: "session 19: the defaults before R21-R31 (results committed as learn_*_final); superseded by configs/*.yaml",
+     group: learn_AntFourRooms_final, dir: long/AntFourRooms-v0-lesc-s0, env: lesc/AntFourRooms-v0, preset: lesc,
      seed: 0, steps: 3000000, args: [--set, eval.every=50000]}
 
   # --- note on learn_PointMazeUMazeV3 (listed above, after the first Ant run): lesc_core/envs/robotics.py,

@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
-from bench.campaign import DEFAULT_PLAN, load_plan, pending, progress_of, select_entries
+from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, pending, progress_of, report, select_entries
 from bench.learn import finished, summarise
 
 
@@ -53,3 +54,36 @@ def test_summarise_finds_the_dip_after_the_first_high_and_the_freeze(tmp_path: P
     rec = summarise(tmp_path, 0.8)
     assert rec["evals"][0] == [25_000, 0.1] and len(rec["evals"]) == 4 and rec["first_step_at_0.8"] == 50_000
     assert rec["min_after_first_0.8"] == 0.4 and rec["freeze_at"] == 75_000
+
+
+def test_a_parked_entry_resumes_only_when_named_by_its_dir(tmp_path: Path) -> None:
+    plan = [{"dir": "ab/r9/Ant-s0", "steps": 10, "parked": "set aside"}, {"dir": "ab/r9/Ant-s1", "steps": 10}]
+    assert [r["dir"] for r in pending(plan, tmp_path)] == ["ab/r9/Ant-s1"]
+    assert [r["dir"] for r in pending(plan, tmp_path, named=["ab/r9/"])] == ["ab/r9/Ant-s1"]  # a prefix is not a name
+    assert [r["dir"] for r in pending(plan, tmp_path, named=["ab/r9/Ant-s0"])] == ["ab/r9/Ant-s0", "ab/r9/Ant-s1"]
+
+
+def test_the_committed_plan_runs_only_current_settings() -> None:
+    """The bare command (`bench/campaign.py --root …`) must not start a superseded run: every entry not retired
+    or parked is an R29 Point, an R31 Ant run or a task on the R31 setting."""
+    live = [r for r in load_plan(DEFAULT_PLAN) if not r.get("retired") and not r.get("parked")]
+    assert live and all(r["dir"].startswith(("ab/r29/", "ab/r31/", "ab/r31abl/", "ab/r31tasks/")) for r in live)
+
+
+def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -> None:
+    root, out = tmp_path / "runs", tmp_path / "results"
+    (root / "ab" / "a").mkdir(parents=True)
+    evaluation = {"role": "evaluator", "env_steps": 1000, "eval_success_rate": 0.5}
+    (root / "ab" / "a" / "metrics.jsonl").write_text(json.dumps(evaluation) + "\n")
+    out.mkdir()
+    committed = json.dumps({"group": "g", "entries": [{"dir": "ab/a"}, {"dir": "ab/b"}]})
+    (out / "g.json").write_text(committed)
+    assert missing_runs(out / "g.json", root) == ["ab/b"]
+    plan = [{"group": "g", "dir": d, "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10}
+            for d in ("ab/a", "ab/b")]
+    report(plan, root, Console(quiet=True), out=out)
+    assert (out / "g.json").read_text() == committed and not (out / "g.png").exists()
+    (out / "g.json").write_text(json.dumps({"group": "g", "entries": [{"dir": "ab/a"}]}))
+    retired = [{**plan[0], "retired": "closed"}]  # every run there, but the group's question is closed
+    report(retired, root, Console(quiet=True), out=out)
+    assert not (out / "g.png").exists()
