@@ -51,6 +51,11 @@ def load_plan(path: Path) -> list[dict[str, Any]]:
         for key in ("group", "dir", "env", "preset", "seed", "steps"):
             if key not in r:
                 raise SystemExit(f"{path}: entry {r} has no {key!r}")
+    dirs = {r["dir"] for r in runs}
+    for r in runs:
+        unknown = [d for d in r.get("compare", []) if d not in dirs]
+        if unknown:
+            raise SystemExit(f"{path}: entry {r['dir']} compares with {unknown}, which no entry runs")
     return runs
 
 
@@ -117,13 +122,20 @@ def missing_runs(report_json: Path, root: Path) -> list[str]:
     return [e["dir"] for e in entries if not _has_eval(root / e["dir"])]
 
 
-def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results") -> None:
+def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
+           full_plan: list[dict[str, Any]] | None = None) -> None:
+    """Rewrite each group's report. An entry's ``compare: [dir, …]`` draws those runs of ``full_plan`` (the
+    whole campaign) in its group's report too: the control an ablation is measured against."""
     out.mkdir(parents=True, exist_ok=True)
+    by_dir = {r["dir"]: r for r in (full_plan or plan)}
     for group in dict.fromkeys(r["group"] for r in plan):
-        rows = [r for r in plan if r["group"] == group and _has_eval(root / r["dir"])]
+        members = [r for r in plan if r["group"] == group]
+        compared = [by_dir[d] for d in dict.fromkeys(d for r in members for d in r.get("compare", []))]
+        rows = [r for r in members if _has_eval(root / r["dir"])]
         if not rows:  # a run reported only once it has an evaluation
             continue
-        if (out / f"{group}.json").exists() and all(r.get("retired") for r in plan if r["group"] == group):
+        rows += [r for r in compared if _has_eval(root / r["dir"]) and r not in rows]
+        if (out / f"{group}.json").exists() and all(r.get("retired") for r in members):
             console.print(f"kept the committed {group} report: every run of it is retired")
             continue
         gone = missing_runs(out / f"{group}.json", root)
@@ -132,10 +144,11 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
                           f"({', '.join(gone)})")
             continue
         dirs = [root / r["dir"] for r in rows]
-        # seeds of one setting are averaged; the arms of an A/B (entries whose settings differ) get a line each
+        # seeds of one setting are averaged, one line per preset; the arms of an A/B whose arguments differ get a
+        # line each, labelled by the run's folder (its seeds share it), or by its whole dir if folders mix
         setting = [(r["preset"], tuple(r.get("args", []))) for r in rows]
         labels = None
-        if len(set(setting)) > 1:  # label by the run's folder (its seeds share it), or by its whole dir if folders mix
+        if len({args for _, args in setting}) > 1:
             labels = [Path(r["dir"]).parent.name for r in rows]
             if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
                 labels = [r["dir"] for r in rows]
@@ -193,7 +206,7 @@ def main() -> None:
         return
     if not args.report_only:
         run_all(plan, args.root, args.jobs, console, named=args.only or ())
-    report(plan, args.root, console)
+    report(plan, args.root, console, full_plan=load_plan(args.plan))
 
 
 if __name__ == "__main__":

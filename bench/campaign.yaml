@@ -411,11 +411,13 @@ runs:
   # the paper's two ablations on the R31 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps);
   # they replace the R27 ablations above, which never ran. Their own prefix keeps them out of `--only ab/r31/`.
   - {group: learn_AntMaze_R31_ablations, dir: ab/r31abl/AntMaze-v0-novelty-only-s0, env: lesc/AntMaze-v0,
+     compare: [ab/r31/AntMaze-v0-s0],
      preset: novelty-only, seed: 0, steps: 1000000, baseline: learn_AntMaze_R31,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
   - {group: learn_AntMaze_R31_ablations, dir: ab/r31abl/AntMaze-v0-no-explore-s0, env: lesc/AntMaze-v0,
+     compare: [ab/r31/AntMaze-v0-s0],
      preset: no-explore, seed: 0, steps: 1000000, baseline: learn_AntMaze_R31,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,

@@ -3,6 +3,7 @@ finished only at its entry's budget."""
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from rich.console import Console
 
 from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, pending, progress_of, report, select_entries
 from bench.learn import finished, summarise
+from lesc_core.config import resolve_config
+from services.runio import write_config
 
 
 def test_committed_plan_loads_with_unique_dirs() -> None:
@@ -87,3 +90,23 @@ def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -
     retired = [{**plan[0], "retired": "closed"}]  # every run there, but the group's question is closed
     report(retired, root, Console(quiet=True), out=out)
     assert not (out / "g.png").exists()
+
+
+def test_an_ablation_report_draws_its_control_as_a_preset_line(tmp_path: Path) -> None:
+    """``compare`` brings the `lesc` run of another group into the ablation's report, one line per preset."""
+    root, out = tmp_path / "runs", tmp_path / "results"
+    plan = [{"group": "ctl", "dir": "ab/x/s0", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10},
+            {"group": "abl", "dir": "ab/y/no-explore-s0", "env": "lesc/PointMaze-v0", "preset": "no-explore",
+             "seed": 0, "steps": 10, "compare": ["ab/x/s0"]}]
+    for r, rates in zip(plan, ((0.2, 0.6), (0.0, 0.1)), strict=True):
+        rd = root / r["dir"]
+        write_config(rd, resolve_config({}, [], env=r["env"], preset=r["preset"], seed=0))
+        rows = [{"time": float(s), "role": "evaluator", "env_steps": s, "eval_success_rate": v}
+                for s, v in zip((500, 1000), rates, strict=True)]
+        (rd / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in rows))
+    report([plan[1]], root, Console(quiet=True), out=out, full_plan=plan)  # as `--only ab/y/` selects it
+    lines = {(r["preset"], int(r["env_steps"])): float(r["mean"]) for r in csv.DictReader((out / "abl.csv").open())}
+    assert lines == {("no-explore", 500): 0.0, ("no-explore", 1000): 0.1, ("lesc", 500): 0.2, ("lesc", 1000): 0.6}
+    assert [e["dir"] for e in json.loads((out / "abl.json").read_text())["entries"]] == ["ab/y/no-explore-s0",
+                                                                                        "ab/x/s0"]
+    assert not (out / "ctl.json").exists()  # the control's own group is not reported from an --only selection
