@@ -215,6 +215,8 @@ class LearnerCore:
             self._log_episode(msg)
         elif msg.run != self.cfg.run:
             self._malformed(key, f"an evaluation of run {msg.run!r}")
+        elif msg.env_steps > self.env_steps:  # of a learner before this one's resume: weights this run no longer has
+            self.counters["eval_from_before_resume"] += 1
         else:
             self.emit({"role": "evaluator", "id": msg.evaluator, "env_steps": msg.env_steps,
                        "updates": sum(self.updates.values()), "eval_success_rate": msg.success_rate,

@@ -114,6 +114,22 @@ def test_evaluations_before_the_train_phase_stay_out_of_the_window() -> None:
     assert learner.low_frozen
 
 
+def test_an_evaluation_from_before_a_resume_is_counted_and_dropped() -> None:
+    """An evaluator that measured the weights of a learner that died after its newest checkpoint reports more env
+    steps than the resumed learner has: neither the metrics nor the freeze window take it."""
+    cfg = make_cfg(*FREEZE)
+    lines: list[dict] = []
+    tx, learner, _actor = to_training(cfg, episodes=1, lines=lines)
+    publish_eval(tx, cfg, 1.0, learner.env_steps + 5000)
+    publish_eval(tx, cfg, 1.0, learner.env_steps + 5000)
+    learner.pump()
+    assert learner.counters["eval_from_before_resume"] == 2
+    assert list(learner.evals) == [] and not any("eval_success_rate" in e for e in lines)
+    publish_eval(tx, cfg, 0.5, learner.env_steps)
+    learner.pump()
+    assert list(learner.evals) == [0.5] and [e["eval_success_rate"] for e in lines if "eval_success_rate" in e] == [0.5]
+
+
 def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
     cfg = make_cfg(*FREEZE)
     tx, learner, _actor = to_training(cfg, episodes=1)
