@@ -2,7 +2,7 @@
 
     python bench/campaign.py --root ~/lesc-runs --jobs 2          # start / resume everything unfinished
     python bench/campaign.py --root ~/lesc-runs --report-only     # only rewrite bench/results/<group>.*
-    python bench/campaign.py --root ~/lesc-runs --status          # a table of where each run stands
+    python bench/campaign.py --root ~/lesc-runs --status          # live and parked runs (--all: retired too)
 
 Each entry of ``bench/campaign.yaml`` is one ``lesc train --serial`` run in ``<root>/<dir>``; finished
 runs (a ``done`` event at the entry's ``steps`` or later in ``metrics.jsonl``) are skipped, unfinished ones
@@ -196,13 +196,14 @@ def main() -> None:
                     "these strings (e.g. long/AntMaze-v0-lesc-s0, ab/r10/, learn_PointMaze_final)")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--status", action="store_true")
+    ap.add_argument("--all", action="store_true", help="--status: list retired entries too")
     args = ap.parse_args()
     plan = load_plan(args.plan)
     if args.only:
         plan = select_entries(plan, args.only)
     console = Console()
     if args.status:
-        console.print(status_table(plan, args.root))
+        console.print(status_table([r for r in plan if args.all or not r.get("retired")], args.root))
         return
     if not args.report_only:
         run_all(plan, args.root, args.jobs, console, named=args.only or ())
