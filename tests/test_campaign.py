@@ -110,3 +110,11 @@ def test_an_ablation_report_draws_its_control_as_a_preset_line(tmp_path: Path) -
     assert [e["dir"] for e in json.loads((out / "abl.json").read_text())["entries"]] == ["ab/y/no-explore-s0",
                                                                                         "ab/x/s0"]
     assert not (out / "ctl.json").exists()  # the control's own group is not reported from an --only selection
+
+
+def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
+    entry = {"group": "g", "dir": "ab/a", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10,
+             "compare": ["ab/gone"]}
+    (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))  # JSON is YAML
+    with pytest.raises(SystemExit, match="ab/gone"):
+        load_plan(tmp_path / "plan.yaml")
