@@ -370,6 +370,14 @@ runs:
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, explore.hl_warmup_episodes=100]}
+  # R32 (session 19): R29 with freeze.window=1, HESS's sample size (5 evaluations of 10 episodes; ours are 50 each).
+  # R29 s2 evaluated 0.64 / 1.0 / 0.62 / 0.24 at 125k ... 200k: the window of 2 (mean 0.82 at 150k) missed the 1.0.
+  # The fork resumes R29 s2's 150k checkpoint (taken after that evaluation) and freezes at the resume. R29 s0 never
+  # evaluated 0.9 before 300k, so R32 s0 is R29 s0 step for step; R32 s1 would freeze at 225k (0.92), not 250k.
+  - {group: learn_PointMaze_R32_fork, dir: ab/r32-fork/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+     steps: 300000, baseline: learn_PointMaze_R29, fork: forks/r29-PointMaze-v0-s2/ckpt-000150000,
+     args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
+            --set, explore.hl_warmup_episodes=100]}
   # R30 (session 17): R28 plus phi.spread=10, Eq. 9's push on pairs of any two stored states. The seeds that never
   # learn keep a phi that folds the goal's arm of the U onto the start's (bench/phi_scale.py --fold). Round 0 on seed
   # 0's pretraining episodes folds without it (16.4 m) and much less with it (6.9 m; bench/phi_fold.py).

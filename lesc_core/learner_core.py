@@ -231,8 +231,13 @@ class LearnerCore:
         if self.phase != "train":
             return
         self.evals.append(float(success_rate))
+        self._freeze_if_due()
+
+    def _freeze_if_due(self) -> None:
+        """Freeze once the window holds ``freeze.window`` evaluations with a mean of at least ``freeze.success``;
+        checked at each evaluation and at a resume, where a changed window (``--force``) may already be met."""
         target, window = self.cfg.freeze.success, self.cfg.freeze.window
-        if (target is None or self.flat or self.low_frozen or len(self.evals) < window
+        if (target is None or self.flat or self.low_frozen or self.phase != "train" or len(self.evals) < window
                 or float(np.mean(self.evals)) < target):
             return
         self.low_frozen, self._phi_round_due = True, False
@@ -615,7 +620,7 @@ class LearnerCore:
         freeze = state.get("freeze", {})  # older checkpoints: not frozen, no evaluations seen
         self.low_frozen = bool(freeze.get("low_frozen", False))
         self.evals.clear()
-        self.evals.extend(float(v) for v in freeze.get("evals", []))
+        self.evals.extend(float(v) for v in freeze.get("evals", []))  # the newest freeze.window of them
         self.rng.bit_generator.state = state["numpy_rng"]
         if not self.flat and "phi_rng" in state:  # older checkpoints restart it from the seed
             self.phi.rng.bit_generator.state = state["phi_rng"]
@@ -629,6 +634,7 @@ class LearnerCore:
                 self._add_to_pool(f"resumed-{int(self.replay.insert_seq[slot])}", ep)
         if rnd_reinit:
             self._rnd_catch_up(with_buffer)
+        self._freeze_if_due()
         if self.phase in ("train", "done"):
             self._mark_all_urgent()
 

@@ -151,6 +151,33 @@ def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
     assert not older.low_frozen and not older.evals
 
 
+def test_a_resume_under_a_smaller_window_freezes_at_once_if_it_is_met() -> None:
+    """A fork with ``freeze.window`` lowered (``--force``) freezes at the resume when the newest evaluations
+    already meet it, as the run would have at that evaluation; a window not met stays unfrozen."""
+    cfg = make_cfg(*FREEZE)
+    lines: list[dict] = []
+    tx, learner, _actor = to_training(cfg, episodes=1, lines=lines)
+    for rate in (0.6, 1.0):  # mean 0.8 over the window of 2: not frozen
+        publish_eval(tx, cfg, rate, learner.env_steps)
+    learner.pump()
+    assert not learner.low_frozen
+    tensors, state = learner.state_dict()
+    again = Learner(cfg, InMemoryTransport(), serial=True)
+    again.load_state_dict(tensors, state, with_buffer=False)
+    assert not again.low_frozen  # the same window: nothing new
+    forked: list[dict] = []
+    one = make_cfg(*FREEZE, "freeze.window=1")
+    fork = Learner(one, InMemoryTransport(), serial=True, metrics=forked.append)
+    fork.load_state_dict(tensors, state, with_buffer=False)
+    assert fork.low_frozen and list(fork.evals) == [1.0]
+    assert [e["evals"] for e in forked if e.get("event") == "freeze"] == [[1.0]]
+    strict = make_cfg("freeze.success=0.95", "freeze.window=1", *FREEZE[2:])
+    kept = Learner(strict, InMemoryTransport(), serial=True)
+    state["freeze"]["evals"] = [0.9]
+    kept.load_state_dict(tensors, state, with_buffer=False)
+    assert not kept.low_frozen
+
+
 def test_a_split_low_learner_stops_when_the_main_learner_freezes() -> None:
     cfg = make_cfg(*FREEZE, "system.learner_split=true", "system.actor_weights_every_s=0",
                    "system.planner_weights_every_s=0")
