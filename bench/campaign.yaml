@@ -376,6 +376,13 @@ runs:
   # evaluated 0.9 before 300k, so R32 s0 is R29 s0 step for step; R32 s1 would freeze at 225k (0.92), not 250k.
   - {group: learn_PointMaze_R32_fork, dir: ab/r32-fork/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R29, fork: forks/r29-PointMaze-v0-s2/ckpt-000150000,
+     compare: [ab/r29/PointMaze-v0-s2],
+     args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
+            --set, explore.hl_warmup_episodes=100]}
+  # R32 s1 from zero: R29 s1 step for step until its 0.92 at 225k, where the window of 1 freezes it (R29 s1 froze at
+  # 250k). With R29 s0 (no evaluation reached 0.9 before 300k) and the s2 fork, the three Point seeds of R32.
+  - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+     steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s1],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}
   # R30 (session 17): R28 plus phi.spread=10, Eq. 9's push on pairs of any two stored states. The seeds that never

@@ -68,9 +68,9 @@ def test_a_parked_entry_resumes_only_when_named_by_its_dir(tmp_path: Path) -> No
 
 def test_the_committed_plan_runs_only_current_settings() -> None:
     """The bare command (`bench/campaign.py --root …`) must not start a superseded run: every entry not retired
-    or parked is an R29 Point run, its R32 fork, an R31 Ant run or a task on the R31 setting."""
+    or parked is an R29 or R32 Point run, an R31 Ant run or a task on the R31 setting."""
     live = [r for r in load_plan(DEFAULT_PLAN) if not r.get("retired") and not r.get("parked")]
-    current = ("ab/r29/", "ab/r32-fork/", "ab/r31/", "ab/r31abl/", "ab/r31tasks/")
+    current = ("ab/r29/", "ab/r32-fork/", "ab/r32/", "ab/r31/", "ab/r31abl/", "ab/r31tasks/")
     assert live and all(r["dir"].startswith(current) for r in live)
 
 
