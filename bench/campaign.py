@@ -1,6 +1,6 @@
 """Run, continue and report the whole learning campaign (issue 8) with one command.
 
-    python bench/campaign.py --root ~/lesc-runs --jobs 2          # start / resume everything unfinished
+    python bench/campaign.py --root ~/lesc-runs --jobs 3          # start / resume every live unfinished entry
     python bench/campaign.py --root ~/lesc-runs --report-only     # only rewrite bench/results/<group>.*
     python bench/campaign.py --root ~/lesc-runs --status          # live and parked runs (--all: retired too)
 
@@ -193,7 +193,7 @@ def main() -> None:
     ap.add_argument("--plan", type=Path, default=DEFAULT_PLAN)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", help="only entries whose dir starts with, or whose group contains, one of "
-                    "these strings (e.g. long/AntMaze-v0-lesc-s0, ab/r10/, learn_PointMaze_final)")
+                    "these strings (e.g. ab/r31/AntMaze-v0-s2, ab/r31/, learn_PointMaze_R29)")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--status", action="store_true")
     ap.add_argument("--all", action="store_true", help="--status: list retired entries too")
