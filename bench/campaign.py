@@ -130,14 +130,14 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
     by_dir = {r["dir"]: r for r in (full_plan or plan)}
     for group in dict.fromkeys(r["group"] for r in plan):
         members = [r for r in plan if r["group"] == group]
-        compared = [by_dir[d] for d in dict.fromkeys(d for r in members for d in r.get("compare", []))]
-        rows = [r for r in members if _has_eval(root / r["dir"])]
-        if not rows:  # a run reported only once it has an evaluation
-            continue
-        rows += [r for r in compared if _has_eval(root / r["dir"]) and r not in rows]
         if (out / f"{group}.json").exists() and all(r.get("retired") for r in members):
             console.print(f"kept the committed {group} report: every run of it is retired")
             continue
+        rows = [r for r in members if _has_eval(root / r["dir"])]
+        if not rows:  # a run reported only once it has an evaluation
+            continue
+        compared = [by_dir[d] for d in dict.fromkeys(d for r in members for d in r.get("compare", []))]
+        rows += [r for r in compared if _has_eval(root / r["dir"]) and r not in rows]
         gone = missing_runs(out / f"{group}.json", root)
         if gone:
             console.print(f"kept the committed {group} report: {len(gone)} of its runs are not under {root} "
@@ -198,16 +198,15 @@ def main() -> None:
     ap.add_argument("--status", action="store_true")
     ap.add_argument("--all", action="store_true", help="--status: list retired entries too")
     args = ap.parse_args()
-    plan = load_plan(args.plan)
-    if args.only:
-        plan = select_entries(plan, args.only)
+    full_plan = load_plan(args.plan)
+    plan = select_entries(full_plan, args.only) if args.only else full_plan
     console = Console()
     if args.status:
         console.print(status_table([r for r in plan if args.all or not r.get("retired")], args.root))
         return
     if not args.report_only:
         run_all(plan, args.root, args.jobs, console, named=args.only or ())
-    report(plan, args.root, console, full_plan=load_plan(args.plan))
+    report(plan, args.root, console, full_plan=full_plan)
 
 
 if __name__ == "__main__":
