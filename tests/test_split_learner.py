@@ -27,6 +27,19 @@ from tests.test_roles import make_cfg
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def settle(learner: Learner, low: LowLearner) -> None:
+    """Let the low learner see the main learner's newest count and pay all it owes.
+
+    The main learner throttles its status to 10 Hz of wall time, so on a busy machine the last status the
+    low learner saw can be an episode old; the debt is only defined once the newest count is published."""
+    learner.publish_status()
+    for _ in range(1000):
+        low.pump()
+        if low.owed() == 0:
+            return
+    raise AssertionError("the low learner still owes updates after 1000 pumps")
+
+
 def test_split_learner_in_memory() -> None:
     cfg = make_cfg("system.learner_split=true", "utd.profile=paper", "system.actor_weights_every_s=0",
                    "system.planner_weights_every_s=0")
@@ -43,8 +56,7 @@ def test_split_learner_in_memory() -> None:
         learner.pump(max_slices=1000)
         if learner.episodes_train >= 6 and learner.versions["phi"] >= 2:
             break
-    for _ in range(20):  # let the low learner see the last bundle and pay what it owes
-        low.pump()
+    settle(learner, low)
     low.publish_status()  # pump throttles its status to one per 0.1 s: send the final count now
     learner.pump(max_slices=0)
     assert learner.phase == "train" and learner.episodes_train >= 6
@@ -108,8 +120,7 @@ def test_a_low_learner_that_joined_late_still_pays_its_updates() -> None:
             low.pump()
         if learner.episodes_train >= 4:
             break
-    for _ in range(20):
-        low.pump()
+    settle(learner, low)
     assert low.env_steps < learner.env_steps  # it lacks the pretrain episodes
     assert low.updates_low == int(cfg.utd.low * (learner.env_steps - learner.train_start)) > 0
 
