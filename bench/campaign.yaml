@@ -423,10 +423,15 @@ runs:
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
-  # R32 s2 from zero (session 20): the fork above resumed R29 s2's 150k checkpoint; this run makes s2's row a run
-  # from zero like s1's. It waits behind the three Ant seeds, which the Ant target needs first.
+  # R32 s2 and s0 from zero (session 20): the fork above resumed R29 s2's 150k checkpoint, and s0 should repeat R29 s0
+  # step for step (no evaluation of it reached 0.9 before 300k). These make R32 three runs from zero, and s0 checks
+  # that a seeded serial run repeats across resumes. They wait behind the three Ant seeds, which the Ant target needs.
   - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s2],
+     args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
+            --set, explore.hl_warmup_episodes=100]}
+  - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+     steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s0],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}
   # the paper's two ablations on the R31 setting, seed 0 from zero (issue 8: `lesc` above both at equal steps);
