@@ -16,16 +16,21 @@ work tree so runs outlive a checkout. Every ``group`` is reported as
 ``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``; a committed report is kept as it is while
 any run it was made from is missing under ``--root`` (a removed A/B arm), so a report never loses a run, and
 once every entry of its group is retired (the record of a closed question).
+
+The plan file is read again whenever a trainer slot frees, so an entry added or retired meanwhile counts
+without a restart. SIGTERM (or Ctrl-C) stops the campaign and its trainers as one command: each trainer gets
+SIGTERM and writes its checkpoint with the buffer, and the next run of the same command resumes them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -86,27 +91,83 @@ def pending(plan: list[dict[str, Any]], root: Path, named: Sequence[str] = ()) -
             and not finished(root / r["dir"], int(r["steps"]))]
 
 
-def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = ()) -> None:
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+class _StopFlag:
+    """The campaign's SIGTERM / SIGINT handler: it only notes the signal (raising inside ``launch`` could leave
+    a trainer started but untracked); the loop stops its trainers at its next poll."""
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.signal = signal.Signals(signum).name
+
+
+def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = (),
+            reload: Callable[[], list[dict[str, Any]]] | None = None, stop_timeout_s: float = 900.0,
+            poll_s: float = 5.0) -> None:
+    """Keep ``jobs`` trainers busy on the pending entries, in plan order, until none is left.
+
+    ``reload`` (the plan file read again) is consulted whenever a slot is free, so entries added, parked or
+    retired while the campaign runs take effect without a restart; a plan that fails to load is reported and
+    the last good one kept. An entry runs at most once per campaign (a trainer that exits early is not
+    restarted in a loop). SIGTERM or SIGINT stops the campaign as one command: each running trainer gets
+    SIGTERM, writes its checkpoint with the buffer and is waited for (``stop_timeout_s`` each)."""
+    started: set[str] = set()
     queue = pending(plan, root, named)
     running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
-    while queue or running:
-        while queue and len(running) < jobs:
-            r = queue.pop(0)
-            rd = root / r["dir"]
-            if run_dir_busy(rd):
-                console.print(f"skip {r['dir']}: another trainer holds its run directory")
-                continue
-            console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} steps so far)")
-            proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
-                          int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None,
-                          force=bool(r.get("resume_force")))
-            running.append((proc, r))
-        for proc, r in list(running):
-            if proc.poll() is not None:
-                reached = progress_of(root / r["dir"], int(r["steps"]))[0]
-                console.print(f"{r['dir']} exited {proc.returncode} at {reached:,} steps")
-                running.remove((proc, r))
-        time.sleep(5)
+    stop = _StopFlag()
+    old = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
+    try:
+        while stop.signal is None:
+            if reload is not None and len(running) < jobs:
+                try:
+                    plan = reload()
+                except (SystemExit, OSError, yaml.YAMLError) as exc:
+                    console.print(f"the plan did not load again, keeping the last one: {exc}")
+                queue = [r for r in pending(plan, root, named) if r["dir"] not in started]
+            while queue and len(running) < jobs and stop.signal is None:
+                r = queue.pop(0)
+                rd = root / r["dir"]
+                started.add(r["dir"])
+                if run_dir_busy(rd):
+                    console.print(f"skip {r['dir']}: another trainer holds its run directory")
+                    continue
+                console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} "
+                              "steps so far)")
+                proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
+                              int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None,
+                              force=bool(r.get("resume_force")))
+                running.append((proc, r))
+            if not running:  # nothing left to start either
+                break
+            time.sleep(poll_s)
+            for proc, r in list(running):
+                if proc.poll() is not None:
+                    reached = progress_of(root / r["dir"], int(r["steps"]))[0]
+                    console.print(f"{r['dir']} exited {proc.returncode} at {reached:,} steps")
+                    running.remove((proc, r))
+        if stop.signal is not None:
+            console.print(f"{stop.signal}: stopping {len(running)} trainer(s); each writes a checkpoint with its "
+                          "buffer")
+            for proc, _r in running:
+                proc.terminate()
+            for proc, r in running:
+                try:
+                    proc.wait(stop_timeout_s)
+                except subprocess.TimeoutExpired:
+                    console.print(f"{r['dir']} did not stop in {stop_timeout_s:.0f} s; killed (it resumes from its "
+                                  "last checkpoint)")
+                    proc.kill()
+                    proc.wait()
+                console.print(f"{r['dir']} stopped ({proc.returncode}) at "
+                              f"{progress_of(root / r['dir'], int(r['steps']))[0]:,} steps")
+            raise SystemExit(0)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _has_eval(run_dir: Path) -> bool:
@@ -205,7 +266,12 @@ def main() -> None:
         console.print(status_table([r for r in plan if args.all or not r.get("retired")], args.root))
         return
     if not args.report_only:
-        run_all(plan, args.root, args.jobs, console, named=args.only or ())
+        def reload() -> list[dict[str, Any]]:
+            whole = load_plan(args.plan)
+            return select_entries(whole, args.only) if args.only else whole
+
+        run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload)
+        plan, full_plan = reload(), load_plan(args.plan)
     report(plan, args.root, console, full_plan=full_plan)
 
 

@@ -71,7 +71,8 @@ def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: l
             argv += ["--force"]  # the branch's own settings differ from its source's by design
     run_dir.mkdir(parents=True, exist_ok=True)
     log = (run_dir.parent / f"{run_dir.name}.log").open("ab")
-    return subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    # its own session: a Ctrl-C at the terminal reaches only the campaign, which stops each trainer once
+    return subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def summarise(run_dir: Path, target: float) -> dict[str, object]:

@@ -5,15 +5,23 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
+import yaml
 from rich.console import Console
 
+from bench import campaign
 from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, pending, progress_of, report, select_entries
 from bench.learn import finished, summarise
 from lesc_core.config import resolve_config
-from services.runio import write_config
+from services.runio import run_dir_busy, write_config
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_committed_plan_loads_with_unique_dirs() -> None:
@@ -119,3 +127,50 @@ def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
     (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))  # JSON is YAML
     with pytest.raises(SystemExit, match="ab/gone"):
         load_plan(tmp_path / "plan.yaml")
+
+
+def _plan_file(path: Path, dirs: list[str], steps: int = 300000) -> None:
+    runs = [{"group": "g", "dir": d, "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": steps}
+            for d in dirs]
+    path.write_text(yaml.safe_dump({"runs": runs}))
+
+
+def test_the_campaign_reads_its_plan_again_when_a_slot_frees(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An entry added while the campaign runs is started without a restart; one that already ran (and exited
+    short of its budget) is not started again in the same campaign."""
+    plan_path = tmp_path / "plan.yaml"
+    _plan_file(plan_path, ["ab/x/a"])
+    launched: list[str] = []
+
+    def fake_launch(run_dir: Path, *_args: object, **_kw: object) -> subprocess.Popen[bytes]:
+        launched.append(run_dir.name)
+        if run_dir.name == "a":  # while `a` runs, someone adds `b` to the plan
+            _plan_file(plan_path, ["ab/x/a", "ab/x/b"])
+        return subprocess.Popen([sys.executable, "-c", "pass"])
+
+    monkeypatch.setattr(campaign, "launch", fake_launch)
+    campaign.run_all(load_plan(plan_path), tmp_path / "root", 1, Console(quiet=True),
+                     reload=lambda: load_plan(plan_path), poll_s=0.05)
+    assert launched == ["a", "b"]
+
+
+def test_sigterm_stops_the_campaign_and_its_trainer_with_a_checkpoint(tmp_path: Path) -> None:
+    """One signal stops the whole campaign: the real trainer it started gets SIGTERM, writes its checkpoint and
+    releases its run directory, and the campaign exits 0 without restarting anything."""
+    plan_path, root = tmp_path / "plan.yaml", tmp_path / "root"
+    _plan_file(plan_path, ["ab/x/PointMaze-v0-s0"])
+    proc = subprocess.Popen([sys.executable, str(ROOT / "bench" / "campaign.py"), "--root", str(root), "--plan",
+                             str(plan_path), "--jobs", "1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    run_dir = root / "ab" / "x" / "PointMaze-v0-s0"
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.monotonic() + 240
+    while not (metrics.exists() and '"role": "actor"' in metrics.read_text()):  # the trainer is stepping
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read() if proc.stdout else ""
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=240)
+    assert proc.returncode == 0, out
+    assert "SIGTERM: stopping 1 trainer(s)" in out and "stopped (0)" in out, out
+    assert (run_dir / "checkpoints" / "latest").is_file()
+    assert not run_dir_busy(run_dir)
