@@ -197,7 +197,8 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
         rows = [r for r in members if _has_eval(root / r["dir"])]
         if not rows:  # a run reported only once it has an evaluation
             continue
-        compared = [by_dir[d] for d in dict.fromkeys(d for r in members for d in r.get("compare", []))]
+        # the controls of the runs reported so far (an entry not yet run brings no control of its own)
+        compared = [by_dir[d] for d in dict.fromkeys(d for r in rows for d in r.get("compare", []))]
         rows += [r for r in compared if _has_eval(root / r["dir"]) and r not in rows]
         gone = missing_runs(out / f"{group}.json", root)
         if gone:

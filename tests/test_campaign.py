@@ -121,6 +121,23 @@ def test_an_ablation_report_draws_its_control_as_a_preset_line(tmp_path: Path) -
     assert not (out / "ctl.json").exists()  # the control's own group is not reported from an --only selection
 
 
+def test_an_entry_not_yet_run_brings_no_control_into_the_report(tmp_path: Path) -> None:
+    """Seed 1 of a new setting has run, seed 2 not yet: the report draws seed 1's control, not seed 2's, so one
+    new run is not set against a mean over controls it has no partner for."""
+    root, out = tmp_path / "runs", tmp_path / "results"
+    new = {"group": "new", "env": "lesc/PointMaze-v0", "preset": "lesc", "steps": 10, "args": ["--set", "x=1"]}
+    plan = [{"group": "old", "dir": f"ab/old/s{s}", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": s,
+             "steps": 10} for s in (1, 2)]
+    plan += [{**new, "dir": f"ab/new/s{s}", "seed": s, "compare": [f"ab/old/s{s}"]} for s in (1, 2)]
+    for d in ("ab/old/s1", "ab/old/s2", "ab/new/s1"):
+        rd = root / d
+        write_config(rd, resolve_config({}, [], env="lesc/PointMaze-v0", preset="lesc", seed=0))
+        (rd / "metrics.jsonl").write_text(json.dumps({"time": 1.0, "role": "evaluator", "env_steps": 500,
+                                                      "eval_success_rate": 0.5}) + "\n")
+    report([r for r in plan if r["group"] == "new"], root, Console(quiet=True), out=out, full_plan=plan)
+    assert [e["dir"] for e in json.loads((out / "new.json").read_text())["entries"]] == ["ab/new/s1", "ab/old/s1"]
+
+
 def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
     entry = {"group": "g", "dir": "ab/a", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10,
              "compare": ["ab/gone"]}

@@ -20,7 +20,7 @@ def _set_items(args: list[str]) -> list[str]:
     return args[1::2]
 
 
-@pytest.mark.parametrize(("config", "group"), [("point-maze.yaml", "learn_PointMaze_R29"),
+@pytest.mark.parametrize(("config", "group"), [("point-maze.yaml", "learn_PointMaze_R32"),
                                                ("ant-maze.yaml", "learn_AntMaze_R31")])
 def test_a_settings_file_is_its_campaign_entries(config: str, group: str) -> None:
     entries = [r for r in load_plan(DEFAULT_PLAN) if r["group"] == group and not r.get("retired")]
