@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -45,7 +46,7 @@ from bench.learn import done_at, finished, launch, summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
-from services.runio import read_metrics, run_dir_busy  # noqa: E402
+from services.runio import read_metrics, run_dir_busy, run_dir_holder  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"
 
@@ -105,6 +106,41 @@ class _StopFlag:
         self.signal = signal.Signals(signum).name
 
 
+class Adopted:
+    """A trainer this campaign did not start (one left running by an earlier campaign) that holds an entry's run
+    directory: it fills a slot until it releases the directory, and a stop signals it like the campaign's own."""
+
+    def __init__(self, run_dir: Path, pid: int | None) -> None:
+        self.run_dir, self.pid, self.returncode = run_dir, pid, None
+
+    def poll(self) -> int | None:
+        if self.returncode is None and not run_dir_busy(self.run_dir):
+            self.returncode = 0  # its exit status is its own parent's to read
+        return self.returncode
+
+    def terminate(self) -> None:
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+
+    def kill(self) -> None:
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = time.monotonic() + (timeout if timeout is not None else float("inf"))
+        while self.poll() is None:
+            if time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout or 0.0)
+            time.sleep(0.2)
+        return 0
+
+
 def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = (),
             reload: Callable[[], list[dict[str, Any]]] | None = None, stop_timeout_s: float = 900.0,
             poll_s: float = 5.0) -> None:
@@ -113,11 +149,13 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console,
     ``reload`` (the plan file read again) is consulted whenever a slot is free, so entries added, parked or
     retired while the campaign runs take effect without a restart; a plan that fails to load is reported and
     the last good one kept. An entry runs at most once per campaign (a trainer that exits early is not
-    restarted in a loop). SIGTERM or SIGINT stops the campaign as one command: each running trainer gets
-    SIGTERM, writes its checkpoint with the buffer and is waited for (``stop_timeout_s`` each)."""
+    restarted in a loop). A run directory that a trainer already holds (one left by an earlier campaign) is
+    :class:`Adopted`: it fills a slot until it is released. SIGTERM or SIGINT stops the campaign as one command:
+    each running trainer gets SIGTERM, writes its checkpoint with the buffer and is waited for
+    (``stop_timeout_s`` each)."""
     started: set[str] = set()
     queue = pending(plan, root, named)
-    running: list[tuple[subprocess.Popen[bytes], dict[str, Any]]] = []
+    running: list[tuple[subprocess.Popen[bytes] | Adopted, dict[str, Any]]] = []
     stop = _StopFlag()
     old = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
     try:
@@ -132,8 +170,9 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console,
                 r = queue.pop(0)
                 rd = root / r["dir"]
                 started.add(r["dir"])
-                if run_dir_busy(rd):
-                    console.print(f"skip {r['dir']}: another trainer holds its run directory")
+                if run_dir_busy(rd):  # left running by an earlier campaign: it keeps its slot, we wait for it
+                    running.append((Adopted(rd, run_dir_holder(rd)), r))
+                    console.print(f"wait for {r['dir']}: a trainer already holds it (pid {running[-1][0].pid})")
                     continue
                 console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} "
                               "steps so far)")

@@ -72,6 +72,14 @@ def run_dir_busy(run_dir: Path) -> bool:
     return False
 
 
+def run_dir_holder(run_dir: Path) -> int | None:
+    """The pid of the trainer holding ``run_dir`` (written into its lock file), or None when none holds it."""
+    if not run_dir_busy(run_dir):
+        return None
+    text = (Path(run_dir) / ".lock").read_text().split()
+    return int(text[1]) if len(text) == 2 and text[0] == "pid" and text[1].isdigit() else None
+
+
 def load_config_file(path: Path | None) -> dict[str, Any]:
     """A JSON, YAML or TOML file as a dict (empty for None); unreadable files raise ConfigError."""
     if path is None:

@@ -191,3 +191,29 @@ def test_sigterm_stops_the_campaign_and_its_trainer_with_a_checkpoint(tmp_path: 
     assert "SIGTERM: stopping 1 trainer(s)" in out and "stopped (0)" in out, out
     assert (run_dir / "checkpoints" / "latest").is_file()
     assert not run_dir_busy(run_dir)
+
+
+def test_a_run_dir_held_by_a_trainer_fills_a_slot_until_released(tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """A campaign started beside a trainer of an earlier one waits for it instead of starting more runs than
+    ``--jobs``: the held entry keeps its slot, and the next entry starts once the directory is released."""
+    plan_path, root = tmp_path / "plan.yaml", tmp_path / "root"
+    _plan_file(plan_path, ["ab/x/a", "ab/x/b"])
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from pathlib import Path; "
+                               "from services.runio import run_dir_lock\nwith run_dir_lock(Path(sys.argv[1])):\n"
+                               "    print('held', flush=True); time.sleep(1.5)", str(root / "ab/x/a")],
+                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    assert campaign.run_dir_holder(root / "ab/x/a") == holder.pid
+    launched: list[tuple[str, bool]] = []
+
+    def fake_launch(run_dir: Path, *_args: object, **_kw: object) -> subprocess.Popen[bytes]:
+        launched.append((run_dir.name, run_dir_busy(root / "ab/x/a")))
+        return subprocess.Popen([sys.executable, "-c", "pass"])
+
+    monkeypatch.setattr(campaign, "launch", fake_launch)
+    campaign.run_all(load_plan(plan_path), root, 1, Console(quiet=True), reload=lambda: load_plan(plan_path),
+                     poll_s=0.05)
+    assert launched == [("b", False)]  # `a` was not started a second time, `b` only once `a` was released
+    holder.wait(10)
+    assert campaign.run_dir_holder(root / "ab/x/a") is None
