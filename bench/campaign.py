@@ -261,14 +261,16 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
                                                                  "outward_step", "subgoal_reached", "hl_action_norm")}
             s["state"] = progress_of(d, int(r["steps"]))[1]
-            runs.append(s)
+            runs.append({"dir": r["dir"], **s})
         (out / f"{group}.json").write_text(json.dumps({
             "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
-            "phi_commits": {d.name: [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
-                                                              "phi_scale_ratio")}
-                                     for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
-                            for d in dirs},
-            "diagnostics": {d.name: summarize_diagnostics(d) for d in dirs}}, indent=2, default=str))
+            # keyed by the entry's dir: a run and its control often share a folder name (PointMaze-v0-s1)
+            "phi_commits": {r["dir"]: [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
+                                                                "phi_scale_ratio")}
+                                       for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
+                            for r, d in zip(rows, dirs, strict=True)},
+            "diagnostics": {r["dir"]: summarize_diagnostics(d) for r, d in zip(rows, dirs, strict=True)}},
+            indent=2, default=str))
         console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
 
 

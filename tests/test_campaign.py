@@ -135,7 +135,11 @@ def test_an_entry_not_yet_run_brings_no_control_into_the_report(tmp_path: Path) 
         (rd / "metrics.jsonl").write_text(json.dumps({"time": 1.0, "role": "evaluator", "env_steps": 500,
                                                       "eval_success_rate": 0.5}) + "\n")
     report([r for r in plan if r["group"] == "new"], root, Console(quiet=True), out=out, full_plan=plan)
-    assert [e["dir"] for e in json.loads((out / "new.json").read_text())["entries"]] == ["ab/new/s1", "ab/old/s1"]
+    got = json.loads((out / "new.json").read_text())
+    assert [e["dir"] for e in got["entries"]] == ["ab/new/s1", "ab/old/s1"]
+    # the run and its control share the folder name s1: the report keeps them apart by dir
+    assert [r["dir"] for r in got["runs"]] == list(got["diagnostics"]) == list(got["phi_commits"]) == ["ab/new/s1",
+                                                                                                    "ab/old/s1"]
 
 
 def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
