@@ -1,0 +1,72 @@
+"""bench/targets.py: issue 8's targets read from group reports; met only when every run needed has finished."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bench.targets import check
+
+
+def _entry(group: str, d: str, seed: int, steps: int, preset: str = "lesc", compare: str | None = None) -> dict:
+    e = {"group": group, "dir": d, "env": "lesc/PointMaze-v0", "preset": preset, "seed": seed, "steps": steps}
+    return {**e, "compare": [compare]} if compare else e
+
+
+def _report(results: Path, group: str, runs: dict[str, list[tuple[int, float]]]) -> None:
+    results.mkdir(parents=True, exist_ok=True)
+    (results / f"{group}.json").write_text(json.dumps(
+        {"group": group, "runs": [{"dir": d, "evals": [list(x) for x in ev]} for d, ev in runs.items()]}))
+
+
+def test_point_needs_every_seed_finished_and_no_dip_after_its_first_high(tmp_path: Path) -> None:
+    g = "learn_PointMaze_R32"
+    plan = [_entry(g, f"p/s{s}", s, 300) for s in range(3)]
+    good = [(100, 0.2), (200, 0.85), (300, 0.95)]
+    _report(tmp_path, g, {"p/s0": good, "p/s1": good, "p/s2": [(100, 0.2), (200, 0.85)]})
+    assert check(plan, tmp_path)["point"]["state"] == "open"  # s2 has not reached its budget
+    _report(tmp_path, g, {"p/s0": good, "p/s1": good, "p/s2": good})
+    assert check(plan, tmp_path)["point"]["state"] == "met"
+    _report(tmp_path, g, {"p/s0": good, "p/s1": good, "p/s2": [(100, 0.9), (200, 0.4), (300, 1.0)]})
+    found = check(plan, tmp_path)["point"]
+    assert found["state"] == "not met" and found["seeds"][2]["lowest_after_first"] == 0.4
+
+
+def test_ant_takes_the_mean_over_seeds_at_common_steps(tmp_path: Path) -> None:
+    g = "learn_AntMaze_R31"
+    plan = [_entry(g, f"a/s{s}", s, 1000) for s in range(3)]
+    _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 1.0), (1000, 1.0)],
+                          "a/s2": [(500, 0.0), (1000, 0.5)]})
+    found = check(plan, tmp_path)["ant_u"]
+    assert found["state"] == "met" and found["mean_first_at"] == 1000  # (1 + 1 + 0.5) / 3 ≥ 0.8 only at 1000
+    _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 0.0), (1000, 0.0)],
+                          "a/s2": [(500, 0.0), (1000, 0.5)]})
+    assert check(plan, tmp_path)["ant_u"]["state"] == "not met"
+
+
+def test_an_ablation_counts_once_it_reached_its_budget(tmp_path: Path) -> None:
+    g = "learn_AntMaze_R31_ablations"
+    plan = [_entry("learn_AntMaze_R31", "a/s0", 0, 1000),
+            _entry(g, "abl/novelty-only-s0", 0, 1000, "novelty-only", compare="a/s0"),
+            _entry(g, "abl/no-explore-s0", 0, 1000, "no-explore", compare="a/s0")]
+    lesc = [(500, 0.5), (1000, 1.0)]
+    _report(tmp_path, g, {"a/s0": lesc, "abl/novelty-only-s0": [(500, 0.2), (1000, 0.4)],
+                          "abl/no-explore-s0": [(500, 0.6)]})
+    found = check(plan, tmp_path)["ablations"]
+    assert found["state"] == "open"  # no-explore is above lesc so far, but has not finished
+    assert [r["common_evals"] for r in found["ablations"]] == [2, 1]
+    _report(tmp_path, g, {"a/s0": lesc, "abl/novelty-only-s0": [(500, 0.2), (1000, 0.4)],
+                          "abl/no-explore-s0": [(500, 0.6), (1000, 0.95)]})
+    found = check(plan, tmp_path)["ablations"]
+    assert found["state"] == "not met" and found["ablations"][1]["ablation_mean"] == pytest.approx(0.775)
+
+
+def test_each_target_names_a_live_group_of_the_committed_plan() -> None:
+    from bench.campaign import DEFAULT_PLAN, load_plan
+    from bench.targets import TARGETS
+
+    plan = load_plan(DEFAULT_PLAN)
+    for name, spec in TARGETS.items():
+        assert any(r["group"] == spec["group"] and not r.get("retired") for r in plan), name
