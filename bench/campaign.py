@@ -26,12 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,11 +37,12 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.learn import done_at, finished, launch, summarise  # noqa: E402
+from bench.learn import summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
+from bench.runner import progress_of, run_all  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
-from services.runio import read_metrics, run_dir_busy, run_dir_holder  # noqa: E402
+from services.runio import read_metrics  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"
 
@@ -73,140 +69,6 @@ def select_entries(plan: list[dict[str, Any]], only: list[str]) -> list[dict[str
     if not chosen:
         raise SystemExit(f"--only {' '.join(only)}: no entry's dir starts with, or group contains, these strings")
     return chosen
-
-
-def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
-    """(env steps reached, state) of one run directory; "finished" only at a budget of at least ``budget``."""
-    m = run_dir / "metrics.jsonl"
-    if not m.exists():
-        return 0, "not started"
-    rows = read_metrics(m)
-    steps = max((int(r.get("env_steps", 0)) for r in rows), default=0)
-    return steps, "finished" if done_at(rows, budget) else "unfinished"
-
-
-def pending(plan: list[dict[str, Any]], root: Path, named: Sequence[str] = ()) -> list[dict[str, Any]]:
-    """The entries a run would start or resume, in plan order: not retired, not parked unless ``named`` holds
-    their exact ``dir``, not finished at their budget."""
-    return [r for r in plan if not r.get("retired") and (not r.get("parked") or r["dir"] in named)
-            and not finished(root / r["dir"], int(r["steps"]))]
-
-
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
-
-
-class _StopFlag:
-    """The campaign's SIGTERM / SIGINT handler: it only notes the signal (raising inside ``launch`` could leave
-    a trainer started but untracked); the loop stops its trainers at its next poll."""
-
-    def __init__(self) -> None:
-        self.signal: str | None = None
-
-    def __call__(self, signum: int, _frame: object) -> None:
-        self.signal = signal.Signals(signum).name
-
-
-class Adopted:
-    """A trainer this campaign did not start (one left running by an earlier campaign) that holds an entry's run
-    directory: it fills a slot until it releases the directory, and a stop signals it like the campaign's own."""
-
-    def __init__(self, run_dir: Path, pid: int | None) -> None:
-        self.run_dir, self.pid, self.returncode = run_dir, pid, None
-
-    def poll(self) -> int | None:
-        if self.returncode is None and not run_dir_busy(self.run_dir):
-            self.returncode = 0  # its exit status is its own parent's to read
-        return self.returncode
-
-    def terminate(self) -> None:
-        if self.pid is not None:
-            try:
-                os.kill(self.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-
-    def kill(self) -> None:
-        if self.pid is not None:
-            try:
-                os.kill(self.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-
-    def wait(self, timeout: float | None = None) -> int:
-        deadline = time.monotonic() + (timeout if timeout is not None else float("inf"))
-        while self.poll() is None:
-            if time.monotonic() > deadline:
-                raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout or 0.0)
-            time.sleep(0.2)
-        return 0
-
-
-def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = (),
-            reload: Callable[[], list[dict[str, Any]]] | None = None, stop_timeout_s: float = 900.0,
-            poll_s: float = 5.0) -> None:
-    """Keep ``jobs`` trainers busy on the pending entries, in plan order, until none is left.
-
-    ``reload`` (the plan file read again) is consulted whenever a slot is free, so entries added, parked or
-    retired while the campaign runs take effect without a restart; a plan that fails to load is reported and
-    the last good one kept. An entry runs at most once per campaign (a trainer that exits early is not
-    restarted in a loop). A run directory that a trainer already holds (one left by an earlier campaign) is
-    :class:`Adopted`: it fills a slot until it is released. SIGTERM or SIGINT stops the campaign as one command:
-    each running trainer gets SIGTERM, writes its checkpoint with the buffer and is waited for
-    (``stop_timeout_s`` each)."""
-    started: set[str] = set()
-    queue = pending(plan, root, named)
-    running: list[tuple[subprocess.Popen[bytes] | Adopted, dict[str, Any]]] = []
-    stop = _StopFlag()
-    old = {sig: signal.signal(sig, stop) for sig in STOP_SIGNALS}
-    try:
-        while stop.signal is None:
-            if reload is not None and len(running) < jobs:
-                try:
-                    plan = reload()
-                except (SystemExit, OSError, yaml.YAMLError) as exc:
-                    console.print(f"the plan did not load again, keeping the last one: {exc}")
-                queue = [r for r in pending(plan, root, named) if r["dir"] not in started]
-            while queue and len(running) < jobs and stop.signal is None:
-                r = queue.pop(0)
-                rd = root / r["dir"]
-                started.add(r["dir"])
-                if run_dir_busy(rd):  # left running by an earlier campaign: it keeps its slot, we wait for it
-                    running.append((Adopted(rd, run_dir_holder(rd)), r))
-                    console.print(f"wait for {r['dir']}: a trainer already holds it (pid {running[-1][0].pid})")
-                    continue
-                console.print(f"start {r['dir']} ({progress_of(rd, int(r['steps']))[0]:,} of {r['steps']:,} "
-                              "steps so far)")
-                proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
-                              int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None,
-                              force=bool(r.get("resume_force")))
-                running.append((proc, r))
-            if not running:  # nothing left to start either
-                break
-            time.sleep(poll_s)
-            for proc, r in list(running):
-                if proc.poll() is not None:
-                    reached = progress_of(root / r["dir"], int(r["steps"]))[0]
-                    console.print(f"{r['dir']} exited {proc.returncode} at {reached:,} steps")
-                    running.remove((proc, r))
-        if stop.signal is not None:
-            console.print(f"{stop.signal}: stopping {len(running)} trainer(s); each writes a checkpoint with its "
-                          "buffer")
-            for proc, _r in running:
-                proc.terminate()
-            for proc, r in running:
-                try:
-                    proc.wait(stop_timeout_s)
-                except subprocess.TimeoutExpired:
-                    console.print(f"{r['dir']} did not stop in {stop_timeout_s:.0f} s; killed (it resumes from its "
-                                  "last checkpoint)")
-                    proc.kill()
-                    proc.wait()
-                console.print(f"{r['dir']} stopped ({proc.returncode}) at "
-                              f"{progress_of(root / r['dir'], int(r['steps']))[0]:,} steps")
-            raise SystemExit(0)
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
 
 
 def _has_eval(run_dir: Path) -> bool:
@@ -309,7 +171,10 @@ def main() -> None:
         return
     if not args.report_only:
         def reload() -> list[dict[str, Any]]:
-            whole = load_plan(args.plan)
+            try:
+                whole = load_plan(args.plan)
+            except yaml.YAMLError as exc:
+                raise SystemExit(f"{args.plan}: {exc}") from None
             return select_entries(whole, args.only) if args.only else whole
 
         run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload)

@@ -1,7 +1,8 @@
 """Learning benchmark: eval success vs env steps for presets × seeds (SPEC §6, issue 3).
 
 Runs ``lesc train --serial`` for each (preset, seed) as a subprocess (``--jobs`` at a time),
-resuming unfinished runs from their latest checkpoint, then writes the curves (PNG + CSV) and a
+resuming unfinished runs from their latest checkpoint (``bench.runner.run_all``, which the campaign uses too:
+SIGTERM or Ctrl-C stop every trainer with a checkpoint), then writes the curves (PNG + CSV) and a
 summary JSON with the final success, the first step reaching ``--target``, learner updates/s and
 env steps/s of every run.
 
@@ -12,12 +13,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
-import subprocess
 import sys
-import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from rich.console import Console
@@ -27,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.machine import machine_info  # noqa: E402
+from bench.runner import run_all  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
@@ -34,45 +32,6 @@ from services.runio import read_metrics  # noqa: E402
 
 def run_dir_for(root: Path, env: str, preset: str, seed: int) -> Path:
     return root / f"{env.split('/')[-1]}-{preset}-s{seed}"
-
-
-def finished(run_dir: Path, steps: int) -> bool:
-    """The run ended at a budget of at least ``steps``: a raised budget (the issue's "2M if not solved by 1M")
-    makes a finished run unfinished again, and the next campaign resumes it from its last checkpoint."""
-    m = run_dir / "metrics.jsonl"
-    return m.exists() and done_at(read_metrics(m), steps)
-
-
-def done_at(rows: list[dict[str, Any]], steps: int) -> bool:
-    """A ``done`` event at ``steps`` env steps or later among a run's metrics ``rows``."""
-    return any(r.get("event") == "done" and int(r.get("env_steps", 0)) >= steps for r in rows)
-
-
-def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
-           eval_episodes: int = 50, fork: Path | None = None, force: bool = False) -> subprocess.Popen[bytes]:
-    """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists.
-
-    ``fork``: a checkpoint directory of another run. A run directory without checkpoints first gets a copy
-    of it (so the run no longer depends on the source), then resumes from it: an A/B that branches two
-    variants from one training state. ``force``: resume although the settings differ from the checkpoint's
-    (an entry whose settings were changed on purpose, e.g. an option added before it could act)."""
-    if fork is not None and not any((run_dir / "checkpoints").glob("ckpt-*")):
-        if not (fork / "state.json").is_file():
-            raise FileNotFoundError(f"fork source {fork} is not a checkpoint directory")
-        shutil.copytree(fork, run_dir / "checkpoints" / fork.name)
-        (run_dir / "checkpoints" / "latest").write_text(fork.name)
-    argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", env, "--preset", preset,
-            "--seed", str(seed), "--max-env-steps", str(steps), "--run-dir", str(run_dir), "--no-progress",
-            "--save-buffer", "--eval-episodes", str(eval_episodes), *extra]
-    if any((run_dir / "checkpoints").glob("ckpt-*")):  # find_checkpoint falls back past a damaged latest
-        argv += ["--resume", "latest"]
-        latest = run_dir / "checkpoints" / "latest"
-        if force or (fork is not None and latest.is_file() and latest.read_text().strip() == fork.name):
-            argv += ["--force"]  # the branch's own settings differ from its source's by design
-    run_dir.mkdir(parents=True, exist_ok=True)
-    log = (run_dir.parent / f"{run_dir.name}.log").open("ab")
-    # its own session: a Ctrl-C at the terminal reaches only the campaign, which stops each trainer once
-    return subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def summarise(run_dir: Path, target: float) -> dict[str, object]:
@@ -116,19 +75,10 @@ def main() -> None:
     args = ap.parse_args()
     todo = [(p, s, run_dir_for(args.run_root, args.env, p, s)) for p in args.presets for s in args.seeds]
     console = Console()
-    if not args.report_only:
-        running: list[tuple[subprocess.Popen[bytes], Path]] = []
-        queue = [t for t in todo if not finished(t[2], args.max_env_steps)]
-        while queue or running:
-            while queue and len(running) < args.jobs:
-                p, s, rd = queue.pop(0)
-                console.print(f"start {rd.name}")
-                running.append((launch(rd, args.env, p, s, args.max_env_steps, args.extra, args.eval_episodes), rd))
-            for proc, rd in list(running):
-                if proc.poll() is not None:
-                    console.print(f"{rd.name} exited {proc.returncode}")
-                    running.remove((proc, rd))
-            time.sleep(5)
+    if not args.report_only:  # resumes, skips finished runs; SIGTERM / Ctrl-C stop every trainer with a checkpoint
+        run_all([{"dir": str(rd.relative_to(args.run_root)), "env": args.env, "preset": p, "seed": s,
+                  "steps": args.max_env_steps, "args": list(args.extra), "eval_episodes": args.eval_episodes}
+                 for p, s, rd in todo], args.run_root, args.jobs, console)
     name = args.name or f"learn_{args.env.split('/')[-1]}"
     out = ROOT / "bench" / "results"
     out.mkdir(parents=True, exist_ok=True)

@@ -15,11 +15,12 @@ import pytest
 import yaml
 from rich.console import Console
 
-from bench import campaign
-from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, pending, progress_of, report, select_entries
-from bench.learn import finished, summarise
+from bench import runner
+from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, report, select_entries
+from bench.learn import summarise
+from bench.runner import finished, pending, progress_of
 from lesc_core.config import resolve_config
-from services.runio import run_dir_busy, write_config
+from services.runio import run_dir_busy, run_dir_holder, write_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -169,8 +170,8 @@ def test_the_campaign_reads_its_plan_again_when_a_slot_frees(tmp_path: Path, mon
             _plan_file(plan_path, ["ab/x/a", "ab/x/b"])
         return subprocess.Popen([sys.executable, "-c", "pass"])
 
-    monkeypatch.setattr(campaign, "launch", fake_launch)
-    campaign.run_all(load_plan(plan_path), tmp_path / "root", 1, Console(quiet=True),
+    monkeypatch.setattr(runner, "launch", fake_launch)
+    runner.run_all(load_plan(plan_path), tmp_path / "root", 1, Console(quiet=True),
                      reload=lambda: load_plan(plan_path), poll_s=0.05)
     assert launched == ["a", "b"]
 
@@ -208,16 +209,16 @@ def test_a_run_dir_held_by_a_trainer_fills_a_slot_until_released(tmp_path: Path,
                                "    print('held', flush=True); time.sleep(1.5)", str(root / "ab/x/a")],
                               cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
-    assert campaign.run_dir_holder(root / "ab/x/a") == holder.pid
+    assert run_dir_holder(root / "ab/x/a") == holder.pid
     launched: list[tuple[str, bool]] = []
 
     def fake_launch(run_dir: Path, *_args: object, **_kw: object) -> subprocess.Popen[bytes]:
         launched.append((run_dir.name, run_dir_busy(root / "ab/x/a")))
         return subprocess.Popen([sys.executable, "-c", "pass"])
 
-    monkeypatch.setattr(campaign, "launch", fake_launch)
-    campaign.run_all(load_plan(plan_path), root, 1, Console(quiet=True), reload=lambda: load_plan(plan_path),
+    monkeypatch.setattr(runner, "launch", fake_launch)
+    runner.run_all(load_plan(plan_path), root, 1, Console(quiet=True), reload=lambda: load_plan(plan_path),
                      poll_s=0.05)
     assert launched == [("b", False)]  # `a` was not started a second time, `b` only once `a` was released
     holder.wait(10)
-    assert campaign.run_dir_holder(root / "ab/x/a") is None
+    assert run_dir_holder(root / "ab/x/a") is None
