@@ -10,7 +10,8 @@ or unfinished) or ``not met`` (finished and failing), with the figures either wa
 
 - **point**: on each seed, eval success ≥ 0.9 at the budget, and no evaluation below 0.5 once the seed has
   first reached 0.8;
-- **ant_u**: the mean over the seeds reaches 0.8 at some evaluation step by the budget (1M);
+- **ant_u**: the mean over the seeds reaches 0.8 at some evaluation step by the budget (1M), each seed run to
+  that budget;
 - **ablations**: `lesc` above each ablation, comparing mean eval success over the evaluation steps that both
   runs have, once each ablation has reached its budget.
 """
@@ -81,7 +82,8 @@ def mean_curve_target(entries: list[dict[str, Any]], evals: dict[str, Evals], su
     mean = [(s, sum(c[s] for c in curves) / len(curves)) for s in common if s <= budget]
     reached = next((s for s, v in mean if v >= success), None)
     finals = [at_budget(sorted(c.items()), int(e["steps"])) for c, e in zip(curves, entries, strict=True)]
-    state = "met" if reached is not None else "not met" if all(f is not None for f in finals) else "open"
+    finished = all(f is not None for f in finals)  # like every target: met only once each seed has its budget
+    state = "open" if not finished else "met" if reached is not None else "not met"
     return {"state": state, "seeds": [e["seed"] for e in entries], "mean_first_at": reached,
             "mean_at_last_common": mean[-1] if mean else None, "at_budget": finals}
 

@@ -41,6 +41,10 @@ def test_ant_takes_the_mean_over_seeds_at_common_steps(tmp_path: Path) -> None:
                           "a/s2": [(500, 0.0), (1000, 0.5)]})
     found = check(plan, tmp_path)["ant_u"]
     assert found["state"] == "met" and found["mean_first_at"] == 1000  # (1 + 1 + 0.5) / 3 ≥ 0.8 only at 1000
+    _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 1.0), (1000, 1.0)],
+                          "a/s2": [(500, 1.0)]})
+    found = check(plan, tmp_path)["ant_u"]
+    assert found["state"] == "open" and found["mean_first_at"] == 500  # reached, but s2 has not run to its budget
     _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 0.0), (1000, 0.0)],
                           "a/s2": [(500, 0.0), (1000, 0.5)]})
     assert check(plan, tmp_path)["ant_u"]["state"] == "not met"
