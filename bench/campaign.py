@@ -178,7 +178,8 @@ def main() -> None:
             return select_entries(whole, args.only) if args.only else whole
 
         run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload)
-        plan, full_plan = reload(), load_plan(args.plan)
+        full_plan = load_plan(args.plan)  # the plan as it is now, for the report
+        plan = select_entries(full_plan, args.only) if args.only else full_plan
     report(plan, args.root, console, full_plan=full_plan)
 
 

@@ -108,19 +108,18 @@ class Adopted:
             self.returncode = 0  # its exit status is its own parent's to read
         return self.returncode
 
-    def terminate(self) -> None:
+    def _send(self, sig: signal.Signals) -> None:
         if self.pid is not None:
             try:
-                os.kill(self.pid, signal.SIGTERM)
-            except ProcessLookupError:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:  # it exited meanwhile
                 pass
 
+    def terminate(self) -> None:
+        self._send(signal.SIGTERM)
+
     def kill(self) -> None:
-        if self.pid is not None:
-            try:
-                os.kill(self.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        self._send(signal.SIGKILL)
 
     def wait(self, timeout: float | None = None) -> int:
         deadline = time.monotonic() + (timeout if timeout is not None else float("inf"))
