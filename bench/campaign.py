@@ -13,9 +13,11 @@ keeps its run directory and resumes only when ``--only`` names its ``dir`` exact
 given up). ``resume_force: <reason>`` resumes
 an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
-``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``; a committed report is kept as it is while
-any run it was made from is missing under ``--root`` (a removed A/B arm), so a report never loses a run, and
-once every entry of its group is retired (the record of a closed question).
+``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``. A report never loses a run or an evaluation:
+a run the committed report holds evaluations of is carried over from it while ``--root`` has no run of that
+entry evaluated as far (its directory lost, or the run started again from zero), and a report whose runs are all
+carried, or whose lost runs it holds no evaluations of, is kept as it is. A committed report is also kept once
+every entry of its group is retired (the record of a closed question).
 
 The plan file is read again whenever a trainer slot frees, so an entry added or retired meanwhile counts
 without a restart. SIGTERM (or Ctrl-C) stops the campaign and its trainers as one command: each trainer gets
@@ -41,7 +43,7 @@ from bench.learn import summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from bench.runner import progress_of, run_all  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
-from services.plots import plot_curves  # noqa: E402
+from services.plots import EvalCurve, plot_curves  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"
@@ -76,6 +78,13 @@ def _has_eval(run_dir: Path) -> bool:
     return metrics.exists() and any("eval_success_rate" in e for e in read_metrics(metrics))
 
 
+def _last_eval(run_dir: Path) -> int:
+    """The step of the run's last evaluation under its directory (-1 without one)."""
+    metrics = run_dir / "metrics.jsonl"
+    steps = [int(e["env_steps"]) for e in read_metrics(metrics) if "eval_success_rate" in e] if metrics.exists() else []
+    return max(steps, default=-1)
+
+
 def missing_runs(report_json: Path, root: Path) -> list[str]:
     """The dirs a committed group report was made from that have no evaluation under ``root`` now."""
     if not report_json.exists():
@@ -84,10 +93,38 @@ def missing_runs(report_json: Path, root: Path) -> list[str]:
     return [e["dir"] for e in entries if not _has_eval(root / e["dir"])]
 
 
+def committed_records(report_json: Path) -> dict[str, dict[str, Any]]:
+    """``{dir: {"entry", "run", "phi_commits", "diagnostics"}}`` of a committed report, for every run it holds
+    evaluations of (older reports hold none: their runs cannot be carried)."""
+    if not report_json.exists():
+        return {}
+    rep = json.loads(report_json.read_text())
+    entries = {e["dir"]: e for e in rep.get("entries", [])}
+    return {r["dir"]: {"entry": entries[r["dir"]], "run": r, "phi_commits": rep.get("phi_commits", {}).get(r["dir"]),
+                       "diagnostics": rep.get("diagnostics", {}).get(r["dir"])}
+            for r in rep.get("runs", []) if r.get("dir") in entries and r.get("evals")}
+
+
+def carried(rows: list[dict[str, Any]], records: dict[str, dict[str, Any]], root: Path) -> set[str]:
+    """The dirs whose committed record the report keeps instead of the run under ``root``: a run whose directory
+    is gone, and a run started again that has not yet evaluated as far as the record did (a report never loses an
+    evaluation, so a restarted run replaces its record only once it is ahead)."""
+    return {r["dir"] for r in rows if r["dir"] in records
+            and _last_eval(root / r["dir"]) < max(int(s) for s, _ in records[r["dir"]]["run"]["evals"])}
+
+
+def _carried_curve(rec: dict[str, Any]) -> EvalCurve:
+    e, run = rec["entry"], rec["run"]
+    return EvalCurve.from_evals(e["env"], e["preset"], int(run.get("eval_episodes", e.get("eval_episodes", 50))),
+                                run["evals"], T=run.get("T"))
+
+
 def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
            full_plan: list[dict[str, Any]] | None = None) -> None:
     """Rewrite each group's report. An entry's ``compare: [dir, …]`` draws those runs of ``full_plan`` (the
-    whole campaign) in its group's report too: the control an ablation is measured against."""
+    whole campaign) in its group's report too: the control an ablation is measured against. A run the committed
+    report holds evaluations of but ``root`` does not (its directory gone, or started again and not yet as far)
+    is carried over from that report: its curve, summary, φ commits and diagnostics as committed."""
     out.mkdir(parents=True, exist_ok=True)
     by_dir = {r["dir"]: r for r in (full_plan or plan)}
     for group in dict.fromkeys(r["group"] for r in plan):
@@ -95,18 +132,25 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
         if (out / f"{group}.json").exists() and all(r.get("retired") for r in members):
             console.print(f"kept the committed {group} report: every run of it is retired")
             continue
-        rows = [r for r in members if _has_eval(root / r["dir"])]
-        if not rows:  # a run reported only once it has an evaluation
+        records = committed_records(out / f"{group}.json")
+        rows = [r for r in members if _has_eval(root / r["dir"]) or r["dir"] in records]
+        if not any(_has_eval(root / r["dir"]) for r in rows):  # a run reported only once it has an evaluation
             continue
         # the controls of the runs reported so far (an entry not yet run brings no control of its own)
         compared = [by_dir[d] for d in dict.fromkeys(d for r in rows for d in r.get("compare", []))]
-        rows += [r for r in compared if _has_eval(root / r["dir"]) and r not in rows]
-        gone = missing_runs(out / f"{group}.json", root)
-        if gone:
-            console.print(f"kept the committed {group} report: {len(gone)} of its runs are not under {root} "
-                          f"({', '.join(gone)})")
+        rows += [r for r in compared if (_has_eval(root / r["dir"]) or r["dir"] in records) and r not in rows]
+        gone = [d for d in missing_runs(out / f"{group}.json", root) if d not in records]
+        keep = carried(rows, records, root)
+        if gone or keep == {r["dir"] for r in rows}:
+            why = f"{len(gone)} of its runs are not under {root} ({', '.join(gone)})" if gone else \
+                "no run under the root has evaluated past it"
+            console.print(f"kept the committed {group} report: {why}")
             continue
-        dirs = [root / r["dir"] for r in rows]
+        if keep:
+            console.print(f"{group}: carried from the committed report: {', '.join(sorted(keep))}")
+        dirs = {r["dir"]: root / r["dir"] for r in rows if r["dir"] not in keep}
+        curves = [_carried_curve(records[r["dir"]]) if r["dir"] in keep else EvalCurve.from_run(dirs[r["dir"]])
+                  for r in rows]
         # seeds of one setting are averaged, one line per preset; the arms of an A/B whose arguments differ get a
         # line each, labelled by the run's folder (its seeds share it), or by its whole dir if folders mix
         setting = [(r["preset"], tuple(r.get("args", []))) for r in rows]
@@ -115,24 +159,29 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             labels = [Path(r["dir"]).parent.name for r in rows]
             if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
                 labels = [r["dir"] for r in rows]
-        plot_curves(dirs, out / f"{group}.png", out / f"{group}.csv", labels=labels)
-        plot_training_diagnostics(dirs, out / f"{group}_diag.png")
-        runs = []
-        for r, d in zip(rows, dirs, strict=True):
+        plot_curves(curves, out / f"{group}.png", out / f"{group}.csv", labels=labels)
+        plot_training_diagnostics(list(dirs.values()), out / f"{group}_diag.png")  # the runs under the root
+        runs, phi_commits, diagnostics = [], {}, {}
+        for r, c in zip(rows, curves, strict=True):
+            if r["dir"] in keep:
+                rec = records[r["dir"]]
+                runs.append({**rec["run"], "carried": "from the committed report: no run under the root as far"})
+                phi_commits[r["dir"]], diagnostics[r["dir"]] = rec["phi_commits"], rec["diagnostics"]
+                continue
+            d = dirs[r["dir"]]
             s = summarise(d, 0.8)
             s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
                                                                  "outward_step", "subgoal_reached", "hl_action_norm")}
             s["state"] = progress_of(d, int(r["steps"]))[1]
-            runs.append({"dir": r["dir"], **s})
+            runs.append({"dir": r["dir"], **s, "eval_episodes": c.episodes, "T": c.T})
+            phi_commits[r["dir"]] = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
+                                                            "phi_scale_ratio")}
+                                     for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
+            diagnostics[r["dir"]] = summarize_diagnostics(d)
         (out / f"{group}.json").write_text(json.dumps({
             "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
             # keyed by the entry's dir: a run and its control often share a folder name (PointMaze-v0-s1)
-            "phi_commits": {r["dir"]: [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
-                                                                "phi_scale_ratio")}
-                                       for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
-                            for r, d in zip(rows, dirs, strict=True)},
-            "diagnostics": {r["dir"]: summarize_diagnostics(d) for r, d in zip(rows, dirs, strict=True)}},
-            indent=2, default=str))
+            "phi_commits": phi_commits, "diagnostics": diagnostics}, indent=2, default=str))
         console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
 
 

@@ -358,15 +358,18 @@ runs:
   # 300 episodes (--start_epoch 300) and has no pretraining; here the 200 pretraining episodes came first, so pi_h
   # first acted at 250k of the Point's 300k. hl_warmup_episodes=100 makes the total 300 episodes (150k steps) again.
   # Every run is the R28 run of its seed, draw for draw, until training episode 100 (150k steps).
-  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, explore.hl_warmup_episodes=100]}
-  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, explore.hl_warmup_episodes=100]}
-  - {group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R29, dir: ab/r29/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R28, args: [--set, eval.every=25000, --set, high.relabel=0.5,
                                                           --set, freeze.success=0.9, --set, freeze.window=2,
                                                           --set, explore.hl_warmup_episodes=100]}
@@ -374,14 +377,16 @@ runs:
   # R29 s2 evaluated 0.64 / 1.0 / 0.62 / 0.24 at 125k ... 200k: the window of 2 (mean 0.82 at 150k) missed the 1.0.
   # The fork resumes R29 s2's 150k checkpoint (taken after that evaluation) and freezes at the resume. R29 s0 never
   # evaluated 0.9 before 300k, so R32 s0 is R29 s0 step for step; R32 s1 would freeze at 225k (0.92), not 250k.
-  - {group: learn_PointMaze_R32_fork, dir: ab/r32-fork/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R32_fork, dir: ab/r32-fork/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R29, fork: forks/r29-PointMaze-v0-s2/ckpt-000150000,
      compare: [ab/r29/PointMaze-v0-s2],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}
   # R32 s1 from zero: R29 s1 step for step until its 0.92 at 225k, where the window of 1 freezes it (R29 s1 froze at
   # 250k). With R29 s0 (no evaluation reached 0.9 before 300k) and the s2 fork, the three Point seeds of R32.
-  - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s1, env: lesc/PointMaze-v0, preset: lesc, seed: 1,
      steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s1],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}
@@ -408,12 +413,14 @@ runs:
   # pretraining episodes lays the goal's arm on the start's without it (13.1 m along the maze from the goal, for the
   # 50 states phi puts nearest it) and not with it (1.2 m; bench/phi_fold.py). Seed 2 first: under R27 it never
   # left the fold (0.0 to 722.5k).
-  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s2, env: lesc/AntMaze-v0,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s2, env: lesc/AntMaze-v0,
      preset: lesc, seed: 2, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
-  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s0, env: lesc/AntMaze-v0,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s0, env: lesc/AntMaze-v0,
      preset: lesc, seed: 0, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
@@ -426,11 +433,13 @@ runs:
   # R32 s2 and s0 from zero (session 20): the fork above resumed R29 s2's 150k checkpoint, and s0 should repeat R29 s0
   # step for step (no evaluation of it reached 0.9 before 300k). These make R32 three runs from zero, and s0 checks
   # that a seeded serial run repeats across resumes. They wait behind the three Ant seeds, which the Ant target needs.
-  - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s2, env: lesc/PointMaze-v0, preset: lesc, seed: 2,
      steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s2],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}
-  - {group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
+  - {retired: "finished, results committed; run directory lost with ~/lesc-runs before session 21",
+     group: learn_PointMaze_R32, dir: ab/r32/PointMaze-v0-s0, env: lesc/PointMaze-v0, preset: lesc, seed: 0,
      steps: 300000, baseline: learn_PointMaze_R29, compare: [ab/r29/PointMaze-v0-s0],
      args: [--set, eval.every=25000, --set, high.relabel=0.5, --set, freeze.success=0.9, --set, freeze.window=1,
             --set, explore.hl_warmup_episodes=100]}

@@ -111,7 +111,8 @@ def ablation_target(entries: list[dict[str, Any]], evals: dict[str, Evals]) -> d
 def check(plan: list[dict[str, Any]], results: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, spec in TARGETS.items():
-        entries = [r for r in plan if r["group"] == spec["group"] and not r.get("retired")]
+        # a retired entry still counts: retired means "never started again", its results stay in the report
+        entries = [r for r in plan if r["group"] == spec["group"] and not r.get("parked")]
         evals = report_evals(results, spec["group"])
         if name == "point":
             res = point_target(entries, evals, spec["success"], spec["first"], spec["floor"])

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv as csv_mod
 from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,7 +36,9 @@ from services.runio import find_checkpoint, load_checkpoint, read_metrics, read_
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["CurveRow", "curve_rows", "load_eval_curve", "plot_curves", "plot_measures", "planner_from_checkpoint"]
+__all__ = [
+    "CurveRow", "EvalCurve", "curve_rows", "load_eval_curve", "plot_curves", "plot_measures", "planner_from_checkpoint",
+]
 
 CurveRow = dict[str, Any]
 """One CSV row: env, preset, env_steps, mean, ci_low, ci_high, n_runs."""
@@ -42,6 +46,38 @@ CSV_COLUMNS = ("env", "preset", "env_steps", "mean", "ci_low", "ci_high", "n_run
 
 
 # ---------------------------------------------------------------------------------------- curves
+@dataclass(frozen=True)
+class EvalCurve:
+    """One run's evaluation curve and the facts a figure's title needs.
+
+    ``steps`` (n,) int64 sorted, one entry per evaluated step; ``success`` (n,) float64 in [0, 1]. Built from a run
+    directory (:meth:`from_run`) or from the record a committed report keeps of a run whose directory is gone."""
+
+    env: str
+    preset: str
+    T: int
+    episodes: int
+    steps: np.ndarray
+    success: np.ndarray
+
+    @classmethod
+    def from_run(cls, run_dir: Path) -> EvalCurve:
+        cfg, steps, sr = load_eval_curve(run_dir)
+        return cls(env=cfg.env, preset=cfg.preset, T=int(cfg.env_kwargs.get("max_episode_steps", env_spec(cfg.env).T)),
+                   episodes=cfg.eval.episodes, steps=steps, success=sr)
+
+    @classmethod
+    def from_evals(cls, env: str, preset: str, episodes: int, evals: list[tuple[int, float]],
+                   T: int | None = None) -> EvalCurve:
+        """From ``[(env_steps, success), …]``; a step listed twice keeps its last value, as in a run directory."""
+        if not evals:
+            raise ValueError(f"{env} {preset}: no evaluations")
+        by_step = {int(s): float(v) for s, v in evals}
+        steps = np.array(sorted(by_step), dtype=np.int64)
+        return cls(env=env, preset=preset, T=env_spec(env).T if T is None else int(T), episodes=int(episodes),
+                   steps=steps, success=np.array([by_step[int(s)] for s in steps], dtype=np.float64))
+
+
 def load_eval_curve(run_dir: Path) -> tuple[RunConfig, np.ndarray, np.ndarray]:
     """(config, env_steps, success_rate) of one run's evaluator lines, sorted by steps.
 
@@ -87,24 +123,23 @@ def _group_stats(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarra
     return grid, mean, lo, hi, n
 
 
-def curve_rows(run_dirs: list[Path], labels: list[str] | None = None
+def curve_rows(run_dirs: Sequence[Path | EvalCurve], labels: list[str] | None = None
                ) -> tuple[list[CurveRow], dict[str, dict[str, Any]]]:
     """CSV rows for every (env, preset) group, and per env the title facts (r_succ, T, eval episodes).
-    ``labels`` (one per run) groups by label instead of preset: the arms of an A/B that share a preset; the rows'
-    ``preset`` field then holds the label."""
+    Each run is a run directory or an :class:`EvalCurve`. ``labels`` (one per run) groups by label instead of
+    preset: the arms of an A/B that share a preset; the rows' ``preset`` field then holds the label."""
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} runs")
     if not run_dirs:
         raise ValueError("plot_curves needs at least one run directory")
     groups: OrderedDict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = OrderedDict()
     env_info: dict[str, dict[str, Any]] = {}
-    for i, rd in enumerate(run_dirs):
-        cfg, steps, sr = load_eval_curve(rd)
-        groups.setdefault((cfg.env, labels[i] if labels else cfg.preset), []).append((steps, sr))
-        spec = env_spec(cfg.env)
-        info = env_info.setdefault(cfg.env, {"r_succ": spec.success_radius, "T": set(), "episodes": set()})
-        info["T"].add(int(cfg.env_kwargs.get("max_episode_steps", spec.T)))
-        info["episodes"].add(cfg.eval.episodes)
+    for i, run in enumerate(run_dirs):
+        c = run if isinstance(run, EvalCurve) else EvalCurve.from_run(Path(run))
+        groups.setdefault((c.env, labels[i] if labels else c.preset), []).append((c.steps, c.success))
+        info = env_info.setdefault(c.env, {"r_succ": env_spec(c.env).success_radius, "T": set(), "episodes": set()})
+        info["T"].add(c.T)
+        info["episodes"].add(c.episodes)
     rows: list[CurveRow] = []
     for (env, preset), curves in groups.items():
         grid, mean, lo, hi, n = _group_stats(curves)
@@ -113,12 +148,13 @@ def curve_rows(run_dirs: list[Path], labels: list[str] | None = None
     return rows, env_info
 
 
-def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None, labels: list[str] | None = None) -> None:
+def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | None = None,
+                labels: list[str] | None = None) -> None:
     """Eval success rate vs env steps: one subplot per env, one line per preset (mean over seeds)
     with a shaded 95 % t-interval (n ≥ 2; drawn clipped to [0, 1], written unclipped to ``csv``).
 
     Args:
-        run_dirs: run directories (any mix of envs, presets and seeds).
+        run_dirs: run directories or :class:`EvalCurve` s (any mix of envs, presets and seeds).
         output: the PNG to write.
         csv: optional CSV with columns env, preset, env_steps, mean, ci_low, ci_high, n_runs.
         labels: optional, one per run: one line per label instead of per preset (see :func:`curve_rows`).
@@ -126,7 +162,7 @@ def plot_curves(run_dirs: list[Path], output: Path, csv: Path | None = None, lab
         ValueError: a run without evaluator lines (naming the run), or no runs.
         FileNotFoundError: a directory that is not a run directory.
     """
-    rows, env_info = curve_rows([Path(p) for p in run_dirs], labels)
+    rows, env_info = curve_rows(run_dirs, labels)
     envs = list(env_info)
     fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
     for ax, env in zip(axes[0], envs, strict=True):

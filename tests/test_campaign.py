@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -100,6 +101,38 @@ def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -
     retired = [{**plan[0], "retired": "closed"}]  # every run there, but the group's question is closed
     report(retired, root, Console(quiet=True), out=out)
     assert not (out / "g.png").exists()
+
+
+def _evaluated_run(run_dir: Path, evals: list[tuple[int, float]], preset: str = "lesc") -> None:
+    write_config(run_dir, resolve_config({}, [], env="lesc/PointMaze-v0", preset=preset, seed=0))
+    rows = [{"time": float(s), "role": "evaluator", "env_steps": s, "eval_success_rate": v} for s, v in evals]
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in rows))
+
+
+def test_a_lost_run_is_carried_and_a_restarted_one_replaces_its_record_once_ahead(tmp_path: Path) -> None:
+    """Seed 0's directory is lost and seed 1 starts again from zero: the report keeps both committed records
+    until seed 1 has evaluated past its own, then draws seed 1 from its directory and seed 0 as committed."""
+    root, out = tmp_path / "runs", tmp_path / "results"
+    plan = [{"group": "g", "dir": f"ab/s{s}", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": s, "steps": 3000}
+            for s in (0, 1)]
+    for r, ev in zip(plan, ([(1000, 0.2), (2000, 0.6)], [(1000, 0.0), (2000, 0.4)]), strict=True):
+        _evaluated_run(root / r["dir"], ev)
+    report(plan, root, Console(quiet=True), out=out)
+    shutil.rmtree(root / "ab")  # the root is lost; seed 1 starts again
+    _evaluated_run(root / "ab/s1", [(1000, 0.0)])
+    committed = (out / "g.json").read_text()
+    report(plan, root, Console(quiet=True), out=out)
+    assert (out / "g.json").read_text() == committed  # seed 1 is behind its record: nothing to draw anew
+    _evaluated_run(root / "ab/s1", [(1000, 0.0), (2000, 0.4), (3000, 1.0)])
+    report(plan, root, Console(quiet=True), out=out)
+    rep = json.loads((out / "g.json").read_text())
+    assert [r["dir"] for r in rep["runs"]] == ["ab/s0", "ab/s1"]
+    assert "carried" in rep["runs"][0] and "carried" not in rep["runs"][1]
+    assert rep["runs"][1]["evals"][-1] == [3000, 1.0] and rep["runs"][1]["eval_episodes"] == 10
+    mean = {int(r["env_steps"]): (float(r["mean"]), int(r["n_runs"])) for r in csv.DictReader((out / "g.csv").open())}
+    assert mean == {1000: (0.1, 2), 2000: (0.5, 2), 3000: (1.0, 1)}
+    report(plan, root, Console(quiet=True), out=out)  # carried again from the report just written
+    assert json.loads((out / "g.json").read_text())["runs"] == rep["runs"]
 
 
 def test_an_ablation_report_draws_its_control_as_a_preset_line(tmp_path: Path) -> None:

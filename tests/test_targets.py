@@ -37,10 +37,12 @@ def test_point_needs_every_seed_finished_and_no_dip_after_its_first_high(tmp_pat
 def test_ant_takes_the_mean_over_seeds_at_common_steps(tmp_path: Path) -> None:
     g = "learn_AntMaze_R31"
     plan = [_entry(g, f"a/s{s}", s, 1000) for s in range(3)]
+    plan[0]["retired"] = "finished, run directory lost"  # a retired seed still counts: its results are committed
     _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 1.0), (1000, 1.0)],
                           "a/s2": [(500, 0.0), (1000, 0.5)]})
     found = check(plan, tmp_path)["ant_u"]
     assert found["state"] == "met" and found["mean_first_at"] == 1000  # (1 + 1 + 0.5) / 3 ≥ 0.8 only at 1000
+    assert found["seeds"] == [0, 1, 2]
     _report(tmp_path, g, {"a/s0": [(500, 1.0), (1000, 1.0)], "a/s1": [(500, 1.0), (1000, 1.0)],
                           "a/s2": [(500, 1.0)]})
     found = check(plan, tmp_path)["ant_u"]
@@ -67,10 +69,10 @@ def test_an_ablation_counts_once_it_reached_its_budget(tmp_path: Path) -> None:
     assert found["state"] == "not met" and found["ablations"][1]["ablation_mean"] == pytest.approx(0.775)
 
 
-def test_each_target_names_a_live_group_of_the_committed_plan() -> None:
+def test_each_target_names_a_group_of_the_committed_plan() -> None:
     from bench.campaign import DEFAULT_PLAN, load_plan
     from bench.targets import TARGETS
 
     plan = load_plan(DEFAULT_PLAN)
     for name, spec in TARGETS.items():
-        assert any(r["group"] == spec["group"] and not r.get("retired") for r in plan), name
+        assert any(r["group"] == spec["group"] and not r.get("parked") for r in plan), name
