@@ -13,7 +13,8 @@ keeps its run directory and resumes only when ``--only`` names its ``dir`` exact
 given up). ``resume_force: <reason>`` resumes
 an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
-``bench/results/<group>.{png,csv,json}`` and ``<group>_diag.png``. A report never loses a run or an evaluation:
+``bench/results/<group>.{png,csv,json}``, ``<group>_diag.png`` and ``<group>_series.json`` (the figure's
+diagnostic series, thinned). A report never loses a run or an evaluation:
 a run the committed report holds evaluations of is carried over from it while ``--root`` has no run of that
 entry evaluated as far (its directory lost, or the run started again from zero), and a report whose runs are all
 carried, or whose lost runs it holds no evaluations of, is kept as it is. A committed report is also kept once
@@ -42,7 +43,12 @@ sys.path.insert(0, str(ROOT))
 from bench.learn import summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from bench.runner import progress_of, run_all  # noqa: E402
-from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, value_at  # noqa: E402
+from services.diagnostics import (  # noqa: E402
+    RunDiagnostics,
+    plot_training_diagnostics,
+    summarize_diagnostics,
+    value_at,
+)
 from services.plots import EvalCurve, plot_curves  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
@@ -94,14 +100,17 @@ def missing_runs(report_json: Path, root: Path) -> list[str]:
 
 
 def committed_records(report_json: Path) -> dict[str, dict[str, Any]]:
-    """``{dir: {"entry", "run", "phi_commits", "diagnostics"}}`` of a committed report, for every run it holds
-    evaluations of (older reports hold none: their runs cannot be carried)."""
+    """``{dir: {"entry", "run", "phi_commits", "diagnostics", "series"}}`` of a committed report, for every run it
+    holds evaluations of (older reports hold none: their runs cannot be carried; reports before session 21 hold no
+    diagnostic ``series``: those runs' curves are carried, their diagnostics figure lines are not)."""
     if not report_json.exists():
         return {}
     rep = json.loads(report_json.read_text())
+    series_json = report_json.with_name(f"{report_json.stem}_series.json")
+    rep["series"] = json.loads(series_json.read_text()) if series_json.exists() else {}
     entries = {e["dir"]: e for e in rep.get("entries", [])}
-    return {r["dir"]: {"entry": entries[r["dir"]], "run": r, "phi_commits": rep.get("phi_commits", {}).get(r["dir"]),
-                       "diagnostics": rep.get("diagnostics", {}).get(r["dir"])}
+    return {r["dir"]: {"entry": entries[r["dir"]], "run": r,
+                       **{k: rep.get(k, {}).get(r["dir"]) for k in ("phi_commits", "diagnostics", "series")}}
             for r in rep.get("runs", []) if r.get("dir") in entries and r.get("evals")}
 
 
@@ -160,15 +169,17 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
                 labels = [r["dir"] for r in rows]
         plot_curves(curves, out / f"{group}.png", out / f"{group}.csv", labels=labels)
-        plot_training_diagnostics(list(dirs.values()), out / f"{group}_diag.png")  # the runs under the root
-        runs, phi_commits, diagnostics = [], {}, {}
+        runs, phi_commits, diagnostics, series = [], {}, {}, {}
         for r, c in zip(rows, curves, strict=True):
             if r["dir"] in keep:
                 rec = records[r["dir"]]
                 runs.append({**rec["run"], "carried": "from the committed report: no run under the root as far"})
                 phi_commits[r["dir"]], diagnostics[r["dir"]] = rec["phi_commits"], rec["diagnostics"]
+                if rec["series"]:
+                    series[r["dir"]] = rec["series"]
                 continue
             d = dirs[r["dir"]]
+            series[r["dir"]] = RunDiagnostics.from_run(d, label=r["dir"]).to_json()
             s = summarise(d, 0.8)
             s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
                                                                  "outward_step", "subgoal_reached", "hl_action_norm")}
@@ -182,7 +193,14 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
             # keyed by the entry's dir: a run and its control often share a folder name (PointMaze-v0-s1)
             "phi_commits": phi_commits, "diagnostics": diagnostics}, indent=2, default=str))
-        console.print(f"wrote {out / group}.{{png,csv,json}} and {group}_diag.png")
+        # what the diagnostics figure draws, thinned, so a lost run's lines can be drawn again (one line, a few kB
+        # per run)
+        (out / f"{group}_series.json").write_text(json.dumps(series, separators=(",", ":")) + "\n")
+        undrawn = [r["dir"] for r in rows if r["dir"] not in series]
+        plot_training_diagnostics([RunDiagnostics.from_json(series[r["dir"]]) for r in rows if r["dir"] in series],
+                                  out / f"{group}_diag.png", note=f"not drawn (run directory lost; the committed "
+                                  f"report kept no series): {', '.join(undrawn)}" if undrawn else None)
+        console.print(f"wrote {out / group}.{{png,csv,json}}, {group}_diag.png and {group}_series.json")
 
 
 def status_table(plan: list[dict[str, Any]], root: Path) -> Table:

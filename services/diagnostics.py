@@ -19,6 +19,8 @@ training episodes that logged them:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +34,7 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from services.runio import read_metrics  # noqa: E402
 
-__all__ = ["FIELDS", "commit_diagnostics", "plot_training_diagnostics", "summarize_diagnostics",
+__all__ = ["FIELDS", "RunDiagnostics", "commit_diagnostics", "plot_training_diagnostics", "summarize_diagnostics",
            "training_diagnostics"]
 
 FIELDS = ("success", "max_travel", "maze_progress", "subgoal_dist_start", "subgoal_dist_end", "subgoal_reached",
@@ -109,14 +111,52 @@ PANELS = (
 )
 
 
-def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[str] | None = None,
-                              window: int = 50) -> None:
-    """Write the nine-panel diagnostics figure (see the module docstring) for ``run_dirs``."""
-    labels = labels or [Path(d).parent.name + "/" + Path(d).name for d in run_dirs]
+@dataclass(frozen=True)
+class RunDiagnostics:
+    """What the diagnostics figure draws of one run: per field of :data:`FIELDS` (env steps (n,), rolling mean
+    (n,)), and the φ commits (``env_steps`` and :data:`COMMIT_FIELDS`, (m,) each). Built from a run directory or
+    from the thinned series a report keeps (:meth:`to_json` / :meth:`from_json`), so a figure can be drawn again
+    once the run directory is gone."""
+
+    label: str
+    train: dict[str, tuple[np.ndarray, np.ndarray]]
+    commits: dict[str, np.ndarray]
+
+    @classmethod
+    def from_run(cls, run_dir: Path, label: str | None = None, window: int = 50) -> RunDiagnostics:
+        d = Path(run_dir)
+        return cls(label or f"{d.parent.name}/{d.name}", training_diagnostics(d, window), commit_diagnostics(d))
+
+    def to_json(self, points: int = 250) -> dict[str, Any]:
+        """The series thinned to at most ``points`` per field (every k-th of the rolling mean, and the last),
+        rounded to 4 significant digits: a few kB per run."""
+        def thin(x: np.ndarray, y: np.ndarray) -> list[list[float]]:
+            keep = np.unique(np.r_[np.arange(0, len(x), max(1, -(-len(x) // points))), len(x) - 1]) if len(x) else []
+            return [[int(x[i]), float(f"{y[i]:.4g}")] for i in keep]
+        return {"label": self.label, "train": {f: thin(*xy) for f, xy in self.train.items()},
+                "commits": {k: [int(v) if k == "env_steps" else float(f"{v:.6g}") for v in a]
+                            for k, a in self.commits.items()}}
+
+    @classmethod
+    def from_json(cls, rec: dict[str, Any]) -> RunDiagnostics:
+        def series(pairs: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
+            a = np.array(pairs, float).reshape(-1, 2)
+            return a[:, 0], a[:, 1]
+        return cls(rec["label"], {f: series(rec["train"].get(f, [])) for f in FIELDS},
+                   {k: np.array(rec["commits"].get(k, []), float) for k in ("env_steps", *COMMIT_FIELDS)})
+
+
+def plot_training_diagnostics(run_dirs: Sequence[Path | RunDiagnostics], output: Path,
+                              labels: list[str] | None = None, window: int = 50, note: str | None = None) -> None:
+    """Write the nine-panel diagnostics figure (see the module docstring): one line per run directory or
+    :class:`RunDiagnostics`; ``note`` is printed under the figure (e.g. runs it cannot draw)."""
+    if labels is not None and len(labels) != len(run_dirs):
+        raise ValueError(f"{len(labels)} labels for {len(run_dirs)} runs")
+    runs = [r if isinstance(r, RunDiagnostics) else RunDiagnostics.from_run(Path(r), None, window) for r in run_dirs]
     fig, grid = plt.subplots(3, 3, figsize=(18, 12))
     axes = dict(zip([key for key, _ in PANELS], grid.ravel(), strict=True))
-    for d, label in zip(run_dirs, labels, strict=True):
-        diag = training_diagnostics(Path(d), window)
+    for k, run in enumerate(runs):
+        diag, commits, label = run.train, run.commits, labels[k] if labels else run.label
         (line,) = axes["success"].plot(*diag["success"], label=label)
         color = line.get_color()
         for key in ("max_travel", "subgoal_reached", "path_found", "alpha", "outward_step", "hl_action_norm"):
@@ -124,7 +164,6 @@ def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[s
         axes["max_travel"].plot(*diag["maze_progress"], color=color, linestyle="--", linewidth=0.8)
         axes["subgoal_dist"].plot(*diag["subgoal_dist_start"], color=color, linestyle="--", linewidth=0.8)
         axes["subgoal_dist"].plot(*diag["subgoal_dist_end"], color=color)
-        commits = commit_diagnostics(Path(d))
         axes["commits"].plot(commits["env_steps"], commits["phi_rms_move_rel"], "o", color=color)
         axes["commits"].plot(commits["env_steps"], commits["phi_scale_ratio"], "x", color=color)
     for ax in axes.values():  # e.g. ‖a‖ of π_h when the planner makes every decision (explore.p_fixed = 1)
@@ -141,7 +180,9 @@ def plot_training_diagnostics(run_dirs: list[Path], output: Path, labels: list[s
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1e3:.0f}k"))
         ax.grid(True, linewidth=0.3, alpha=0.5)
     axes["success"].legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.03, 1, 1) if note else None)
+    if note:
+        fig.text(0.01, 0.01, note, fontsize=9)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=90)

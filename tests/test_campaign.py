@@ -106,6 +106,8 @@ def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -
 def _evaluated_run(run_dir: Path, evals: list[tuple[int, float]], preset: str = "lesc") -> None:
     write_config(run_dir, resolve_config({}, [], env="lesc/PointMaze-v0", preset=preset, seed=0))
     rows = [{"time": float(s), "role": "evaluator", "env_steps": s, "eval_success_rate": v} for s, v in evals]
+    rows += [{"time": float(s), "role": "actor", "kind": "train", "env_steps": s, "success": float(v > 0.3),
+              "max_travel": 10 * v} for s, v in evals]  # one training episode per evaluation
     (run_dir / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in rows))
 
 
@@ -118,6 +120,8 @@ def test_a_lost_run_is_carried_and_a_restarted_one_replaces_its_record_once_ahea
     for r, ev in zip(plan, ([(1000, 0.2), (2000, 0.6)], [(1000, 0.0), (2000, 0.4)]), strict=True):
         _evaluated_run(root / r["dir"], ev)
     report(plan, root, Console(quiet=True), out=out)
+    series = json.loads((out / "g_series.json").read_text())
+    assert series["ab/s0"]["train"]["max_travel"] == [[1000, 2.0], [2000, 4.0]]  # rolling means over 50 episodes
     shutil.rmtree(root / "ab")  # the root is lost; seed 1 starts again
     _evaluated_run(root / "ab/s1", [(1000, 0.0)])
     committed = (out / "g.json").read_text()
@@ -131,6 +135,8 @@ def test_a_lost_run_is_carried_and_a_restarted_one_replaces_its_record_once_ahea
     assert rep["runs"][1]["evals"][-1] == [3000, 1.0] and rep["runs"][1]["eval_episodes"] == 10
     mean = {int(r["env_steps"]): (float(r["mean"]), int(r["n_runs"])) for r in csv.DictReader((out / "g.csv").open())}
     assert mean == {1000: (0.1, 2), 2000: (0.5, 2), 3000: (1.0, 1)}
+    assert json.loads((out / "g_series.json").read_text())["ab/s0"] == series["ab/s0"]  # its figure lines too
+    assert (out / "g_diag.png").exists()
     report(plan, root, Console(quiet=True), out=out)  # carried again from the report just written
     assert json.loads((out / "g.json").read_text())["runs"] == rep["runs"]
 

@@ -159,3 +159,23 @@ def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
     png = tmp_path / "diag.png"
     plot_training_diagnostics([runs["s1"], runs["s2"]], png)
     _png(png)
+
+
+def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(runs: dict[str, Path],
+                                                                              tmp_path: Path) -> None:
+    """A report keeps a run's diagnostics as thinned JSON series; they draw the run again without its directory."""
+    import json
+
+    from services.diagnostics import RunDiagnostics, plot_training_diagnostics
+
+    full = RunDiagnostics.from_run(runs["s1"])
+    rec = json.loads(json.dumps(full.to_json(points=3)))
+    back = RunDiagnostics.from_json(rec)
+    x, y = full.train["max_travel"]
+    bx, by = back.train["max_travel"]
+    assert len(bx) <= 4 and bx[0] == x[0] and bx[-1] == x[-1]  # every k-th point and the last
+    assert by[-1] == pytest.approx(y[-1], rel=1e-3)
+    assert np.array_equal(back.commits["env_steps"], full.commits["env_steps"])
+    png = tmp_path / "diag.png"
+    plot_training_diagnostics([back, runs["s2"]], png, note="not drawn: ab/lost")
+    _png(png)
