@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.learn import summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
-from bench.runner import progress_of, run_all  # noqa: E402
+from bench.runner import progress_of, recent_rate, run_all  # noqa: E402
 from services.diagnostics import (  # noqa: E402
     RunDiagnostics,
     plot_training_diagnostics,
@@ -205,17 +205,20 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
 
 def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
     table = Table(title=f"campaign in {root}")
-    for col in ("group", "dir", "steps", "budget", "state", "last eval"):
+    for col in ("group", "dir", "steps", "budget", "state", "last eval", "steps/s (30 min)", "to budget"):
         table.add_column(col)
     for r in plan:
         rd = root / r["dir"]
         steps, state = progress_of(rd, int(r["steps"]))
         for mark in ("retired", "parked"):
             state = f"{mark}: {r[mark]}" if r.get(mark) and state != "finished" else state
-        evals = [e["eval_success_rate"] for e in read_metrics(rd / "metrics.jsonl")
-                 if "eval_success_rate" in e] if (rd / "metrics.jsonl").exists() else []
+        rows = read_metrics(rd / "metrics.jsonl") if (rd / "metrics.jsonl").exists() else []
+        evals = [e["eval_success_rate"] for e in rows if "eval_success_rate" in e]
+        rate = recent_rate(rows) if state == "unfinished" else None
+        # at the recent rate; a run that freezes later runs faster, so this is an upper bound there
+        eta = f"{(int(r['steps']) - steps) / rate / 3600:.1f} h" if rate else "-"
         table.add_row(r["group"], r["dir"], f"{steps:,}", f"{int(r['steps']):,}", state,
-                      f"{evals[-1]:.2f}" if evals else "-")
+                      f"{evals[-1]:.2f}" if evals else "-", f"{rate:.0f}" if rate else "-", eta)
     return table
 
 

@@ -75,6 +75,19 @@ def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
     return steps, "finished" if done_at(rows, budget) else "unfinished"
 
 
+def recent_rate(rows: list[dict[str, Any]], window_s: float = 1800.0) -> float | None:
+    """Env steps per second over the last ``window_s`` seconds of wall time that the run logged (None with fewer
+    than two timed lines in that window, or none at all)."""
+    timed = [(float(r["time"]), int(r["env_steps"])) for r in rows if "time" in r and "env_steps" in r]
+    if not timed:
+        return None
+    t_end = timed[-1][0]
+    window = [(t, s) for t, s in timed if t >= t_end - window_s]
+    if len(window) < 2 or window[-1][0] <= window[0][0]:
+        return None
+    return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+
+
 def pending(plan: list[dict[str, Any]], root: Path, named: Sequence[str] = ()) -> list[dict[str, Any]]:
     """The entries a run would start or resume, in plan order: not retired, not parked unless ``named`` holds
     their exact ``dir``, not finished at their budget."""

@@ -261,3 +261,14 @@ def test_a_run_dir_held_by_a_trainer_fills_a_slot_until_released(tmp_path: Path,
     assert launched == [("b", False)]  # `a` was not started a second time, `b` only once `a` was released
     holder.wait(10)
     assert run_dir_holder(root / "ab/x/a") is None
+
+
+def test_the_recent_rate_reads_the_last_half_hour_of_the_run() -> None:
+    from bench.runner import recent_rate
+
+    rows = [{"time": 0.0, "env_steps": 0}, {"time": 1000.0, "env_steps": 100_000},  # fast pretraining
+            {"time": 2000.0, "env_steps": 150_000}, {"role": "learner", "event": "freeze"},
+            {"time": 2900.0, "env_steps": 195_000}]
+    assert recent_rate(rows) == pytest.approx((195_000 - 100_000) / 1900)
+    assert recent_rate(rows, window_s=900) == pytest.approx(45_000 / 900)
+    assert recent_rate(rows[:1]) is None and recent_rate([]) is None
