@@ -267,8 +267,8 @@ def test_the_recent_rate_reads_the_last_half_hour_of_the_run() -> None:
     from bench.runner import recent_rate
 
     rows = [{"time": 0.0, "env_steps": 0}, {"time": 1000.0, "env_steps": 100_000},  # fast pretraining
-            {"time": 2000.0, "env_steps": 150_000}, {"role": "learner", "event": "freeze"},
+            {"time": 2000.0, "env_steps": 120_000}, {"role": "learner", "event": "freeze"},
             {"time": 2900.0, "env_steps": 195_000}]
-    assert recent_rate(rows) == pytest.approx((195_000 - 100_000) / 1900)
-    assert recent_rate(rows, window_s=900) == pytest.approx(45_000 / 900)
+    assert recent_rate(rows) == pytest.approx((195_000 - 120_000) / 900)  # the lines of the last 1800 s
+    assert recent_rate(rows, window_s=2000) == pytest.approx((195_000 - 100_000) / 1900)
     assert recent_rate(rows[:1]) is None and recent_rate([]) is None
