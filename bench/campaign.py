@@ -128,6 +128,23 @@ def _carried_curve(rec: dict[str, Any]) -> EvalCurve:
                                 run["evals"], T=run.get("T"))
 
 
+CARRIED = "from the committed report: no run under the root as far"
+
+
+def run_record(entry: dict[str, Any], run_dir: Path, curve: EvalCurve) -> dict[str, Any]:
+    """One run's part of its group report, as :func:`committed_records` reads it back: the summary (``run``),
+    its φ commits, the diagnostics summary and the thinned diagnostic series."""
+    s = summarise(run_dir, 0.8)
+    s["at_250k"] = {f: value_at(run_dir, f, 250_000) for f in ("max_travel", "path_found", "alpha", "outward_step",
+                                                               "subgoal_reached", "hl_action_norm")}
+    s["state"] = progress_of(run_dir, int(entry["steps"]))[1]
+    commits = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")}
+               for e in read_metrics(run_dir / "metrics.jsonl") if e.get("event") == "phi_commit"]
+    return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T},
+            "phi_commits": commits, "diagnostics": summarize_diagnostics(run_dir),
+            "series": RunDiagnostics.from_run(run_dir, label=entry["dir"]).to_json()}
+
+
 def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
            full_plan: list[dict[str, Any]] | None = None) -> None:
     """Rewrite each group's report. An entry's ``compare: [dir, …]`` draws those runs of ``full_plan`` (the
@@ -169,32 +186,16 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
                 labels = [r["dir"] for r in rows]
         plot_curves(curves, out / f"{group}.png", out / f"{group}.csv", labels=labels)
-        runs, phi_commits, diagnostics, series = [], {}, {}, {}
-        for r, c in zip(rows, curves, strict=True):
-            if r["dir"] in keep:
-                rec = records[r["dir"]]
-                runs.append({**rec["run"], "carried": "from the committed report: no run under the root as far"})
-                phi_commits[r["dir"]], diagnostics[r["dir"]] = rec["phi_commits"], rec["diagnostics"]
-                if rec["series"]:
-                    series[r["dir"]] = rec["series"]
-                continue
-            d = dirs[r["dir"]]
-            series[r["dir"]] = RunDiagnostics.from_run(d, label=r["dir"]).to_json()
-            s = summarise(d, 0.8)
-            s["at_250k"] = {f: value_at(d, f, 250_000) for f in ("max_travel", "path_found", "alpha",
-                                                                 "outward_step", "subgoal_reached", "hl_action_norm")}
-            s["state"] = progress_of(d, int(r["steps"]))[1]
-            runs.append({"dir": r["dir"], **s, "eval_episodes": c.episodes, "T": c.T})
-            phi_commits[r["dir"]] = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel",
-                                                            "phi_scale_ratio")}
-                                     for e in read_metrics(d / "metrics.jsonl") if e.get("event") == "phi_commit"]
-            diagnostics[r["dir"]] = summarize_diagnostics(d)
+        recs = [{**records[r["dir"]], "run": {**records[r["dir"]]["run"], "carried": CARRIED}} if r["dir"] in keep
+                else run_record(r, dirs[r["dir"]], c) for r, c in zip(rows, curves, strict=True)]
         (out / f"{group}.json").write_text(json.dumps({
-            "group": group, "entries": rows, "machine": machine_info(), "runs": runs,
+            "group": group, "entries": rows, "machine": machine_info(), "runs": [x["run"] for x in recs],
             # keyed by the entry's dir: a run and its control often share a folder name (PointMaze-v0-s1)
-            "phi_commits": phi_commits, "diagnostics": diagnostics}, indent=2, default=str))
+            **{k: {r["dir"]: x[k] for r, x in zip(rows, recs, strict=True)} for k in ("phi_commits", "diagnostics")}},
+            indent=2, default=str))
         # what the diagnostics figure draws, thinned, so a lost run's lines can be drawn again (one line, a few kB
         # per run)
+        series = {r["dir"]: x["series"] for r, x in zip(rows, recs, strict=True) if x["series"]}
         (out / f"{group}_series.json").write_text(json.dumps(series, separators=(",", ":")) + "\n")
         undrawn = [r["dir"] for r in rows if r["dir"] not in series]
         plot_training_diagnostics([RunDiagnostics.from_json(series[r["dir"]]) for r in rows if r["dir"] in series],
