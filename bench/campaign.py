@@ -199,8 +199,8 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
         (out / f"{group}_series.json").write_text(json.dumps(series, separators=(",", ":")) + "\n")
         undrawn = [r["dir"] for r in rows if r["dir"] not in series]
         plot_training_diagnostics([RunDiagnostics.from_json(series[r["dir"]]) for r in rows if r["dir"] in series],
-                                  out / f"{group}_diag.png", note=f"not drawn (run directory lost; the committed "
-                                  f"report kept no series): {', '.join(undrawn)}" if undrawn else None)
+                                  out / f"{group}_diag.png", note=f"not drawn (carried from a committed report that "
+                                  f"kept no series): {', '.join(undrawn)}" if undrawn else None)
         console.print(f"wrote {out / group}.{{png,csv,json}}, {group}_diag.png and {group}_series.json")
 
 

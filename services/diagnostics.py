@@ -174,8 +174,8 @@ def plot_training_diagnostics(run_dirs: Sequence[Path | RunDiagnostics], output:
     axes["commits"].axhline(1.0, color="k", linewidth=0.5)
     for key, title in PANELS:
         ax = axes[key]
-        note = "" if key == "commits" else f"\n(rolling mean over {window} training episodes)"
-        ax.set_title(title + note, fontsize=9)
+        rolled = "" if key == "commits" else f"\n(rolling mean over {window} training episodes)"
+        ax.set_title(title + rolled, fontsize=9)
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1e3:.0f}k"))
         ax.grid(True, linewidth=0.3, alpha=0.5)

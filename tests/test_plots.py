@@ -161,12 +161,19 @@ def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
     _png(png)
 
 
-def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(runs: dict[str, Path],
-                                                                              tmp_path: Path) -> None:
+def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(
+        runs: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A report keeps a run's diagnostics as thinned JSON series; they draw the run again without its directory."""
     import json
 
+    from matplotlib.figure import Figure
+
     from services.diagnostics import RunDiagnostics, plot_training_diagnostics
+
+    texts: list[str] = []
+    figure_text = Figure.text
+    monkeypatch.setattr(Figure, "text", lambda self, x, y, s, *a, **k: texts.append(s) or figure_text(self, x, y, s,
+                                                                                                        *a, **k))
 
     full = RunDiagnostics.from_run(runs["s1"])
     rec = json.loads(json.dumps(full.to_json(points=3)))
@@ -179,3 +186,4 @@ def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(ru
     png = tmp_path / "diag.png"
     plot_training_diagnostics([back, runs["s2"]], png, note="not drawn: ab/lost")
     _png(png)
+    assert "not drawn: ab/lost" in texts  # the figure names the runs it cannot draw
