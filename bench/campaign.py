@@ -42,6 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.learn import summarise  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
+from bench.repeat_check import committed_report, compare_records, compare_run  # noqa: E402
 from bench.runner import progress_of, recent_rate, run_all  # noqa: E402
 from services.diagnostics import (  # noqa: E402
     RunDiagnostics,
@@ -109,9 +110,65 @@ def committed_records(report_json: Path) -> dict[str, dict[str, Any]]:
     series_json = report_json.with_name(f"{report_json.stem}_series.json")
     rep["series"] = json.loads(series_json.read_text()) if series_json.exists() else {}
     entries = {e["dir"]: e for e in rep.get("entries", [])}
-    return {r["dir"]: {"entry": entries[r["dir"]], "run": r,
+    return {r["dir"]: {"entry": entries[r["dir"]], "run": r, "earlier": rep.get("earlier_runs", {}).get(r["dir"], []),
                        **{k: rep.get(k, {}).get(r["dir"]) for k in ("phi_commits", "diagnostics", "series")}}
             for r in rep.get("runs", []) if r.get("dir") in entries and r.get("evals")}
+
+
+EARLIER = "an earlier run of this entry from zero (its directory lost), replaced once a later run evaluated further"
+
+
+def same_run(record: dict[str, Any], run_dir: Path) -> bool:
+    """Whether the run under ``run_dir`` is the committed record's run, continued: the same first metrics line
+    (``started``), or, for records older than that field, the same evaluations and φ commits at every step both
+    have (a run started again on another host draws other floats, so its φ commits differ by 150k)."""
+    started = record["run"].get("started")
+    if started is not None:
+        return started == read_metrics(run_dir / "metrics.jsonl")[0]["time"]
+    return compare_run(run_dir, record["run"]["evals"], record.get("phi_commits"))["repeats"]
+
+
+def earlier_runs(rows: list[dict[str, Any]], records: dict[str, dict[str, Any]], keep: set[str],
+                 root: Path) -> dict[str, list[dict[str, Any]]]:
+    """Each row's earlier runs: those its committed record keeps, plus the record itself when the run under
+    ``root`` replaces it and is another run. A run started again is another sample, so the report keeps it."""
+    out = {}
+    for r in rows:
+        rec = records.get(r["dir"])
+        if rec is None:
+            continue
+        earlier = list(rec["earlier"])
+        if r["dir"] not in keep and not same_run(rec, root / r["dir"]):
+            earlier.append({**{k: v for k, v in rec["run"].items() if k != "carried"}, "superseded": EARLIER})
+        if earlier:
+            out[r["dir"]] = earlier
+    return out
+
+
+def _earlier_label(entry: dict[str, Any], run: dict[str, Any]) -> str:
+    return f"{entry['preset']} s{entry['seed']}, an earlier run (evals to {int(run['evals'][-1][0]) // 1000}k)"
+
+
+def add_earlier_runs(report_json: Path, older: dict[str, Any]) -> list[str]:
+    """Adopt the runs of an older version of a report (``git show REV:…``) that its current records replaced
+    with another run of the same entry, as earlier runs: for reports written before earlier runs were kept.
+    Returns the dirs adopted; rewrites ``report_json`` only if there are any."""
+    rep = json.loads(report_json.read_text())
+    current = {r["dir"]: r for r in rep.get("runs", [])}
+    kept = rep.setdefault("earlier_runs", {})
+    adopted = []
+    for run in older.get("runs", []):
+        d, now = run.get("dir"), current.get(run.get("dir"))
+        if now is None or not run.get("evals") or any(e["evals"] == run["evals"] for e in kept.get(d, [])):
+            continue
+        same = compare_records(now["evals"], rep.get("phi_commits", {}).get(d), run["evals"],
+                               older.get("phi_commits", {}).get(d))
+        if not same["repeats"]:
+            kept.setdefault(d, []).append({**{k: v for k, v in run.items() if k != "carried"}, "superseded": EARLIER})
+            adopted.append(d)
+    if adopted:
+        report_json.write_text(json.dumps(rep, indent=2, default=str))
+    return adopted
 
 
 def carried(rows: list[dict[str, Any]], records: dict[str, dict[str, Any]], root: Path) -> set[str]:
@@ -140,9 +197,35 @@ def run_record(entry: dict[str, Any], run_dir: Path, curve: EvalCurve) -> dict[s
     s["state"] = progress_of(run_dir, int(entry["steps"]))[1]
     commits = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")}
                for e in read_metrics(run_dir / "metrics.jsonl") if e.get("event") == "phi_commit"]
-    return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T},
+    return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T,
+                                    "cpu": machine_info()["cpu"]},
             "phi_commits": commits, "diagnostics": summarize_diagnostics(run_dir),
             "series": RunDiagnostics.from_run(run_dir, label=entry["dir"]).to_json()}
+
+
+def draw_curves(rows: list[dict[str, Any]], curves: list[EvalCurve], earlier: dict[str, list[dict[str, Any]]],
+                stem: Path) -> None:
+    """``<stem>.png`` and ``.csv``: seeds of one setting are averaged, one line per preset; the arms of an A/B whose
+    arguments differ get a line each, labelled by the run's folder (its seeds share it), or by its whole dir if
+    folders mix. Earlier runs of an entry are dotted lines of their own."""
+    setting = [(r["preset"], tuple(r.get("args", []))) for r in rows]
+    labels = None
+    if len({args for _, args in setting}) > 1:
+        labels = [Path(r["dir"]).parent.name for r in rows]
+        if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
+            labels = [r["dir"] for r in rows]
+    plot_curves(curves, stem.with_suffix(".png"), stem.with_suffix(".csv"), labels=labels,
+                earlier=[(_earlier_label(r, e), _carried_curve({"entry": r, "run": e}))
+                         for r in rows for e in earlier.get(r["dir"], [])])
+
+
+def redraw_curves(report_json: Path) -> None:
+    """Draw a committed report's curves again from its records alone (after :func:`add_earlier_runs`)."""
+    rep = json.loads(report_json.read_text())
+    runs = {r["dir"]: r for r in rep["runs"]}
+    rows = [e for e in rep["entries"] if e["dir"] in runs]
+    draw_curves(rows, [_carried_curve({"entry": e, "run": runs[e["dir"]]}) for e in rows], rep.get("earlier_runs", {}),
+                report_json.with_suffix(""))
 
 
 def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
@@ -177,22 +260,15 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
         dirs = {r["dir"]: root / r["dir"] for r in rows if r["dir"] not in keep}
         curves = [_carried_curve(records[r["dir"]]) if r["dir"] in keep else EvalCurve.from_run(dirs[r["dir"]])
                   for r in rows]
-        # seeds of one setting are averaged, one line per preset; the arms of an A/B whose arguments differ get a
-        # line each, labelled by the run's folder (its seeds share it), or by its whole dir if folders mix
-        setting = [(r["preset"], tuple(r.get("args", []))) for r in rows]
-        labels = None
-        if len({args for _, args in setting}) > 1:
-            labels = [Path(r["dir"]).parent.name for r in rows]
-            if len(set(zip(labels, setting, strict=True))) != len(set(labels)):
-                labels = [r["dir"] for r in rows]
-        plot_curves(curves, out / f"{group}.png", out / f"{group}.csv", labels=labels)
+        earlier = earlier_runs(rows, records, keep, root)
+        draw_curves(rows, curves, earlier, out / group)
         recs = [{**records[r["dir"]], "run": {**records[r["dir"]]["run"], "carried": CARRIED}} if r["dir"] in keep
                 else run_record(r, dirs[r["dir"]], c) for r, c in zip(rows, curves, strict=True)]
         (out / f"{group}.json").write_text(json.dumps({
             "group": group, "entries": rows, "machine": machine_info(), "runs": [x["run"] for x in recs],
             # keyed by the entry's dir: a run and its control often share a folder name (PointMaze-v0-s1)
-            **{k: {r["dir"]: x[k] for r, x in zip(rows, recs, strict=True)} for k in ("phi_commits", "diagnostics")}},
-            indent=2, default=str))
+            **{k: {r["dir"]: x[k] for r, x in zip(rows, recs, strict=True)} for k in ("phi_commits", "diagnostics")},
+            "earlier_runs": earlier}, indent=2, default=str))
         # what the diagnostics figure draws, thinned, so a lost run's lines can be drawn again (one line, a few kB
         # per run)
         series = {r["dir"]: x["series"] for r, x in zip(rows, recs, strict=True) if x["series"]}
@@ -233,6 +309,8 @@ def main() -> None:
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--status", action="store_true")
     ap.add_argument("--all", action="store_true", help="--status: list retired entries too")
+    ap.add_argument("--earlier-from", metavar="REV", help="first adopt, as earlier runs, the records of each group's "
+                    "report as of git revision REV that a later run of the same entry replaced")
     args = ap.parse_args()
     full_plan = load_plan(args.plan)
     plan = select_entries(full_plan, args.only) if args.only else full_plan
@@ -251,6 +329,16 @@ def main() -> None:
         run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload)
         full_plan = load_plan(args.plan)  # the plan as it is now, for the report
         plan = select_entries(full_plan, args.only) if args.only else full_plan
+    if args.earlier_from:
+        for group in dict.fromkeys(r["group"] for r in plan):
+            report_json = ROOT / "bench" / "results" / f"{group}.json"
+            try:
+                older = committed_report(group, args.earlier_from)
+            except SystemExit:  # the group had no report at that revision
+                continue
+            if report_json.exists() and (dirs := add_earlier_runs(report_json, older)):
+                redraw_curves(report_json)
+                console.print(f"{group}: earlier runs adopted from {args.earlier_from}: {', '.join(dirs)}")
     report(plan, args.root, console, full_plan=full_plan)
 
 

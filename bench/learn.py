@@ -45,7 +45,8 @@ def summarise(run_dir: Path, target: float) -> dict[str, object]:
     alphas = [r["alpha"] for r in rows if "alpha" in r]
     reach_frac = [r["landmark_reachable"] for r in rows if "landmark_reachable" in r]
     return {
-        "run": run_dir.name, "final_success": evals[-1][1] if evals else None,
+        # the time of the first metrics line: a resumed run keeps it, a run started again from zero does not
+        "run": run_dir.name, "started": t0, "final_success": evals[-1][1] if evals else None,
         "best_success": max((v for _, v in evals), default=None), f"first_step_at_{target}": reach,
         "env_steps": rows[-1].get("env_steps"), "wall_s": t1 - t0,
         "env_steps_per_s": rows[-1].get("env_steps", 0) / max(t1 - t0, 1e-9), "learner_updates_per_s": ups,

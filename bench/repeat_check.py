@@ -50,25 +50,33 @@ def _same(a: float | None, b: float | None, rel: float) -> bool:
     return math.isclose(a, b, rel_tol=rel, abs_tol=0.0)
 
 
-def compare_run(run_dir: Path, evals: list[list[float]], phi_commits: list[dict[str, Any]] | None,
-                rel: float = 1e-9) -> dict[str, Any]:
-    """The run under ``run_dir`` against one committed record: counts compared and equal, and the first step where
-    an evaluation or a φ commit differs (None while they agree)."""
-    rows = read_metrics(run_dir / "metrics.jsonl")
-    live_evals = {int(r["env_steps"]): float(r["eval_success_rate"]) for r in rows if "eval_success_rate" in r}
-    old_evals = {int(s): float(v) for s, v in evals}
-    common = sorted(set(live_evals) & set(old_evals))
-    eval_diff = next((s for s in common if live_evals[s] != old_evals[s]), None)
-    live_phi = {int(r["env_steps"]): r for r in rows if r.get("event") == "phi_commit"}
-    old_phi = {int(r["env_steps"]): r for r in (phi_commits or [])}
-    phi_common = sorted(set(live_phi) & set(old_phi))
-    phi_diff = next((s for s in phi_common if not all(_same(live_phi[s].get(f), old_phi[s].get(f), rel)
+def compare_records(live_evals: list[list[float]], live_phi: list[dict[str, Any]] | None,
+                    evals: list[list[float]], phi_commits: list[dict[str, Any]] | None,
+                    rel: float = 1e-9) -> dict[str, Any]:
+    """Two records of one entry (``evals`` as ``[[step, success], …]``, φ commits as the reports keep them): counts
+    compared and equal, and the first step where an evaluation or a φ commit differs (None while they agree)."""
+    live_ev = {int(s): float(v) for s, v in live_evals}
+    old_ev = {int(s): float(v) for s, v in evals}
+    common = sorted(set(live_ev) & set(old_ev))
+    eval_diff = next((s for s in common if live_ev[s] != old_ev[s]), None)
+    live_ph = {int(r["env_steps"]): r for r in (live_phi or [])}
+    old_ph = {int(r["env_steps"]): r for r in (phi_commits or [])}
+    phi_common = sorted(set(live_ph) & set(old_ph))
+    phi_diff = next((s for s in phi_common if not all(_same(live_ph[s].get(f), old_ph[s].get(f), rel)
                                                       for f in PHI_FIELDS)), None)
     return {"evals_compared": len(common), "evals_up_to": common[-1] if common else None,
             "first_eval_difference": eval_diff,
-            "evals_equal": sum(live_evals[s] == old_evals[s] for s in common),
+            "evals_equal": sum(live_ev[s] == old_ev[s] for s in common),
             "phi_commits_compared": len(phi_common), "first_phi_difference": phi_diff,
             "repeats": eval_diff is None and phi_diff is None and bool(common)}
+
+
+def compare_run(run_dir: Path, evals: list[list[float]], phi_commits: list[dict[str, Any]] | None,
+                rel: float = 1e-9) -> dict[str, Any]:
+    """The run under ``run_dir`` against one committed record (see :func:`compare_records`)."""
+    rows = read_metrics(run_dir / "metrics.jsonl")
+    live_evals = [[r["env_steps"], r["eval_success_rate"]] for r in rows if "eval_success_rate" in r]
+    return compare_records(live_evals, [r for r in rows if r.get("event") == "phi_commit"], evals, phi_commits, rel)
 
 
 def main() -> None:

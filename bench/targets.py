@@ -50,6 +50,24 @@ def report_evals(results: Path, group: str) -> dict[str, Evals]:
     return {r["dir"]: [(int(s), float(v)) for s, v in r.get("evals", [])] for r in runs if "dir" in r}
 
 
+def report_earlier(results: Path, group: str) -> dict[str, list[Evals]]:
+    """``{entry dir: [evals of each earlier run]}``: the runs of an entry that a run started again from zero
+    replaced (``earlier_runs`` of the report; other samples of the same entry, shown, never counted)."""
+    path = results / f"{group}.json"
+    if not path.exists():
+        return {}
+    kept = json.loads(path.read_text()).get("earlier_runs", {})
+    return {d: [[(int(s), float(v)) for s, v in r["evals"]] for r in runs] for d, runs in kept.items()}
+
+
+def _means_over_common(control: dict[int, float], ablation: dict[int, float]) -> tuple[list[int], float | None,
+                                                                                      float | None]:
+    common = sorted(set(control) & set(ablation))
+    if not common:
+        return common, None, None
+    return common, sum(control[s] for s in common) / len(common), sum(ablation[s] for s in common) / len(common)
+
+
 def at_budget(evals: Evals, budget: int) -> float | None:
     """The evaluation at the budget, or None while the run has not reached it."""
     return next((v for s, v in reversed(evals) if s >= budget), None)
@@ -88,19 +106,25 @@ def mean_curve_target(entries: list[dict[str, Any]], evals: dict[str, Evals], su
             "mean_at_last_common": mean[-1] if mean else None, "at_budget": finals}
 
 
-def ablation_target(entries: list[dict[str, Any]], evals: dict[str, Evals]) -> dict[str, Any]:
+def ablation_target(entries: list[dict[str, Any]], evals: dict[str, Evals],
+                    earlier: dict[str, list[Evals]] | None = None) -> dict[str, Any]:
+    """Each ablation against its control (``compare``) over the evaluation steps both have. The earlier runs of
+    an ablation (the same entry run before from zero) are compared the same way and listed, not counted."""
     rows, state = [], "met" if entries else "open"
     for e in entries:
         control = dict(evals.get(e["compare"][0], [])) if e.get("compare") else {}
         ablation = dict(evals.get(e["dir"], []))
-        common = sorted(set(control) & set(ablation))
-        ctl = sum(control[s] for s in common) / len(common) if common else None
-        abl = sum(ablation[s] for s in common) / len(common) if common else None
+        common, ctl, abl = _means_over_common(control, ablation)
         done = at_budget(sorted(ablation.items()), int(e["steps"])) is not None
         above = ctl is not None and abl is not None and ctl > abl
+        before = []
+        for ev in (earlier or {}).get(e["dir"], []):
+            c, lm, am = _means_over_common(control, dict(ev))
+            before.append({"common_evals": len(c), "up_to": c[-1] if c else None, "lesc_mean": lm,
+                           "ablation_mean": am})
         rows.append({"preset": e["preset"], "dir": e["dir"], "common_evals": len(common),
                      "up_to": common[-1] if common else None, "lesc_mean": ctl, "ablation_mean": abl,
-                     "finished": done, "lesc_above": above})
+                     "finished": done, "lesc_above": above, "earlier_runs": before})
         if not done:
             state = "open" if state == "met" else state
         elif not above:
@@ -119,7 +143,7 @@ def check(plan: list[dict[str, Any]], results: Path) -> dict[str, Any]:
         elif name == "ant_u":
             res = mean_curve_target(entries, evals, spec["success"])
         else:
-            res = ablation_target(entries, evals)
+            res = ablation_target(entries, evals, report_earlier(results, spec["group"]))
         out[name] = {"group": spec["group"], **res}
     return out
 
@@ -143,7 +167,9 @@ def table(found: dict[str, Any]) -> Table:
     b = found["ablations"]
     t.add_row("ablations: lesc above novelty-only and no-explore", b["state"], "\n".join(
         f"{r['preset']}: lesc {_fmt(r['lesc_mean'])} vs {_fmt(r['ablation_mean'])} over {r['common_evals']} evals "
-        f"to {r['up_to']}{'' if r['finished'] else ' (running)'}" for r in b["ablations"]) or "-")
+        f"to {r['up_to']}{'' if r['finished'] else ' (running)'}" + "".join(
+            f"\n  earlier run: lesc {_fmt(x['lesc_mean'])} vs {_fmt(x['ablation_mean'])} over {x['common_evals']} "
+            f"evals to {x['up_to']}" for x in r["earlier_runs"]) for r in b["ablations"]) or "-")
     return t
 
 

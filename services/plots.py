@@ -149,7 +149,7 @@ def curve_rows(run_dirs: Sequence[Path | EvalCurve], labels: list[str] | None = 
 
 
 def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | None = None,
-                labels: list[str] | None = None) -> None:
+                labels: list[str] | None = None, earlier: Sequence[tuple[str, EvalCurve]] = ()) -> None:
     """Eval success rate vs env steps: one subplot per env, one line per preset (mean over seeds)
     with a shaded 95 % t-interval (n ≥ 2; drawn clipped to [0, 1], written unclipped to ``csv``).
 
@@ -158,6 +158,8 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
         output: the PNG to write.
         csv: optional CSV with columns env, preset, env_steps, mean, ci_low, ci_high, n_runs.
         labels: optional, one per run: one line per label instead of per preset (see :func:`curve_rows`).
+        earlier: ``(label, curve)`` of earlier runs of the same entries (a run started again after its directory
+            was lost is another sample): each drawn as a thin dotted line of its own, in no mean and not in ``csv``.
     Raises:
         ValueError: a run without evaluator lines (naming the run), or no runs.
         FileNotFoundError: a directory that is not a run directory.
@@ -178,6 +180,9 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
                 lo = np.clip([r["ci_low"] for r in pr], 0.0, 1.0)
                 hi = np.clip([r["ci_high"] for r in pr], 0.0, 1.0)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+        for k, (label, c) in enumerate(e for e in earlier if e[1].env == env):
+            ax.plot(c.steps, c.success, linestyle=":", linewidth=1.0, color="0.4", marker="x+1234"[k % 6],
+                    markersize=4, label=label)
         info = env_info[env]
         t_str = "/".join(str(t) for t in sorted(info["T"]))
         n_str = "/".join(str(e) for e in sorted(info["episodes"]))

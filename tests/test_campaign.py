@@ -17,7 +17,7 @@ import yaml
 from rich.console import Console
 
 from bench import runner
-from bench.campaign import DEFAULT_PLAN, load_plan, missing_runs, report, select_entries
+from bench.campaign import DEFAULT_PLAN, add_earlier_runs, load_plan, missing_runs, report, select_entries
 from bench.learn import summarise
 from bench.runner import finished, pending, progress_of
 from lesc_core.config import resolve_config
@@ -103,10 +103,10 @@ def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -
     assert not (out / "g.png").exists()
 
 
-def _evaluated_run(run_dir: Path, evals: list[tuple[int, float]], preset: str = "lesc") -> None:
+def _evaluated_run(run_dir: Path, evals: list[tuple[int, float]], preset: str = "lesc", t0: float = 0.0) -> None:
     write_config(run_dir, resolve_config({}, [], env="lesc/PointMaze-v0", preset=preset, seed=0))
-    rows = [{"time": float(s), "role": "evaluator", "env_steps": s, "eval_success_rate": v} for s, v in evals]
-    rows += [{"time": float(s), "role": "actor", "kind": "train", "env_steps": s, "success": float(v > 0.3),
+    rows = [{"time": t0 + s, "role": "evaluator", "env_steps": s, "eval_success_rate": v} for s, v in evals]
+    rows += [{"time": t0 + s, "role": "actor", "kind": "train", "env_steps": s, "success": float(v > 0.3),
               "max_travel": 10 * v} for s, v in evals]  # one training episode per evaluation
     (run_dir / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in rows))
 
@@ -139,6 +139,45 @@ def test_a_lost_run_is_carried_and_a_restarted_one_replaces_its_record_once_ahea
     assert (out / "g_diag.png").exists()
     report(plan, root, Console(quiet=True), out=out)  # carried again from the report just written
     assert json.loads((out / "g.json").read_text())["runs"] == rep["runs"]
+
+
+def test_a_run_started_again_keeps_the_run_it_replaces_as_an_earlier_run(tmp_path: Path) -> None:
+    """The directory is lost and the entry runs again from zero (a later first metrics line, other evaluations):
+    once the new run is ahead, the report draws it and keeps the replaced record under ``earlier_runs``, through
+    later reports too; the same run resumed is not an earlier run of itself."""
+    root, out = tmp_path / "runs", tmp_path / "results"
+    plan = [{"group": "g", "dir": "ab/s0", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 3000}]
+    _evaluated_run(root / "ab/s0", [(1000, 0.2), (2000, 0.9)])
+    report(plan, root, Console(quiet=True), out=out)
+    _evaluated_run(root / "ab/s0", [(1000, 0.2), (2000, 0.9), (3000, 1.0)])  # resumed: the same first line
+    report(plan, root, Console(quiet=True), out=out)
+    assert json.loads((out / "g.json").read_text())["earlier_runs"] == {}
+    shutil.rmtree(root / "ab")
+    _evaluated_run(root / "ab/s0", [(1000, 0.0), (2000, 0.0), (3000, 0.1), (4000, 0.5)], t0=1e6)
+    report(plan, root, Console(quiet=True), out=out)
+    rep = json.loads((out / "g.json").read_text())
+    assert rep["runs"][0]["evals"][-1] == [4000, 0.5] and rep["runs"][0]["started"] == 1e6 + 1000
+    (old,) = rep["earlier_runs"]["ab/s0"]
+    assert old["evals"] == [[1000, 0.2], [2000, 0.9], [3000, 1.0]] and "superseded" in old
+    mean = {int(r["env_steps"]): float(r["mean"]) for r in csv.DictReader((out / "g.csv").open())}
+    assert mean == {1000: 0.0, 2000: 0.0, 3000: 0.1, 4000: 0.5}  # an earlier run is drawn, never averaged in
+    _evaluated_run(root / "ab/s0", [(1000, 0.0), (2000, 0.0), (3000, 0.1), (4000, 0.5), (5000, 0.7)], t0=1e6)
+    report(plan, root, Console(quiet=True), out=out)
+    assert json.loads((out / "g.json").read_text())["earlier_runs"] == rep["earlier_runs"]
+
+
+def test_earlier_runs_are_adopted_from_an_older_report_that_holds_another_run(tmp_path: Path) -> None:
+    """``--earlier-from REV``: of the older report's records, the one a different run replaced is adopted once;
+    an older record that is the current run's beginning is not."""
+    cur = {"entries": [{"dir": d} for d in ("a", "b")], "phi_commits": {},
+           "runs": [{"dir": "a", "evals": [[1, 0.0], [2, 0.1], [3, 0.2]]}, {"dir": "b", "evals": [[1, 0.0], [2, 0.5]]}]}
+    older = {"runs": [{"dir": "a", "evals": [[1, 0.0], [2, 0.88]], "carried": "x"}, {"dir": "b", "evals": [[1, 0.0]]}]}
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps(cur))
+    assert add_earlier_runs(path, older) == ["a"]
+    assert add_earlier_runs(path, older) == []  # adopted once
+    kept = json.loads(path.read_text())["earlier_runs"]
+    assert list(kept) == ["a"] and kept["a"][0]["evals"] == [[1, 0.0], [2, 0.88]] and "carried" not in kept["a"][0]
 
 
 def test_an_ablation_report_draws_its_control_as_a_preset_line(tmp_path: Path) -> None:

@@ -69,6 +69,19 @@ def test_an_ablation_counts_once_it_reached_its_budget(tmp_path: Path) -> None:
     assert found["state"] == "not met" and found["ablations"][1]["ablation_mean"] == pytest.approx(0.775)
 
 
+def test_an_earlier_run_of_an_ablation_is_listed_beside_it_and_not_counted(tmp_path: Path) -> None:
+    g = "learn_AntMaze_R31_ablations"
+    plan = [_entry("learn_AntMaze_R31", "a/s0", 0, 1000),
+            _entry(g, "abl/novelty-only-s0", 0, 1000, "novelty-only", compare="a/s0")]
+    _report(tmp_path, g, {"a/s0": [(500, 0.5), (1000, 1.0)], "abl/novelty-only-s0": [(500, 0.0), (1000, 0.2)]})
+    rep = json.loads((tmp_path / f"{g}.json").read_text())
+    rep["earlier_runs"] = {"abl/novelty-only-s0": [{"dir": "abl/novelty-only-s0", "evals": [[500, 0.9]]}]}
+    (tmp_path / f"{g}.json").write_text(json.dumps(rep))
+    (row,) = check(plan, tmp_path)["ablations"]["ablations"]
+    assert row["lesc_above"] and row["ablation_mean"] == pytest.approx(0.1)
+    assert row["earlier_runs"] == [{"common_evals": 1, "up_to": 500, "lesc_mean": 0.5, "ablation_mean": 0.9}]
+
+
 def test_each_target_names_a_group_of_the_committed_plan() -> None:
     from bench.campaign import DEFAULT_PLAN, load_plan
     from bench.targets import TARGETS
