@@ -23,7 +23,8 @@ def _set_items(args: list[str]) -> list[str]:
 @pytest.mark.parametrize(("config", "group"), [("point-maze.yaml", "learn_PointMaze_R32"),
                                                ("ant-maze.yaml", "learn_AntMaze_R31")])
 def test_a_settings_file_is_its_campaign_entries(config: str, group: str) -> None:
-    entries = [r for r in load_plan(DEFAULT_PLAN) if r["group"] == group and not r.get("retired")]
+    # retired entries count: they ran to their budget and their results are the group's report
+    entries = [r for r in load_plan(DEFAULT_PLAN) if r["group"] == group and not r.get("parked")]
     assert len(entries) == 3 and sorted(r["seed"] for r in entries) == [0, 1, 2]
     for r in entries:
         top = {"env": r["env"], "preset": r["preset"], "seed": r["seed"], "max_env_steps": r["steps"]}
