@@ -119,12 +119,12 @@ EARLIER = "an earlier run of this entry from zero (its directory lost), replaced
 
 
 def same_run(record: dict[str, Any], run_dir: Path) -> bool:
-    """Whether the run under ``run_dir`` is the committed record's run, continued: the same first metrics line
-    (``started``), or, for records older than that field, the same evaluations and φ commits at every step both
-    have (a run started again on another host draws other floats, so its φ commits differ by 150k)."""
+    """Whether the run under ``run_dir`` holds nothing the committed record does not: the record's run continued
+    (the same first metrics line, ``started``), or a run from zero that repeats it, with the same evaluations and
+    φ commits at every step both have. A run on another host differs by the first φ commit at 150k."""
     started = record["run"].get("started")
-    if started is not None:
-        return started == read_metrics(run_dir / "metrics.jsonl")[0]["time"]
+    if started is not None and started == read_metrics(run_dir / "metrics.jsonl")[0]["time"]:
+        return True
     return compare_run(run_dir, record["run"]["evals"], record.get("phi_commits"))["repeats"]
 
 

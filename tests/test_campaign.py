@@ -141,17 +141,30 @@ def test_a_lost_run_is_carried_and_a_restarted_one_replaces_its_record_once_ahea
     assert json.loads((out / "g.json").read_text())["runs"] == rep["runs"]
 
 
-def test_a_run_started_again_keeps_the_run_it_replaces_as_an_earlier_run(tmp_path: Path) -> None:
-    """The directory is lost and the entry runs again from zero (a later first metrics line, other evaluations):
-    once the new run is ahead, the report draws it and keeps the replaced record under ``earlier_runs``, through
-    later reports too; the same run resumed is not an earlier run of itself."""
+def _one_entry_reported(tmp_path: Path, evals: list[tuple[int, float]]) -> tuple[list[dict], Path, Path]:
     root, out = tmp_path / "runs", tmp_path / "results"
     plan = [{"group": "g", "dir": "ab/s0", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 3000}]
-    _evaluated_run(root / "ab/s0", [(1000, 0.2), (2000, 0.9)])
+    _evaluated_run(root / "ab/s0", evals)
     report(plan, root, Console(quiet=True), out=out)
+    return plan, root, out
+
+
+def test_a_resumed_run_or_a_repeat_from_zero_is_no_earlier_run(tmp_path: Path) -> None:
+    plan, root, out = _one_entry_reported(tmp_path, [(1000, 0.2), (2000, 0.9)])
     _evaluated_run(root / "ab/s0", [(1000, 0.2), (2000, 0.9), (3000, 1.0)])  # resumed: the same first line
     report(plan, root, Console(quiet=True), out=out)
     assert json.loads((out / "g.json").read_text())["earlier_runs"] == {}
+    shutil.rmtree(root / "ab")  # lost; from zero on a host that repeats it evaluation for evaluation
+    _evaluated_run(root / "ab/s0", [(1000, 0.2), (2000, 0.9), (3000, 1.0), (4000, 1.0)], t0=1e5)
+    report(plan, root, Console(quiet=True), out=out)
+    rep = json.loads((out / "g.json").read_text())
+    assert rep["earlier_runs"] == {} and rep["runs"][0]["evals"][-1] == [4000, 1.0]
+
+
+def test_a_run_started_again_keeps_the_run_it_replaces_as_an_earlier_run(tmp_path: Path) -> None:
+    """The directory is lost and the entry runs again from zero with other evaluations: once the new run is ahead,
+    the report draws it and keeps the replaced record under ``earlier_runs``, through later reports too."""
+    plan, root, out = _one_entry_reported(tmp_path, [(1000, 0.2), (2000, 0.9), (3000, 1.0)])
     shutil.rmtree(root / "ab")
     _evaluated_run(root / "ab/s0", [(1000, 0.0), (2000, 0.0), (3000, 0.1), (4000, 0.5)], t0=1e6)
     report(plan, root, Console(quiet=True), out=out)
