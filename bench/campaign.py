@@ -191,14 +191,14 @@ CARRIED = "from the committed report: no run under the root as far"
 def run_record(entry: dict[str, Any], run_dir: Path, curve: EvalCurve) -> dict[str, Any]:
     """One run's part of its group report, as :func:`committed_records` reads it back: the summary (``run``),
     its φ commits, the diagnostics summary and the thinned diagnostic series."""
-    s = summarise(run_dir, 0.8)
+    s, host = summarise(run_dir, 0.8), machine_info()
     s["at_250k"] = {f: value_at(run_dir, f, 250_000) for f in ("max_travel", "path_found", "alpha", "outward_step",
                                                                "subgoal_reached", "hl_action_norm")}
     s["state"] = progress_of(run_dir, int(entry["steps"]))[1]
     commits = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")}
                for e in read_metrics(run_dir / "metrics.jsonl") if e.get("event") == "phi_commit"]
     return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T,
-                                    "cpu": machine_info()["cpu"]},
+                                    **{k: host[k] for k in ("cpu", "cpu_capability")}},
             "phi_commits": commits, "diagnostics": summarize_diagnostics(run_dir),
             "series": RunDiagnostics.from_run(run_dir, label=entry["dir"]).to_json()}
 

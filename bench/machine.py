@@ -29,6 +29,9 @@ def machine_info() -> dict[str, object]:
         zenoh_version = getattr(zenoh, "__version__", "1.x")
     except ImportError:  # pragma: no cover
         zenoh_version = None
-    return {"cpu": cpu_model(), "cores_visible": os.cpu_count(), "gpu": None, "python": platform.python_version(),
+    # the instruction set torch's CPU kernels dispatch to (e.g. AVX2, AVX512): runs repeat float for float only
+    # between hosts that share it
+    return {"cpu": cpu_model(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "cores_visible": os.cpu_count(), "gpu": None, "python": platform.python_version(),
             "torch": torch.__version__, "torch_threads": torch.get_num_threads(), "mujoco": mujoco.__version__,
             "zenoh": zenoh_version}
