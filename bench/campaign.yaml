@@ -425,7 +425,8 @@ runs:
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
             --set, freeze.success=0.9, --set, freeze.window=2, --set, phi.xy_floor=1]}
-  - {group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s1, env: lesc/AntMaze-v0,
+  - {retired: "finished at 1M in session 22 (1.0), results committed",
+     group: learn_AntMaze_R31, dir: ab/r31/AntMaze-v0-s1, env: lesc/AntMaze-v0,
      preset: lesc, seed: 1, steps: 1000000, baseline: learn_AntMaze_R27,
      args: [--set, eval.every=25000, --set, low.relative_goal=true, --set, low.egocentric=true,
             --set, plan.edges=experienced, --set, task.r_min=6, --set, high.relabel=0.5,
