@@ -118,6 +118,11 @@ def committed_records(report_json: Path) -> dict[str, dict[str, Any]]:
 EARLIER = "an earlier run of this entry from zero (its directory lost), replaced once a later run evaluated further"
 
 
+def _as_earlier(run: dict[str, Any]) -> dict[str, Any]:
+    """A replaced run's summary as the report keeps it among ``earlier_runs``."""
+    return {**{k: v for k, v in run.items() if k != "carried"}, "superseded": EARLIER}
+
+
 def same_run(record: dict[str, Any], run_dir: Path) -> bool:
     """Whether the run under ``run_dir`` holds nothing the committed record does not: the record's run continued
     (the same first metrics line, ``started``), or a run from zero that repeats it, with the same evaluations and
@@ -139,7 +144,7 @@ def earlier_runs(rows: list[dict[str, Any]], records: dict[str, dict[str, Any]],
             continue
         earlier = list(rec["earlier"])
         if r["dir"] not in keep and not same_run(rec, root / r["dir"]):
-            earlier.append({**{k: v for k, v in rec["run"].items() if k != "carried"}, "superseded": EARLIER})
+            earlier.append(_as_earlier(rec["run"]))
         if earlier:
             out[r["dir"]] = earlier
     return out
@@ -164,7 +169,7 @@ def add_earlier_runs(report_json: Path, older: dict[str, Any]) -> list[str]:
         same = compare_records(now["evals"], rep.get("phi_commits", {}).get(d), run["evals"],
                                older.get("phi_commits", {}).get(d))
         if not same["repeats"]:
-            kept.setdefault(d, []).append({**{k: v for k, v in run.items() if k != "carried"}, "superseded": EARLIER})
+            kept.setdefault(d, []).append(_as_earlier(run))
             adopted.append(d)
     if adopted:
         report_json.write_text(json.dumps(rep, indent=2, default=str))
