@@ -29,7 +29,7 @@ from lesc_core import wire
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from services.checkpoints import guard_fresh_start
-from services.runio import load_config_file, write_config
+from services.runio import atomic_write_text, load_config_file, write_config
 from services.zenoh_mtls import uses_tls
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
 
@@ -106,6 +106,12 @@ def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: l
         if isinstance(data.get("system"), dict) and "learner_split" in data["system"]:
             return cfg.system.learner_split
     return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"
+
+
+def write_cluster_file(run_dir: Path, cluster: dict[str, Any]) -> None:
+    """``cluster.json`` (router endpoint, run name, pid of each role) written whole: a reader polling it while a
+    role restarts sees the old file or the new one, never a truncated one."""
+    atomic_write_text(run_dir / "cluster.json", json.dumps(cluster, indent=2))
 
 
 def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None,
@@ -220,7 +226,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
         if name != "router":
             child.start()
     cluster = {"router": endpoint, "run": cfg.run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
-    (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+    write_cluster_file(run_dir, cluster)
 
     if auth_dir is not None:
         os.environ[CONFIG_ENV] = str((Path(auth_dir) / "monitor.json5").resolve())  # the supervisor only reads
@@ -272,7 +278,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                         learner.argv += ["--resume", "latest"]
                     learner.restart()
                     cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
-                    (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+                    write_cluster_file(run_dir, cluster)
                 router_child = children["router"]
                 if not router_child.alive() and router_child.proc is not None:  # issue 10: supervise it too
                     router_child.exit_codes.append(router_child.proc.returncode)
@@ -282,6 +288,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                         break
                     router_child.restart()  # same endpoint: clients reconnect by themselves
                     cluster["pids"]["router"] = router_child.proc.pid if router_child.proc else None
+                    write_cluster_file(run_dir, cluster)
                 for name, child in children.items():
                     if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
                         if not child.alive() and child.proc is not None:
@@ -289,7 +296,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
                             if child.may_restart(MAX_ACTOR_RESTARTS):
                                 child.restart()
                                 cluster["pids"][name] = child.proc.pid
-                                (run_dir / "cluster.json").write_text(json.dumps(cluster, indent=2))
+                                write_cluster_file(run_dir, cluster)
                 if timeout_s is not None and time.monotonic() - t_start > timeout_s:
                     reason = "timeout"
                     break

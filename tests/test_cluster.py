@@ -709,3 +709,33 @@ def test_restart_budget_counts_a_window_not_a_lifetime(tmp_path: Path) -> None:
     assert child.may_restart(3)
     child.restart_times.append(now - 1)
     assert not child.may_restart(3)  # three in the window: a crash loop
+
+
+def test_cluster_file_is_never_seen_half_written(tmp_path: Path) -> None:
+    """A reader polling ``cluster.json`` while the launcher rewrites it (a role restarted) reads the old or the
+    new pids, never an empty or truncated file (CI of session 22: ``JSONDecodeError`` in the SIGKILL test)."""
+    import threading
+
+    from services.cluster import write_cluster_file
+
+    cluster = {"router": "tcp/127.0.0.1:1", "run": "r", "pids": {f"actor-{i}": i for i in range(64)}}
+    write_cluster_file(tmp_path, cluster)
+    stop, seen, bad = threading.Event(), set(), []
+
+    def read() -> None:
+        while not stop.is_set():
+            text = (tmp_path / "cluster.json").read_text()
+            try:
+                seen.add(json.loads(text)["pids"]["actor-0"])
+            except json.JSONDecodeError:
+                bad.append(text)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    for n in range(2000):
+        cluster["pids"]["actor-0"] = n
+        write_cluster_file(tmp_path, cluster)
+    stop.set()
+    reader.join()
+    assert not bad, f"{len(bad)} partial reads, e.g. {bad[0][:40]!r}"
+    assert len(seen) > 1 and not list(tmp_path.glob(".cluster.json.tmp*"))
