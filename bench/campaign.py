@@ -11,7 +11,9 @@ continues a finished run. An entry with ``retired: <reason>`` (an A/B whose run 
 one stopped on purpose) is never started again; its committed results stay. An entry with ``parked: <reason>``
 keeps its run directory and resumes only when ``--only`` names its ``dir`` exactly (a run set aside, not
 given up). ``resume_force: <reason>`` resumes
-an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). Keep ``--root`` outside the
+an entry whose ``args`` were changed on purpose after it started (``lesc train --force``). ``nice: N`` (or
+``--nice N`` for every entry without one) runs its trainer at a lower priority, e.g. an ablation that should
+leave a core to the main runs or to interactive work on the same machine. Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
 ``bench/results/<group>.{png,csv,json}``, ``<group>_diag.png`` and ``<group>_series.json`` (the figure's
 diagnostic series, thinned). A report never loses a run or an evaluation:
@@ -311,6 +313,8 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", help="only entries whose dir starts with, or whose group contains, one of "
                     "these strings (e.g. ab/r31/AntMaze-v0-s2, ab/r31/, learn_PointMaze_R29)")
+    ap.add_argument("--nice", type=int, default=0, help="run each trainer at this lower priority (0-19), unless its "
+                    "entry sets its own `nice`")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--status", action="store_true")
     ap.add_argument("--all", action="store_true", help="--status: list retired entries too")
@@ -331,7 +335,7 @@ def main() -> None:
                 raise SystemExit(f"{args.plan}: {exc}") from None
             return select_entries(whole, args.only) if args.only else whole
 
-        run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload)
+        run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload, default_nice=args.nice)
         full_plan = load_plan(args.plan)  # the plan as it is now, for the report
         plan = select_entries(full_plan, args.only) if args.only else full_plan
     if args.earlier_from:

@@ -8,6 +8,7 @@ the root), ``env``, ``preset``, ``seed``, ``steps`` and optional ``args``, ``eva
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -39,13 +40,15 @@ def done_at(rows: list[dict[str, Any]], steps: int) -> bool:
 
 
 def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: list[str],
-           eval_episodes: int = 50, fork: Path | None = None, force: bool = False) -> subprocess.Popen[bytes]:
+           eval_episodes: int = 50, fork: Path | None = None, force: bool = False,
+           nice: int = 0) -> subprocess.Popen[bytes]:
     """``lesc train --serial`` with the buffer in every checkpoint, resumed from ``latest`` if one exists.
 
     ``fork``: a checkpoint directory of another run. A run directory without checkpoints first gets a copy
     of it (so the run no longer depends on the source), then resumes from it: an A/B that branches two
     variants from one training state. ``force``: resume although the settings differ from the checkpoint's
-    (an entry whose settings were changed on purpose, e.g. an option added before it could act)."""
+    (an entry whose settings were changed on purpose, e.g. an option added before it could act). ``nice``: run
+    the trainer at that lower priority (:func:`spawn`)."""
     if fork is not None and not any((run_dir / "checkpoints").glob("ckpt-*")):
         if not (fork / "state.json").is_file():
             raise FileNotFoundError(f"fork source {fork} is not a checkpoint directory")
@@ -60,9 +63,28 @@ def launch(run_dir: Path, env: str, preset: str, seed: int, steps: int, extra: l
         if force or (fork is not None and latest.is_file() and latest.read_text().strip() == fork.name):
             argv += ["--force"]  # the branch's own settings differ from its source's by design
     run_dir.mkdir(parents=True, exist_ok=True)
-    log = (run_dir.parent / f"{run_dir.name}.log").open("ab")
-    # its own session: a Ctrl-C at the terminal reaches only the campaign, which stops each trainer once
-    return subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return spawn(argv, run_dir.parent / f"{run_dir.name}.log", nice)
+
+
+def spawn(argv: list[str], log_path: Path, nice: int = 0) -> subprocess.Popen[bytes]:
+    """``argv`` in its own session (a Ctrl-C at the terminal reaches only the campaign, which stops each trainer
+    once), its output appended to ``log_path``.
+
+    ``nice`` > 0 lowers its priority, so that a low-priority entry leaves a core to the others or to interactive
+    work. Two knobs, because with the kernel's ``sched_autogroup`` on (Debian's default) a nice value ranks a
+    thread only within its session's group, and each trainer is a session of its own: every thread gets the nice
+    value (``nice -n``, inherited by the threads torch starts) and the trainer's group gets it too
+    (``/proc/PID/autogroup``, where the kernel has one)."""
+    if nice < 0:
+        raise ValueError(f"nice={nice}: only lower priorities (>= 0) are taken")
+    prefix = ["nice", "-n", str(nice)] if nice else []
+    with Path(log_path).open("ab") as log:
+        proc = subprocess.Popen([*prefix, *argv], cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    if nice:
+        with contextlib.suppress(OSError):  # no autogroup in this kernel, or the trainer is already gone
+            Path(f"/proc/{proc.pid}/autogroup").write_text(str(min(nice, 19)))
+    return proc
 
 
 def progress_of(run_dir: Path, budget: int) -> tuple[int, str]:
@@ -145,7 +167,7 @@ class Adopted:
 
 def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console, named: Sequence[str] = (),
             reload: Callable[[], list[dict[str, Any]]] | None = None, stop_timeout_s: float = 900.0,
-            poll_s: float = 5.0) -> None:
+            poll_s: float = 5.0, default_nice: int = 0) -> None:
     """Keep ``jobs`` trainers busy on the pending entries, in plan order, until none is left.
 
     ``reload`` (the plan file read again) is consulted whenever a slot is free, so entries added, parked or
@@ -154,7 +176,8 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console,
     restarted in a loop). A run directory that a trainer already holds (one left by an earlier campaign) is
     :class:`Adopted`: it fills a slot until it is released. SIGTERM or SIGINT stops the campaign as one command:
     each running trainer gets SIGTERM, writes its checkpoint with the buffer and is waited for
-    (``stop_timeout_s`` each)."""
+    (``stop_timeout_s`` each). An entry's ``nice`` (else ``default_nice``) sets its trainer's priority
+    (:func:`spawn`)."""
     started: set[str] = set()
     queue = pending(plan, root, named)
     running: list[tuple[subprocess.Popen[bytes] | Adopted, dict[str, Any]]] = []
@@ -180,7 +203,7 @@ def run_all(plan: list[dict[str, Any]], root: Path, jobs: int, console: Console,
                               "steps so far)")
                 proc = launch(rd, r["env"], r["preset"], int(r["seed"]), int(r["steps"]), list(r.get("args", [])),
                               int(r.get("eval_episodes", 50)), root / r["fork"] if r.get("fork") else None,
-                              force=bool(r.get("resume_force")))
+                              force=bool(r.get("resume_force")), nice=int(r.get("nice", default_nice)))
                 running.append((proc, r))
             if not running:  # nothing left to start either
                 break

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -324,3 +325,33 @@ def test_the_recent_rate_reads_the_last_half_hour_of_the_run() -> None:
     assert recent_rate(rows) == pytest.approx((195_000 - 120_000) / 900)  # the lines of the last 1800 s
     assert recent_rate(rows, window_s=2000) == pytest.approx((195_000 - 100_000) / 1900)
     assert recent_rate(rows[:1]) is None and recent_rate([]) is None
+
+
+def _nice_of(pid: int) -> int:
+    """The nice value of a process (field 19 of /proc/PID/stat, after the parenthesised command name)."""
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[16])
+
+
+def test_a_trainer_can_run_at_a_lower_priority(tmp_path: Path) -> None:
+    """``nice`` reaches the trainer's threads and, where the kernel groups processes by session, its group."""
+    from bench.runner import spawn
+
+    procs = [spawn([sys.executable, "-c", "import time; time.sleep(30)"], tmp_path / f"{n}.log", nice=n)
+             for n in (0, 7)]
+    try:
+        base = os.nice(0)  # the test's own (a child inherits it; `nice -n` adds to it)
+        deadline = time.monotonic() + 10
+        while Path(f"/proc/{procs[1].pid}/cmdline").read_bytes().split(b"\0")[0] == b"nice":  # not yet exec'd
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        assert [_nice_of(p.pid) for p in procs] == [base, min(base + 7, 19)]
+        assert all(os.getsid(p.pid) == p.pid for p in procs)  # each its own session
+        group = Path(f"/proc/{procs[1].pid}/autogroup")
+        if group.exists():
+            assert group.read_text().split()[-1] == "7", group.read_text()
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+    with pytest.raises(ValueError, match="lower priorities"):
+        spawn(["true"], tmp_path / "x.log", nice=-1)
