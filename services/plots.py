@@ -192,7 +192,7 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
         ax.set_ylabel("eval success rate")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(True, linewidth=0.3, alpha=0.5)
-        ax.legend(fontsize=8, loc="upper left", title=f"{'run' if labels else 'preset'} (mean, 95% CI)",
+        ax.legend(fontsize=8, loc="best", title=f"{'run' if labels else 'preset'} (mean, 95% CI)",
                   title_fontsize=7)
     fig.tight_layout()
     output = Path(output)
