@@ -341,7 +341,8 @@ def test_a_trainer_can_run_at_a_lower_priority(tmp_path: Path) -> None:
     try:
         base = os.nice(0)  # the test's own (a child inherits it; `nice -n` adds to it)
         deadline = time.monotonic() + 10
-        while Path(f"/proc/{procs[1].pid}/cmdline").read_bytes().split(b"\0")[0] == b"nice":  # not yet exec'd
+        # `nice` runs first and execs python: wait for python (an exec in progress reads as an empty cmdline)
+        while Path(f"/proc/{procs[1].pid}/cmdline").read_bytes().split(b"\0")[0] != sys.executable.encode():
             assert time.monotonic() < deadline
             time.sleep(0.01)
         assert [_nice_of(p.pid) for p in procs] == [base, min(base + 7, 19)]
