@@ -64,6 +64,9 @@ def load_plan(path: Path) -> list[dict[str, Any]]:
         for key in ("group", "dir", "env", "preset", "seed", "steps"):
             if key not in r:
                 raise SystemExit(f"{path}: entry {r} has no {key!r}")
+        nice = r.get("nice", 0)
+        if type(nice) is not int or not 0 <= nice <= 19:  # a bool is no priority
+            raise SystemExit(f"{path}: entry {r['dir']} has nice={nice!r}; it must be an integer from 0 to 19")
     dirs = {r["dir"] for r in runs}
     for r in runs:
         unknown = [d for d in r.get("compare", []) if d not in dirs]
@@ -321,6 +324,8 @@ def main() -> None:
     ap.add_argument("--earlier-from", metavar="REV", help="first adopt, as earlier runs, the records of each group's "
                     "report as of git revision REV that a later run of the same entry replaced")
     args = ap.parse_args()
+    if not 0 <= args.nice <= 19:
+        ap.error(f"--nice {args.nice}: it must be from 0 to 19")
     full_plan = load_plan(args.plan)
     plan = select_entries(full_plan, args.only) if args.only else full_plan
     console = Console()

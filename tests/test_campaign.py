@@ -243,6 +243,18 @@ def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
         load_plan(tmp_path / "plan.yaml")
 
 
+@pytest.mark.parametrize("nice", [-1, 20, "low", True])
+def test_a_bad_nice_fails_at_load(tmp_path: Path, nice: object) -> None:
+    entry = {"group": "g", "dir": "ab/a", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10,
+             "nice": nice}
+    (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))
+    with pytest.raises(SystemExit, match="ab/a has nice="):
+        load_plan(tmp_path / "plan.yaml")
+    entry["nice"] = 19
+    (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))
+    assert load_plan(tmp_path / "plan.yaml")[0]["nice"] == 19
+
+
 def _plan_file(path: Path, dirs: list[str], steps: int = 300000) -> None:
     runs = [{"group": "g", "dir": d, "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": steps}
             for d in dirs]
