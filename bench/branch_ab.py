@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.machine import machine_info  # noqa: E402
 from services.diagnostics import FIELDS  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
 

@@ -43,7 +43,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.learn import summarise  # noqa: E402
-from bench.machine import machine_info  # noqa: E402
 from bench.repeat_check import committed_report, compare_records, compare_run  # noqa: E402
 from bench.runner import progress_of, recent_rate, run_all  # noqa: E402
 from services.diagnostics import (  # noqa: E402
@@ -53,6 +52,7 @@ from services.diagnostics import (  # noqa: E402
     value_at,
 )
 from services.plots import EvalCurve, plot_curves  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
 DEFAULT_PLAN = ROOT / "bench" / "campaign.yaml"

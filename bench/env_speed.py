@@ -35,8 +35,8 @@ from rich.console import Console
 from rich.table import Table
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.machine import cpu_model  # noqa: E402
 from lesc_core.envs import ENV_SPECS, MazeEnv  # noqa: E402
+from services.provenance import cpu_model  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "env_speed.json"
 

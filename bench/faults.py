@@ -36,9 +36,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from services.checkpoints import find_checkpoint, load_checkpoint, verify_checkpoint  # noqa: E402
 from services.cluster import free_port  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 
 WRITER = """
 import sys, numpy as np, torch

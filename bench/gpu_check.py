@@ -25,11 +25,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from lesc_core.components import PhiLearner, RNDLearner, ValueLearner  # noqa: E402
 from lesc_core.config import resolve_config  # noqa: E402
 from lesc_core.factory import high_sac, low_sac  # noqa: E402
 from lesc_core.replay import Episode, EpisodeReplay  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 
 
 def filled_replay(D: int, A: int, T: int, episodes: int, rng: np.random.Generator) -> EpisodeReplay:

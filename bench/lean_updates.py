@@ -34,12 +34,12 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from lesc_core import optim as lean_optim  # noqa: E402
 from lesc_core.components import RNDLearner, ValueLearner  # noqa: E402
 from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP  # noqa: E402
 from lesc_core.networks import mlp  # noqa: E402
 from lesc_core.sac import SAC, SACConfig  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "lean_updates.json"
 

@@ -23,10 +23,10 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from bench.runner import run_all  # noqa: E402
 from services.diagnostics import plot_training_diagnostics, summarize_diagnostics  # noqa: E402
 from services.plots import plot_curves  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 from services.runio import read_metrics  # noqa: E402
 
 

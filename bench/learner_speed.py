@@ -26,8 +26,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.machine import cpu_model  # noqa: E402
 from lesc_core.sac import SAC, Policy, SACConfig
+from services.provenance import cpu_model  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "learner_speed.json"
 

@@ -45,12 +45,12 @@ from scipy.stats import spearmanr
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.eval_checkpoint import learner_from_checkpoint  # noqa: E402
-from bench.machine import machine_info  # noqa: E402
 from lesc_core.components import RNDLearner  # noqa: E402
 from lesc_core.envs import GeodesicField, geometry_of  # noqa: E402
 from lesc_core.measures import discounted_novelty  # noqa: E402
 from lesc_core.replay import EpisodeReplay  # noqa: E402
 from services.checkpoints import find_checkpoint  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 from services.runio import read_run_config  # noqa: E402
 
 BANDS_M = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 100.0))

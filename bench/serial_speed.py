@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from bench.system import SCHEDULE, train_rates  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 
 COMMON = [*SCHEDULE, "utd.profile=paper"]
 # The new tree's defaults that cost differently, set back to what the old tree computes.

@@ -30,13 +30,13 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.machine import machine_info  # noqa: E402
 from lesc_core import wire  # noqa: E402
 from lesc_core.actor import Actor  # noqa: E402
 from lesc_core.config import RunConfig, resolve_config  # noqa: E402
 from lesc_core.learner import Learner  # noqa: E402
 from lesc_core.transport import InMemoryTransport  # noqa: E402
 from services.cluster import free_port, run_cluster  # noqa: E402
+from services.provenance import machine_info  # noqa: E402
 from services.runio import achieved_ratios, read_metrics  # noqa: E402
 from services.serial import run_serial  # noqa: E402
 

@@ -440,8 +440,10 @@ class Actor:
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, episodes: int, env_steps: int,
                  on_decision: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
-                 sample: tuple[str, ...] = ()) -> wire.EvalResult:
+                 sample: tuple[str, ...] = (), purpose: str = "report") -> wire.EvalResult:
         """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12).
+        ``purpose`` ``"report"`` resets episode j with seed ``seed + eval.seed_offset + j``; ``"validation"``
+        (the episodes that decide the freeze) with ``seed + freeze.seed_offset + j``, disjoint from them.
         ``on_decision(episode, t, xy (2,), a_h (2,))`` is called at every high-level decision (tools that
         trace where an evaluation goes; `bench/eval_checkpoint.py --trace`). ``sample`` names the levels
         (``"high"``, ``"low"``) whose actions are drawn from the policy, as in training, instead of its mean:
@@ -449,12 +451,16 @@ class Actor:
         unknown = set(sample) - {"high", "low"}
         if unknown:
             raise ValueError(f"sample takes 'high' and 'low', not {sorted(unknown)}")
+        offsets = {"report": self.cfg.eval.seed_offset, "validation": self.cfg.freeze.seed_offset}
+        if purpose not in offsets:
+            raise ValueError(f"purpose is 'report' or 'validation', not {purpose!r}")
+        first = self.cfg.seed + offsets[purpose]
         self.refresh()
         env = make_env(self.cfg.env, terminate_on_success=True, **self.cfg.env_kwargs)
         successes, steps, dists = 0, [], []
         for j in range(episodes):
-            obs_d, info = env.reset(seed=self.cfg.seed + 100_000 + j)
-            noise = np.random.default_rng([self.cfg.seed + 100_000 + j, 2]) if sample else None
+            obs_d, info = env.reset(seed=first + j)
+            noise = np.random.default_rng([first + j, 2]) if sample else None
             goal = obs_d["desired_goal"].astype(np.float32)
             obs = obs_d["observation"].astype(np.float32)
             subgoal = np.zeros(2, np.float32)
@@ -482,7 +488,7 @@ class Actor:
         env.close()
         result = wire.EvalResult(
             run=self.cfg.run, evaluator=self.id, env_steps=env_steps, weights_version=self.weights_version,
-            episodes=episodes, success_rate=successes / episodes, steps=steps, final_dist=dists,
+            episodes=episodes, success_rate=successes / episodes, steps=steps, final_dist=dists, purpose=purpose,
         )
         self.tx.publish(f"eval/{self.id}", wire.encode_json(result))
         return result

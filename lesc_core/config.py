@@ -247,18 +247,33 @@ class UTDConfig(_Section):
 
 
 class EvalConfig(_Section):
+    """The reported evaluation (SPEC §3.12): ``episodes`` deterministic episodes every ``every`` env steps,
+    episode j reset with seed ``seed + seed_offset + j``. Its results are logged and plotted, and nothing in
+    training reads them (the freeze decides on its own validation episodes, :class:`FreezeConfig`)."""
+
     every: int = Field(25_000, ge=1)
     episodes: int = Field(10, ge=1)
+    seed_offset: int = Field(100_000, ge=0, description="episode j of a reported evaluation resets with "
+                                                        "seed + seed_offset + j")
 
 
 class FreezeConfig(_Section):
-    """HESS's early stop (its ``--early_stop``, on by default there; SPEC §8 row 20), off unless ``success``
-    is set: once the mean of the last ``window`` evaluations reaches ``success``, φ gets no more rounds and
-    π_l no more updates, and the actors' π_l acts on its mean in training too. π_h, V and RND go on
-    learning, now on a low level that no longer moves under them."""
+    """HESS's early stop (its ``--early_stop``, on by default there), off unless ``success`` is set: once the
+    mean of the last ``window`` *validation* evaluations reaches ``success``, φ gets no more rounds and π_l no
+    more updates, and the actors' π_l acts on its mean in training too. π_h, V and RND go on learning, now on
+    a low level that no longer moves under them.
 
-    success: float | None = Field(None, gt=0, le=1, description="eval success that freezes φ and π_l (HESS 0.9)")
-    window: int = Field(5, ge=1, description="evaluations averaged (HESS: 5 of 10 episodes each)")
+    The validation evaluation runs at the reported evaluation's points (every ``eval.every`` env steps, while
+    the run is not frozen), with its own ``episodes`` on seeds ``seed + seed_offset + j``, disjoint from the
+    reported ones, so the reported curve never decides anything. The defaults are HESS's rule as it stands:
+    the mean of its last 5 evaluations of 10 episodes each reaches 0.9."""
+
+    success: float | None = Field(None, gt=0, le=1, description="validation success that freezes φ and π_l "
+                                                                "(HESS 0.9)")
+    window: int = Field(5, ge=1, description="validation evaluations averaged (HESS: 5)")
+    episodes: int = Field(10, ge=1, description="episodes per validation evaluation (HESS: 10)")
+    seed_offset: int = Field(200_000, ge=0, description="episode j of a validation evaluation resets with "
+                                                        "seed + seed_offset + j")
 
 
 class SystemConfig(_Section):
@@ -307,6 +322,12 @@ class RunConfig(_Section):
     def _check(self) -> RunConfig:
         if self.run and not all(ch.isalnum() or ch in "_-" for ch in self.run):
             raise ValueError(f"run id {self.run!r} must match [A-Za-z0-9_-]+")
+        rep = range(self.eval.seed_offset, self.eval.seed_offset + self.eval.episodes)
+        val = range(self.freeze.seed_offset, self.freeze.seed_offset + self.freeze.episodes)
+        if self.freeze.success is not None and rep.start < val.stop and val.start < rep.stop:
+            raise ValueError(f"the validation episodes' seeds (freeze.seed_offset {val.start} + 0..{len(val) - 1}) "
+                             f"overlap the reported evaluation's (eval.seed_offset {rep.start} + 0..{len(rep) - 1}); "
+                             "the freeze must decide on episodes the report never shows")
         return self
 
     def horizon(self) -> int:
@@ -318,6 +339,13 @@ class RunConfig(_Section):
     def config_hash(self) -> str:
         """First 12 hex digits of sha256 over the canonical resolved JSON (SPEC §5.15)."""
         canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canon.encode()).hexdigest()[:12]
+
+    def setting_hash(self) -> str:
+        """:meth:`config_hash` without the seed, the run id and the budget: runs that share it are seeds of one
+        setting, and a report pools only those."""
+        data = self.model_dump(mode="json", exclude={"seed", "run", "max_env_steps"})
+        canon = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:12]
 
 

@@ -124,7 +124,7 @@ class LearnerCore:
         self.base_updates: Counter[str] = Counter()
         self.counters: Counter[str] = Counter()
         self.successes: deque[bool] = deque(maxlen=config.explore.p_window)
-        self.evals: deque[float] = deque(maxlen=config.freeze.window)  # the newest eval success rates
+        self.evals: deque[float] = deque(maxlen=config.freeze.window)  # the newest validation success rates
         self.low_frozen = False  # freeze.success reached (HESS's early stop): no φ round, no π_l update
         self.high_stats: dict[str, float] = {}  # the last π_h update's statistics, logged as high_* (not checkpointed)
         self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
@@ -217,17 +217,26 @@ class LearnerCore:
             self._malformed(key, f"an evaluation of run {msg.run!r}")
         elif msg.env_steps > self.env_steps:  # of a learner before this one's resume: weights this run no longer has
             self.counters["eval_from_before_resume"] += 1
-        else:
-            self.emit({"role": "evaluator", "id": msg.evaluator, "env_steps": msg.env_steps,
+        elif msg.purpose == "validation":  # the freeze's own episodes; logged apart from the reported curve
+            self.emit({"role": "evaluator", "id": msg.evaluator, "eval": "validation", "env_steps": msg.env_steps,
+                       "updates": sum(self.updates.values()), "validation_success_rate": msg.success_rate,
+                       "validation_episodes": msg.episodes, "weights_version": msg.weights_version})
+            self._note_validation(msg.success_rate)
+        else:  # the reported evaluation: logged, and read by nothing in training
+            self.emit({"role": "evaluator", "id": msg.evaluator, "eval": "report", "env_steps": msg.env_steps,
                        "updates": sum(self.updates.values()), "eval_success_rate": msg.success_rate,
                        "eval_steps_mean": float(np.mean(msg.steps)),
                        "eval_final_dist": float(np.mean(msg.final_dist)), "weights_version": msg.weights_version})
-            self._note_eval(msg.success_rate)
 
-    def _note_eval(self, success_rate: float) -> None:
+    @property
+    def wants_validation(self) -> bool:
+        """True while a validation evaluation could still freeze the run (``freeze`` set, train phase, not frozen)."""
+        return self.cfg.freeze.success is not None and not self.flat and not self.low_frozen and self.phase == "train"
+
+    def _note_validation(self, success_rate: float) -> None:
         """HESS's early stop (``freeze``): freeze φ and π_l once the mean of the last ``freeze.window``
-        evaluations of the train phase reaches ``freeze.success``. For good: the run keeps its frozen low level.
-        An evaluation of the pretraining policies (before the train phase) does not enter the window."""
+        validation evaluations of the train phase reaches ``freeze.success``. For good: the run keeps its frozen
+        low level. An evaluation of the pretraining policies (before the train phase) does not enter the window."""
         if self.phase != "train":
             return
         self.evals.append(float(success_rate))
@@ -242,7 +251,7 @@ class LearnerCore:
             return
         self.low_frozen, self._phi_round_due = True, False
         self.emit({"role": "learner", "event": "freeze", "env_steps": self.env_steps,
-                   "updates": sum(self.updates.values()), "evals": list(self.evals)})
+                   "updates": sum(self.updates.values()), "validation": list(self.evals)})
 
     def ingest_low(self, key: str, payload: bytes) -> None:
         """Split learner: the low learner's status (its update count) or π_l (into ``self.low.actor``)."""
@@ -588,7 +597,7 @@ class LearnerCore:
             "counters": dict(self.counters), "successes": list(self.successes), "versions": dict(self.versions),
             "phi_round_due": self._phi_round_due, "numpy_rng": self.rng.bit_generator.state,
             "config_hash": self.cfg.config_hash(), "buffer_episodes": self.replay.n_episodes,
-            "freeze": {"low_frozen": self.low_frozen, "evals": list(self.evals)},
+            "freeze": {"low_frozen": self.low_frozen, "validation": list(self.evals)},
         }
         if not self.flat:
             state["phi_rng"] = self.phi.rng.bit_generator.state  # the next round's tie-breaking permutation
@@ -619,8 +628,8 @@ class LearnerCore:
         self._phi_round_due = bool(state.get("phi_round_due", False))
         freeze = state.get("freeze", {})  # older checkpoints: not frozen, no evaluations seen
         self.low_frozen = bool(freeze.get("low_frozen", False))
-        self.evals.clear()
-        self.evals.extend(float(v) for v in freeze.get("evals", []))  # the newest freeze.window of them
+        self.evals.clear()  # the newest freeze.window validation rates; an older checkpoint's "evals" were
+        self.evals.extend(float(v) for v in freeze.get("validation", []))  # reported ones and do not count
         self.rng.bit_generator.state = state["numpy_rng"]
         if not self.flat and "phi_rng" in state:  # older checkpoints restart it from the seed
             self.phi.rng.bit_generator.state = state["phi_rng"]

@@ -296,6 +296,7 @@ class EvalResult(_Model):
     episodes: int
     success_rate: float = Field(ge=0, le=1)
     steps: list[int] = Field(min_length=1)
+    purpose: Literal["report", "validation"] = "report"  # validation episodes decide the freeze; reported ones nothing
     final_dist: list[float] = Field(min_length=1)
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)

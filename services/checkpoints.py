@@ -255,7 +255,7 @@ def resume_checkpoint(run_dir: Path, which: str, config: dict[str, Any], force: 
 
 def guard_fresh_start(run_dir: Path, fresh: bool) -> Path | None:
     """Refuse to start a run from zero in a run directory that holds checkpoints, unless ``fresh``:
-    then the old checkpoints and metrics move to ``previous-<n>/`` (nothing is deleted) and that
+    then the old checkpoints, metrics and run record move to ``previous-<n>/`` (nothing is deleted) and that
     directory is returned."""
     root = Path(run_dir) / "checkpoints"
     existing = sorted(p.name for p in root.glob("ckpt-*") if p.is_dir()) if root.is_dir() else []
@@ -269,7 +269,7 @@ def guard_fresh_start(run_dir: Path, fresh: bool) -> Path | None:
         n += 1
     dest = Path(run_dir) / f"previous-{n}"
     dest.mkdir()
-    for name in ("checkpoints", "metrics.jsonl"):
+    for name in ("checkpoints", "metrics.jsonl", "run.json"):
         if (Path(run_dir) / name).exists():
             os.replace(Path(run_dir) / name, dest / name)
     return dest

@@ -29,6 +29,7 @@ from lesc_core import wire
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from services.checkpoints import guard_fresh_start
+from services.provenance import record_start
 from services.runio import atomic_write_text, load_config_file, write_config
 from services.zenoh_mtls import uses_tls
 from services.zenoh_transport import CONFIG_ENV, ZenohTransport
@@ -201,6 +202,7 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     if not resume:
         guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
+    record_start(run_dir, cfg, resume)
     endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
     logs = run_dir / "logs"
     def argv(role: str, extra: list[str] | None = None) -> list[str]:

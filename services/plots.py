@@ -189,7 +189,7 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
         ax.set_title(f"{env}  (r_succ={info['r_succ']:g}, T={t_str})\neval: {n_str} episodes, deterministic, "
                      "stop at success", fontsize=9)
         ax.set_xlabel("env steps")
-        ax.set_ylabel("eval success rate")
+        ax.set_ylabel("reported eval success rate")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(True, linewidth=0.3, alpha=0.5)
         ax.legend(fontsize=8, loc="best", title=f"{'run' if labels else 'preset'} (mean, 95% CI)",

@@ -372,11 +372,16 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
                 actor.refresh()
                 st = actor.status
                 if st is not None and st.phase in ("train", "done") and st.env_steps >= next_eval:
-                    result = actor.evaluate(cfg.eval.episodes, st.env_steps)
+                    validate = (cfg.freeze.success is not None and st.phase == "train" and not st.low_frozen
+                                and cfg.algo != "flat")
+                    results = [actor.evaluate(cfg.freeze.episodes, st.env_steps, purpose="validation")] \
+                        if validate else []  # the freeze's own episodes; the reported ones decide nothing
+                    results.append(actor.evaluate(cfg.eval.episodes, st.env_steps))
                     if observer:
-                        observer.rec.write("/lesc/eval", result.model_dump(by_alias=True))
+                        for result in results:
+                            observer.rec.write("/lesc/eval", result.model_dump(by_alias=True))
                         observer.rec.end_episode()
-                    eval_success = result.success_rate
+                    eval_success = results[-1].success_rate
                     next_eval = (st.env_steps // cfg.eval.every + 1) * cfg.eval.every
                 else:
                     time.sleep(0.2)

@@ -24,6 +24,7 @@ from lesc_core.learner import Learner
 from lesc_core.planner import Planner
 from lesc_core.transport import InMemoryTransport
 from services.checkpoints import guard_fresh_start, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.provenance import record_start
 from services.runio import MetricsWriter, write_config
 
 
@@ -72,6 +73,7 @@ def run_serial(
     if not resume:
         guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
+    record_start(run_dir, cfg, resume)
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -140,6 +142,8 @@ def run_serial(
                 if summary is None and learner.phase == "fit":
                     continue
                 if learner.env_steps >= next_eval or learner.done:
+                    if learner.wants_validation:  # the freeze's own episodes first; the report decides nothing
+                        evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
                     result = evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
                     last_eval = result.success_rate
                     next_eval = eval_after(learner.env_steps)

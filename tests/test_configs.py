@@ -1,35 +1,33 @@
-"""The committed settings files (``configs/*.yaml``) are the campaign's runs: each resolves to exactly the
-configuration of its ``bench/campaign.yaml`` entries, so the command in the README repeats a reported run."""
+"""The committed settings files (``configs/*.yaml``) are the reported runs' settings: every entry of the held-out
+plan (``bench/heldout.yaml``) runs its robot's file unchanged, so the README's command repeats a reported run and
+no entry tunes on its own seed."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
-from bench.campaign import DEFAULT_PLAN, load_plan
+from bench.campaign import load_plan
 from lesc_core.config import resolve_config
 from services.runio import build_config
 
 ROOT = Path(__file__).resolve().parents[1]
+PLAN = ROOT / "bench" / "heldout.yaml"
 
 
-def _set_items(args: list[str]) -> list[str]:
-    """The ``a.b=value`` items of an entry's ``--set a.b=value …`` arguments (no other option is used)."""
-    assert args[::2] == ["--set"] * (len(args) // 2), args
-    return args[1::2]
-
-
-@pytest.mark.parametrize(("config", "group"), [("point-maze.yaml", "learn_PointMaze_R32"),
-                                               ("ant-maze.yaml", "learn_AntMaze_R31")])
-def test_a_settings_file_is_its_campaign_entries(config: str, group: str) -> None:
-    # retired entries count: they ran to their budget and their results are the group's report
-    entries = [r for r in load_plan(DEFAULT_PLAN) if r["group"] == group and not r.get("parked")]
-    assert len(entries) == 3 and sorted(r["seed"] for r in entries) == [0, 1, 2]
+def test_every_held_out_entry_runs_its_settings_file_unchanged() -> None:
+    entries = load_plan(PLAN)
+    assert entries
     for r in entries:
-        top = {"env": r["env"], "preset": r["preset"], "seed": r["seed"], "max_env_steps": r["steps"]}
-        campaign = resolve_config({}, [*_set_items(r["args"]), f"eval.episodes={r.get('eval_episodes', 50)}"],
-                                  **top)
-        from_file = build_config(ROOT / "configs" / config, [], **top)
-        assert from_file.model_dump() == campaign.model_dump(), r["dir"]
-        assert from_file.config_hash() == campaign.config_hash()
+        robot = "point-maze" if "Point" in r["env"] else "ant-maze"
+        assert r["args"] == ["--config", f"configs/{robot}.yaml"], r["dir"]
+
+
+def test_the_settings_files_resolve_and_decide_the_freeze_on_validation_episodes() -> None:
+    for name, env in (("ant-maze.yaml", "lesc/AntMaze-v0"), ("point-maze.yaml", "lesc/PointMaze-v0")):
+        cfg = build_config(ROOT / "configs" / name, [], env=env, seed=3)
+        assert cfg.freeze.success == 0.9 and (cfg.freeze.window, cfg.freeze.episodes) == (5, 10)  # HESS's rule
+        assert cfg.eval.episodes == 50 and cfg.eval.every == 25_000
+        reported = set(range(cfg.eval.seed_offset, cfg.eval.seed_offset + cfg.eval.episodes))
+        assert reported.isdisjoint(range(cfg.freeze.seed_offset, cfg.freeze.seed_offset + cfg.freeze.episodes))
+        assert cfg.setting_hash() == build_config(ROOT / "configs" / name, [], env=env, seed=4).setting_hash()
+        assert cfg.config_hash() != resolve_config({}, [], env=env, seed=3).config_hash()

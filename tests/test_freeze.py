@@ -20,9 +20,10 @@ from tests.test_roles import make_cfg
 FREEZE = ["freeze.success=0.9", "freeze.window=2", "utd.profile=paper", "high.min_transitions=1"]
 
 
-def publish_eval(tx: InMemoryTransport, cfg: RunConfig, rate: float, env_steps: int, run: str | None = None) -> None:
+def publish_eval(tx: InMemoryTransport, cfg: RunConfig, rate: float, env_steps: int, run: str | None = None,
+                 purpose: str = "validation") -> None:
     result = wire.EvalResult(run=run or cfg.run, evaluator="evaluator-0", env_steps=env_steps, weights_version=1,
-                             episodes=2, success_rate=rate, steps=[10, 10], final_dist=[0.1, 0.1])
+                             episodes=2, success_rate=rate, steps=[10, 10], final_dist=[0.1, 0.1], purpose=purpose)
     tx.publish("eval/evaluator-0", wire.encode_json(result))
 
 
@@ -48,7 +49,7 @@ def test_the_window_mean_freezes_phi_and_the_low_level_and_the_rest_goes_on() ->
     publish_eval(tx, cfg, 1.0, learner.env_steps)  # the last two: mean 0.95
     learner.pump()
     assert learner.low_frozen and learner.status().low_frozen
-    assert [e["evals"] for e in lines if e.get("event") == "freeze"] == [[0.9, 1.0]]
+    assert [e["validation"] for e in lines if e.get("event") == "freeze"] == [[0.9, 1.0]]
     before, n_lines = dict(learner.updates), len(lines)
     phi_version = learner.versions["phi"]
     deterministic: list[bool] = []
@@ -76,6 +77,30 @@ def test_the_window_mean_freezes_phi_and_the_low_level_and_the_rest_goes_on() ->
     st = learner.status()  # paced by π_h now: the low level's frozen count must not hold actors back
     assert st.env_steps_allowed > st.env_steps
     assert st.idle_reason == "waiting for env steps (no update owed)"
+
+
+def test_reported_evaluations_never_freeze_and_are_logged_apart() -> None:
+    cfg = make_cfg(*FREEZE)
+    lines: list[dict] = []
+    tx, learner, _actor = to_training(cfg, episodes=1, lines=lines)
+    for _ in range(4):
+        publish_eval(tx, cfg, 1.0, learner.env_steps, purpose="report")
+    learner.pump()
+    assert not learner.low_frozen and list(learner.evals) == [] and learner.wants_validation
+    assert [e["eval"] for e in lines if e.get("role") == "evaluator"] == ["report"] * 4
+    assert all("eval_success_rate" in e and "validation_success_rate" not in e for e in lines if e.get("eval"))
+    publish_eval(tx, cfg, 1.0, learner.env_steps)
+    publish_eval(tx, cfg, 1.0, learner.env_steps)
+    learner.pump()
+    assert learner.low_frozen and not learner.wants_validation
+    assert [e["eval"] for e in lines if e.get("role") == "evaluator"][-2:] == ["validation"] * 2
+
+
+def test_validation_and_reported_episodes_use_disjoint_seeds() -> None:
+    with pytest.raises(ValueError, match="overlap the reported"):
+        make_cfg(*FREEZE, "eval.episodes=50", "freeze.seed_offset=100040")
+    cfg = make_cfg(*FREEZE, "eval.episodes=50")
+    assert cfg.freeze.seed_offset >= cfg.eval.seed_offset + cfg.eval.episodes
 
 
 def test_off_by_default_and_foreign_evaluations_do_not_count() -> None:
@@ -124,10 +149,11 @@ def test_an_evaluation_from_before_a_resume_is_counted_and_dropped() -> None:
     publish_eval(tx, cfg, 1.0, learner.env_steps + 5000)
     learner.pump()
     assert learner.counters["eval_from_before_resume"] == 2
-    assert list(learner.evals) == [] and not any("eval_success_rate" in e for e in lines)
+    assert list(learner.evals) == [] and not any("validation_success_rate" in e for e in lines)
     publish_eval(tx, cfg, 0.5, learner.env_steps)
     learner.pump()
-    assert list(learner.evals) == [0.5] and [e["eval_success_rate"] for e in lines if "eval_success_rate" in e] == [0.5]
+    assert list(learner.evals) == [0.5]
+    assert [e["validation_success_rate"] for e in lines if "validation_success_rate" in e] == [0.5]
 
 
 def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
@@ -170,10 +196,10 @@ def test_a_resume_under_a_smaller_window_freezes_at_once_if_it_is_met() -> None:
     fork = Learner(one, InMemoryTransport(), serial=True, metrics=forked.append)
     fork.load_state_dict(tensors, state, with_buffer=False)
     assert fork.low_frozen and list(fork.evals) == [1.0]
-    assert [e["evals"] for e in forked if e.get("event") == "freeze"] == [[1.0]]
+    assert [e["validation"] for e in forked if e.get("event") == "freeze"] == [[1.0]]
     strict = make_cfg("freeze.success=0.95", "freeze.window=1", *FREEZE[2:])
     kept = Learner(strict, InMemoryTransport(), serial=True)
-    state["freeze"]["evals"] = [0.9]
+    state["freeze"]["validation"] = [0.9]
     kept.load_state_dict(tensors, state, with_buffer=False)
     assert not kept.low_frozen
 

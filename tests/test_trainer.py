@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import torch
 import yaml
 
 from lesc_core.config import PRESETS, TASK_DEFAULTS, RunConfig, resolve_config
@@ -54,6 +55,8 @@ def fingerprint(records: list[dict[str, Any]]) -> list[tuple[Any, ...]]:
         if r["role"] == "actor":
             out.append(("actor", r["env_steps"], r["kind"], r["return"], r["success"], r["updates"],
                         r["explore"], r["fallbacks"], r.get("alpha")))
+        elif r["role"] == "evaluator" and r.get("eval") == "validation":
+            out.append(("validation", r["env_steps"], r["validation_success_rate"], r["updates"]))
         elif r["role"] == "evaluator":
             out.append(("eval", r["env_steps"], r["eval_success_rate"], r["eval_final_dist"], r["updates"]))
         elif "event" in r:
@@ -146,6 +149,33 @@ def test_same_seed_same_run(tmp_path: Path, env: str, preset: str) -> None:
     assert fp_a != fp_c
     if preset == "lesc":
         assert any(r[-1] is not None for r in fp_a if r[0] == "actor")  # the planner took part
+
+
+def training_fingerprint(records: list[dict[str, Any]]) -> list[tuple[Any, ...]]:
+    """Everything training did, without the reported evaluation's own lines."""
+    return [f for f in fingerprint([r for r in records if r.get("eval") != "report"]) if f[0] != "eval"]
+
+
+@pytest.mark.parametrize("success_radius", [None, 100.0])
+def test_the_reported_evaluation_changes_nothing_in_training(tmp_path: Path, success_radius: float | None) -> None:
+    """Other reported-evaluation seeds (and episodes): the same episodes, updates, validation results, freeze and
+    final weights. With a success radius that every episode meets, the validation freezes the run."""
+    extra = ["freeze.success=0.5", "freeze.window=1", "freeze.episodes=2"]
+    if success_radius is not None:
+        extra.append(f"env_kwargs.success_radius={success_radius}")
+    outs, fps, weights = [], [], []
+    for name, report in (("a", ["eval.seed_offset=100000"]), ("b", ["eval.seed_offset=300000", "eval.episodes=2"])):
+        out = train(tmp_path / name, make_cfg(steps=400, seed=3, extra=extra + report))
+        records = read_metrics(tmp_path / name / "metrics.jsonl")
+        assert [r["eval"] for r in records if r["role"] == "evaluator"].count("report") == 2
+        outs.append(out)
+        fps.append(training_fingerprint(records))
+        weights.append(load_checkpoint(find_checkpoint(tmp_path / name, "latest"))[0])
+    assert fps[0] == fps[1] and dict(outs[0]["updates"]) == dict(outs[1]["updates"])
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    validations = [f for f in fps[0] if f[0] == "learner" and f[1] == "freeze"]
+    assert len(validations) == (1 if success_radius else 0)
 
 
 # --------------------------------------------------------------------------- resume
