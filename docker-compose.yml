@@ -9,14 +9,14 @@
 # by compose: its build context is a staging directory (wheels, pinned requirements; see deploy/Dockerfile).
 #
 # Every role runs the command line `lesc train` gives its subprocess
-# (services.cluster.role_argv), with the router at tcp/router:7447, the run directory on the named
+# (services.run.cluster.role_argv), with the router at tcp/router:7447, the run directory on the named
 # volume `runs` and the config baked into the image; tests/test_compose.py checks that.
 # Clients wait for the router forever (connect/timeout_ms -1), so start order does not matter;
 # shared memory is off (deploy/zenoh-client.json5), so no shm_size is needed.
 # `$$` below is compose's escape for a literal `$` that the container's shell expands.
 #
 # Authenticated by default (issue 10): every role logs in to the router as its own user and the router
-# enforces the ACL of services/zenoh_auth.py. Make the credentials once, before the first `up`:
+# enforces the ACL of services/transport/zenoh_auth.py. Make the credentials once, before the first `up`:
 #   lesc auth init deploy/secrets --mount /secrets
 # (deploy/secrets/ is git-ignored; each service reads /secrets/<role>.json5 through LESC_ZENOH_CONFIG).
 

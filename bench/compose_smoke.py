@@ -36,9 +36,9 @@ import yaml
 from rich.console import Console
 from rich.table import Table
 
+from services.run.cluster import free_port
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from services.cluster import free_port  # noqa: E402
 
 RUN = "pointmaze"
 SMOKE_SCHEDULE = {  # configs/quickstart.yaml's phases, so that every phase shows within minutes

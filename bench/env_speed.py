@@ -34,9 +34,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from lesc_core.envs import ENV_SPECS, MazeEnv  # noqa: E402
-from services.provenance import cpu_model  # noqa: E402
+from lesc_core.envs import ENV_SPECS, MazeEnv
+from services.run.provenance import cpu_model
 
 RESULTS = Path(__file__).resolve().parent / "results" / "env_speed.json"
 

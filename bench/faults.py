@@ -33,16 +33,15 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from services.run.checkpoints import find_checkpoint, load_checkpoint, verify_checkpoint
+from services.run.cluster import free_port
+from services.run.provenance import machine_info
 
-from services.checkpoints import find_checkpoint, load_checkpoint, verify_checkpoint  # noqa: E402
-from services.cluster import free_port  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 WRITER = """
 import sys, numpy as np, torch
-from services.checkpoints import find_checkpoint, load_checkpoint, save_checkpoint
+from services.run.checkpoints import find_checkpoint, load_checkpoint, save_checkpoint
 run_dir, big = sys.argv[1], np.random.default_rng(0).random(400_000)
 try:
     start = load_checkpoint(find_checkpoint(run_dir))[1]["env_steps"] + 1
@@ -96,7 +95,7 @@ def checkpoint_kills(kills: int, seed: int) -> dict[str, object]:
 
 
 def learner_kills(kills: int, seed: int, steps: int) -> dict[str, object]:
-    from services.runio import read_metrics
+    from services.run.runio import read_metrics
 
     rng = np.random.default_rng(seed)
     results: list[dict[str, object]] = []

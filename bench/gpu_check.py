@@ -6,7 +6,7 @@
 Runs the real update of each component at the Ant's shapes and the paper's batch sizes, after a warm-up,
 and checks that every parameter stays finite and on the device; then the low SAC through autograd
 (``analytic_grads=False``) for the rate, and 20 updates each way from one state to check that the
-hand-derived gradients of ``lesc_core.grads`` give autograd's result on this device too.
+hand-derived gradients of ``lesc_core.agent.grads`` give autograd's result on this device too.
 Writes bench/results/gpu_check_<device>.json.
 """
 
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,14 +21,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lesc_core.agent.components import PhiLearner, RNDLearner, ValueLearner
+from lesc_core.agent.factory import high_sac, low_sac
+from lesc_core.agent.replay import Episode, EpisodeReplay
+from lesc_core.config import resolve_config
+from services.run.provenance import machine_info
 
-from lesc_core.components import PhiLearner, RNDLearner, ValueLearner  # noqa: E402
-from lesc_core.config import resolve_config  # noqa: E402
-from lesc_core.factory import high_sac, low_sac  # noqa: E402
-from lesc_core.replay import Episode, EpisodeReplay  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def filled_replay(D: int, A: int, T: int, episodes: int, rng: np.random.Generator) -> EpisodeReplay:

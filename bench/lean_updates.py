@@ -10,9 +10,9 @@ is the median per-round ratio. Cases (Ant shapes, batch 128, 2×256, one torch t
 * ``value``: V's update with the non-fused Adam it had vs fused Adam (φ and RND changed the same way);
 * ``actor_inference``: batch-1 φ(obs) and π_l(obs ⊕ φ ⊕ g) in torch vs the numpy mirrors;
 * ``lean_adam_sac_low`` / ``lean_adam_value``: ``SAC.update`` / V's update with ``Adam.step()`` vs the lean
-  Adam step of :mod:`lesc_core.optim` (the same fused kernel, called directly);
+  Adam step of :mod:`lesc_core.agent.optim` (the same fused kernel, called directly);
 * ``analytic_sac_low`` / ``analytic_value`` / ``analytic_rnd``: ``SAC.update``, V's and RND's update through
-  autograd (``analytic_grads=False``) vs the hand-derived gradients of :mod:`lesc_core.grads` (the default).
+  autograd (``analytic_grads=False``) vs the hand-derived gradients of :mod:`lesc_core.agent.grads` (the default).
 
 Writes bench/results/lean_updates.json.
 """
@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import json
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -31,15 +30,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lesc_core.agent import optim as lean_optim
+from lesc_core.agent.components import RNDLearner, ValueLearner
+from lesc_core.agent.inference import NumpyGaussianPolicy, NumpyMLP
+from lesc_core.agent.networks import mlp
+from lesc_core.agent.sac import SAC, SACConfig
+from services.run.provenance import machine_info
 
-from lesc_core import optim as lean_optim  # noqa: E402
-from lesc_core.components import RNDLearner, ValueLearner  # noqa: E402
-from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP  # noqa: E402
-from lesc_core.networks import mlp  # noqa: E402
-from lesc_core.sac import SAC, SACConfig  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 RESULTS = ROOT / "bench" / "results" / "lean_updates.json"
 

@@ -18,16 +18,14 @@ import argparse
 import json
 import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from lesc_core.sac import SAC, Policy, SACConfig
-from services.provenance import cpu_model  # noqa: E402
+from lesc_core.agent.sac import SAC, Policy, SACConfig
+from services.run.provenance import cpu_model
 
 RESULTS = Path(__file__).resolve().parent / "results" / "learner_speed.json"
 

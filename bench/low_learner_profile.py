@@ -4,17 +4,14 @@ step, Ant shapes (obs 29, act 8, batch 128, 2×256), interleaved, medians of 600
     python bench/low_learner_profile.py
 """
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from lesc_core.factory import low_sac  # noqa: E402
-from lesc_core.replay import Episode, EpisodeReplay  # noqa: E402
-from services.runio import build_config  # noqa: E402
+from lesc_core.agent.factory import low_sac
+from lesc_core.agent.replay import Episode, EpisodeReplay
+from services.run.runio import build_config
 
 torch.set_num_threads(1)
 cfg = build_config(None, [], env="lesc/AntMaze-v0")

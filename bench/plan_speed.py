@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.plan_probe import decide_under, load_planner, parse_variant  # noqa: E402
-from services.checkpoints import find_checkpoint  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
+from lesc_lab.plan_probe import decide_under, load_planner, parse_variant
+from services.run.checkpoints import find_checkpoint
+from services.run.provenance import machine_info
 
 SETTINGS = ("value:plan.edges=value", "experienced:plan.edges=experienced")
 

@@ -21,11 +21,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from bench.system import SCHEDULE, train_rates
+from services.run.provenance import machine_info
 
-from bench.system import SCHEDULE, train_rates  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 COMMON = [*SCHEDULE, "utd.profile=paper"]
 # The new tree's defaults that cost differently, set back to what the old tree computes.

@@ -27,18 +27,17 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from lesc_core.config import RunConfig, resolve_config
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.transport import InMemoryTransport
+from services.run.cluster import free_port, run_cluster
+from services.run.provenance import machine_info
+from services.run.runio import achieved_ratios, read_metrics
+from services.run.serial import run_serial
 
-from lesc_core import wire  # noqa: E402
-from lesc_core.actor import Actor  # noqa: E402
-from lesc_core.config import RunConfig, resolve_config  # noqa: E402
-from lesc_core.learner import Learner  # noqa: E402
-from lesc_core.transport import InMemoryTransport  # noqa: E402
-from services.cluster import free_port, run_cluster  # noqa: E402
-from services.provenance import machine_info  # noqa: E402
-from services.runio import achieved_ratios, read_metrics  # noqa: E402
-from services.serial import run_serial  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SCHEDULE = ["pretrain.episodes=4", "phi.round0_steps=1000", "value.pretrain_steps=500", "phi.round_interval=20",
             "phi.steps_per_round=2000", "value.catchup_steps=200", "explore.hl_warmup_episodes=5",
@@ -80,7 +79,7 @@ def bench_throughput(cfg: RunConfig, tmp: Path, console: Console, modes: list[st
 
 def bench_planner_latency(cfg: RunConfig, n_cov: list[int], queries: int) -> list[dict[str, object]]:
     """In-process decide() and end-to-end select through a router, on a pool of random episodes."""
-    from services.zenoh_transport import ZenohTransport
+    from services.transport.zenoh_transport import ZenohTransport
 
     rows = []
     tx = InMemoryTransport()
@@ -91,11 +90,11 @@ def bench_planner_latency(cfg: RunConfig, n_cov: list[int], queries: int) -> lis
         actor.run_episode()
         learner.pump()
     port = free_port()
-    router = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", f"tcp/127.0.0.1:{port}"],
+    router = subprocess.Popen([sys.executable, "-m", "services.transport.router", "--listen", f"tcp/127.0.0.1:{port}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.0)
     try:
-        from lesc_core.planner import Planner
+        from lesc_core.roles.planner import Planner
 
         server = ZenohTransport(cfg.run, f"tcp/127.0.0.1:{port}")
         client = ZenohTransport(cfg.run, f"tcp/127.0.0.1:{port}")
@@ -162,15 +161,15 @@ def bench_actor_overhead(cfg: RunConfig, episodes: int, tmp: Path) -> dict[str, 
     """Share of an actor's loop time spent in Zenoh publishing and MCAP recording (p = 0, learner
     in its own process). Both costs are timed inside the same run, so CPU contention from the
     learner affects numerator and denominator alike."""
-    from services.processes import McapObserver
-    from services.zenoh_transport import ZenohTransport
+    from services.run.processes import McapObserver
+    from services.transport.zenoh_transport import ZenohTransport
 
     c = cfg.model_copy(update={"explore": cfg.explore.model_copy(update={"p_mode": "off"}),
                                "pretrain": cfg.pretrain.model_copy(update={"episodes": 0}),
                                "utd": cfg.utd.model_copy(update={"rate_limit": False})})
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    router = subprocess.Popen([sys.executable, "-m", "services.router", "--listen", endpoint],
+    router = subprocess.Popen([sys.executable, "-m", "services.transport.router", "--listen", endpoint],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.0)
     rd = tmp / "overhead"

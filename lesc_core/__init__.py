@@ -4,9 +4,15 @@ No sockets and no files live here; ``services`` wires these roles to Zenoh, MCAP
 The paper's pure functions are re-exported at the top level.
 """
 
-from lesc_core.landmarks import LandmarkChoice, farthest_point_sampling, select_landmark
-from lesc_core.measures import balance_coefficient, discounted_novelty, normalize_unit, prospect, select_subgoal
-from lesc_core.representation import triplet_loss
+from lesc_core.agent.representation import triplet_loss
+from lesc_core.planning.landmarks import LandmarkChoice, farthest_point_sampling, select_landmark
+from lesc_core.planning.measures import (
+    balance_coefficient,
+    discounted_novelty,
+    normalize_unit,
+    prospect,
+    select_subgoal,
+)
 
 __all__ = [
     "LandmarkChoice",

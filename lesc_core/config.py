@@ -33,7 +33,7 @@ ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
 ANT_NOVELTY = {"rnd": {"input": "obs_norm"}}
 """R8 on the Ant mazes: RND sees the observation standardised per dimension with the pretraining episodes'
 statistics, not the raw 29-dim observation, whose joint velocities make the error flat in position.
-Offline, a fresh RND on the first Ant U run's 350k buffer (``bench/rnd_input.py``,
+Offline, a fresh RND on the first Ant U run's 350k buffer (``lesc_lab/rnd_input.py``,
 bench/results/rnd_input_AntMaze.json; 400 pure-novelty choices, pool mean distance from the start 1.00 m):
 the chosen candidates lie 1.01 m from the start on the raw observation, 2.12 m standardised, 1.54 m on xy.
 Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learn_AntMaze_R8_ab.json): mean
@@ -46,7 +46,7 @@ keeps FPS landmarks (≈ 2 m apart) within V's reach (−V ≤ τ = 63 up to ≈
 Ant U run's 400k checkpoint, offline (100 decisions): the recent-400-episode pool never finds a landmark path
 (α ≡ 1, progress along the U −0.07 ± 0.12 m per decision); the whole buffer with n_cov 40 finds one in 9 %; with
 n_cov 100 in 100 %, α 0.23, progress +0.21 ± 0.07 m. Online A/B from that checkpoint:
-bench/results/learn_AntMaze_R9_ab.json (``bench/branch_ab.py``)."""
+bench/results/learn_AntMaze_R9_ab.json (``lesc_lab/branch_ab.py``)."""
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
@@ -202,7 +202,7 @@ class PlanConfig(_Section):
     edges: Literal["value", "experienced"] = Field(
         "value", description="R22: 'value' keeps an edge when -V ≤ τ (Algorithm 1); 'experienced' also needs a pool "
                              "episode that went from the one place to the other within reach_steps (no wall "
-                             "crossings; lesc_core/reach.py)")
+                             "crossings; lesc_core/planning/reach.py)")
     reach_cell: float = Field(
         1.0, gt=0, description="R22: side of a place (xy cell), metres; keep it well under the thinnest wall")
     reach_candidates: bool = Field(

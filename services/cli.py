@@ -27,7 +27,7 @@ RunDirOpt = Annotated[Path | None, typer.Option("--run-dir", help="Run directory
 
 
 def _config(config: Path | None, overrides: list[str] | None, **top: object):
-    from services.runio import build_config
+    from services.run.runio import build_config
 
     try:
         return build_config(config, overrides, warn=lambda m: console.print(f"[yellow]warning:[/yellow] {m}"),
@@ -76,24 +76,24 @@ def train(
     top = {"env": env, "preset": preset, "max_env_steps": max_env_steps, "seed": seed, "run": _run_id(run)}
     cfg = _config(config, overrides, **top)
     if not serial:
-        from services.cluster import default_learner_split
+        from services.run.cluster import default_learner_split
 
         split = learner_split if learner_split is not None else default_learner_split(cfg, config, overrides)
         if split != cfg.system.learner_split:
             cfg = _config(config, [*overrides, f"system.learner_split={str(split).lower()}"], **top)
     run_dir = run_dir or Path("runs") / cfg.run
-    from services.checkpoints import CheckpointError
-    from services.runio import run_dir_lock
+    from services.run.checkpoints import CheckpointError
+    from services.run.runio import run_dir_lock
 
     try:
         with run_dir_lock(run_dir):  # one trainer per run directory
             if serial:
-                from services.serial import run_serial
+                from services.run.serial import run_serial
 
                 out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress,
                                  fresh=fresh, force=force)
             else:
-                from services.cluster import run_cluster
+                from services.run.cluster import run_cluster
 
                 out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
                                   stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
@@ -136,12 +136,12 @@ def plot(
         "--diagnostics", help="Also write the training diagnostics figure (travel, subgoal reach).")] = None,
 ) -> None:
     """Eval success vs env steps: mean and 95 % interval over runs of the same preset."""
-    from services.plots import plot_curves
+    from services.analysis.plots import plot_curves
 
     plot_curves(run_dirs, output, csv)
     console.print(f"wrote {output}")
     if diagnostics is not None:
-        from services.diagnostics import plot_training_diagnostics
+        from services.analysis.diagnostics import plot_training_diagnostics
 
         plot_training_diagnostics(run_dirs, diagnostics)
         console.print(f"wrote {diagnostics}")
@@ -156,7 +156,7 @@ def measures(
     state_xy: Annotated[tuple[float, float] | None, typer.Option("--state-xy", help="Place s_t at X Y.")] = None,
 ) -> None:
     """The paper's measure figure: prospect, novelty and combined score over the maze."""
-    from services.plots import plot_measures
+    from services.analysis.plots import plot_measures
 
     plot_measures(run_dir, output, checkpoint=checkpoint, seed=seed, state_xy=state_xy)
     console.print(f"wrote {output}")
@@ -169,9 +169,9 @@ ZenohOpt = Annotated[Path | None, typer.Option(
 
 
 def _use_zenoh(path: Path | None) -> None:
-    """Every Zenoh session this process opens reads ``path`` (services.zenoh_transport.CONFIG_ENV)."""
+    """Every Zenoh session this process opens reads ``path`` (services.transport.zenoh_transport.CONFIG_ENV)."""
     if path is not None:
-        from services.zenoh_transport import CONFIG_ENV
+        from services.transport.zenoh_transport import CONFIG_ENV
 
         os.environ[CONFIG_ENV] = str(path.resolve())
 
@@ -193,7 +193,7 @@ def router(
 ) -> None:
     """A Zenoh session in router mode: the rendezvous of every other process. With --zenoh-config, e.g.
     deploy/auth/router.json5: user/password or mTLS authentication and the ACL of every role."""
-    from services.router import main as router_main
+    from services.transport.router import main as router_main
 
     raise typer.Exit(router_main(listen, str(zenoh_config) if zenoh_config else None))
 
@@ -209,7 +209,7 @@ def learner(
     save_buffer: Annotated[bool, typer.Option("--save-buffer", help="Checkpoint the replay buffer too.")] = False,
 ) -> None:
     """The learner process: replay, all networks, phases, UTD, checkpoints."""
-    from services.processes import exit_on_error, run_learner
+    from services.run.processes import exit_on_error, run_learner
 
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
@@ -226,7 +226,7 @@ def low_learner(
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
 ) -> None:
     """The low-level SAC of a split learner (system.learner_split): its own replay, π_l, the φ cache."""
-    from services.processes import exit_on_error, run_low_learner
+    from services.run.processes import exit_on_error, run_low_learner
 
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
@@ -241,7 +241,7 @@ def planner(
     seed: SeedOpt = None,
 ) -> None:
     """The landmark-planner process: answers planner/select."""
-    from services.processes import exit_on_error, run_planner
+    from services.run.processes import exit_on_error, run_planner
 
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
@@ -262,7 +262,7 @@ def actor(
     foxglove_host: Annotated[str, typer.Option("--foxglove-host", help="Address the WebSocket binds.")] = "127.0.0.1",
 ) -> None:
     """An environment actor (or, with --eval, the evaluator)."""
-    from services.processes import exit_on_error, run_actor
+    from services.run.processes import exit_on_error, run_actor
 
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
@@ -282,11 +282,11 @@ def replay(
 ) -> None:
     """Summarise MCAP recordings, plot them, or publish them into a learner's buffer."""
     _use_zenoh(zenoh_config)
-    from services.recording import summarise
+    from services.recording.recorder import summarise
 
     console.print_json(json.dumps(summarise(files), default=str))
     if plot_ is not None:
-        from services.replaytools import plot_recordings
+        from services.recording.replaytools import plot_recordings
 
         plot_recordings(files, plot_)
         console.print(f"wrote {plot_}")
@@ -294,7 +294,7 @@ def replay(
         if not connect:
             console.print("[red]error:[/red] --publish needs --connect ENDPOINT")
             raise typer.Exit(2)
-        from services.replaytools import publish_recordings
+        from services.recording.replaytools import publish_recordings
 
         n = publish_recordings(files, connect, run)
         console.print(f"published {n} batches")
@@ -315,7 +315,7 @@ def export_minari_cmd(
     """Turn MCAP recordings into a local Minari dataset (minari.load_dataset(ID) reads it back)."""
     if data_path is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(data_path.resolve())
-    from services.minari_export import export_minari
+    from services.recording.minari_export import export_minari
 
     try:
         out = export_minari(recordings, dataset_id, author=author)
@@ -340,7 +340,7 @@ def auth_init(
 ) -> None:
     """Write credentials (or --tls certificates), the router's config with its ACL, one config per role."""
     if tls:
-        from services.zenoh_mtls import write_tls_configs
+        from services.transport.zenoh_mtls import write_tls_configs
 
         try:
             paths = write_tls_configs(out_dir, mount_dir=mount, router_hosts=host or (), days=days)
@@ -348,7 +348,7 @@ def auth_init(
             console.print(f"[red]error:[/red] {exc}")
             raise typer.Exit(2) from None
     else:
-        from services.zenoh_auth import write_auth_configs
+        from services.transport.zenoh_auth import write_auth_configs
 
         paths = write_auth_configs(out_dir, mount_dir=mount)
     scheme = "tls" if tls else "tcp"
@@ -363,7 +363,7 @@ def recover(
     files: Annotated[list[Path], typer.Argument(help="Crashed .mcap.part files.")],
 ) -> None:
     """Rewrite crashed .mcap.part recordings (or cut .mcap files) as complete .mcap files; inputs are kept."""
-    from services.recording import recover as recover_file
+    from services.recording.recorder import recover as recover_file
 
     failed = 0
     for f in files:
@@ -391,7 +391,7 @@ def status(
 
     from rich.table import Table
 
-    from services.zenoh_transport import ZenohTransport
+    from services.transport.zenoh_transport import ZenohTransport
 
     tx = ZenohTransport(run, connect)
     alive: dict[str, str] = {}

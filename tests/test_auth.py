@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from lesc_core import wire
-from services.cluster import free_port
-from services.recording import read_messages
-from services.zenoh_auth import ROLES, access_control, write_auth_configs
-from services.zenoh_transport import ZenohTransport, zenoh_config
+from lesc_core.wire import messages as wire
+from services.recording.recorder import read_messages
+from services.run.cluster import free_port
+from services.transport.zenoh_auth import ROLES, access_control, write_auth_configs
+from services.transport.zenoh_transport import ZenohTransport, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""bench/branch_ab.py: a run's training episodes and evaluations inside one env-step window."""
+"""lesc_lab/branch_ab.py: a run's training episodes and evaluations inside one env-step window."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.branch_ab import summarise_window
+from lesc_lab.branch_ab import summarise_window
 
 
 def test_summarise_window_keeps_only_the_window(tmp_path: Path) -> None:

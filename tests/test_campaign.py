@@ -1,4 +1,4 @@
-"""bench/campaign.py: the committed plan loads, --only picks entries by dir prefix or group, and a run is
+"""lesc_lab/campaign.py: the committed plan loads, --only picks entries by dir prefix or group, and a run is
 finished only at its entry's budget."""
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ import pytest
 import yaml
 from rich.console import Console
 
-from bench import runner
-from bench.campaign import DEFAULT_PLAN, add_earlier_runs, load_plan, missing_runs, report, select_entries
-from bench.learn import summarise
-from bench.runner import finished, pending, progress_of
 from lesc_core.config import resolve_config
-from services.runio import run_dir_busy, run_dir_holder, write_config
+from lesc_lab import runner
+from lesc_lab.campaign import DEFAULT_PLAN, add_earlier_runs, load_plan, missing_runs, report, select_entries
+from lesc_lab.learn import summarise
+from lesc_lab.runner import finished, pending, progress_of
+from services.run.runio import run_dir_busy, run_dir_holder, write_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,7 +78,7 @@ def test_a_parked_entry_resumes_only_when_named_by_its_dir(tmp_path: Path) -> No
 
 
 def test_the_committed_plan_runs_only_current_settings() -> None:
-    """The bare command (`bench/campaign.py --root …`) must not start a superseded run: every entry not retired
+    """The bare command (`lesc_lab/campaign.py --root …`) must not start a superseded run: every entry not retired
     or parked is an R29 or R32 Point run, an R31 Ant run or a task on the R31 setting."""
     live = [r for r in load_plan(DEFAULT_PLAN) if not r.get("retired") and not r.get("parked")]
     current = ("ab/r29/", "ab/r32-fork/", "ab/r32/", "ab/r31/", "ab/r31abl/", "ab/r31tasks/")
@@ -285,7 +285,7 @@ def test_sigterm_stops_the_campaign_and_its_trainer_with_a_checkpoint(tmp_path: 
     releases its run directory, and the campaign exits 0 without restarting anything."""
     plan_path, root = tmp_path / "plan.yaml", tmp_path / "root"
     _plan_file(plan_path, ["ab/x/PointMaze-v0-s0"])
-    proc = subprocess.Popen([sys.executable, str(ROOT / "bench" / "campaign.py"), "--root", str(root), "--plan",
+    proc = subprocess.Popen([sys.executable, str(ROOT / "lesc_lab" / "campaign.py"), "--root", str(root), "--plan",
                              str(plan_path), "--jobs", "1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     run_dir = root / "ab" / "x" / "PointMaze-v0-s0"
@@ -309,7 +309,7 @@ def test_a_run_dir_held_by_a_trainer_fills_a_slot_until_released(tmp_path: Path,
     plan_path, root = tmp_path / "plan.yaml", tmp_path / "root"
     _plan_file(plan_path, ["ab/x/a", "ab/x/b"])
     holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from pathlib import Path; "
-                               "from services.runio import run_dir_lock\nwith run_dir_lock(Path(sys.argv[1])):\n"
+                               "from services.run.runio import run_dir_lock\nwith run_dir_lock(Path(sys.argv[1])):\n"
                                "    print('held', flush=True); time.sleep(1.5)", str(root / "ab/x/a")],
                               cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
@@ -329,7 +329,7 @@ def test_a_run_dir_held_by_a_trainer_fills_a_slot_until_released(tmp_path: Path,
 
 
 def test_the_recent_rate_reads_the_last_half_hour_of_the_run() -> None:
-    from bench.runner import recent_rate
+    from lesc_lab.runner import recent_rate
 
     rows = [{"time": 0.0, "env_steps": 0}, {"time": 1000.0, "env_steps": 100_000},  # fast pretraining
             {"time": 2000.0, "env_steps": 120_000}, {"role": "learner", "event": "freeze"},
@@ -346,7 +346,7 @@ def _nice_of(pid: int) -> int:
 
 def test_a_trainer_can_run_at_a_lower_priority(tmp_path: Path) -> None:
     """``nice`` reaches the trainer's threads and, where the kernel groups processes by session, its group."""
-    from bench.runner import spawn
+    from lesc_lab.runner import spawn
 
     procs = [spawn([sys.executable, "-c", "import time; time.sleep(30)"], tmp_path / f"{n}.log", nice=n)
              for n in (0, 7)]

@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from bench.faults import WRITER  # the same writer the 50-kill benchmark runs
-from services.checkpoints import (
+from services.run.checkpoints import (
     CheckpointError,
     clean_stale,
     config_diff,
@@ -28,7 +28,7 @@ from services.checkpoints import (
     save_checkpoint,
     verify_checkpoint,
 )
-from services.runio import read_metrics
+from services.run.runio import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

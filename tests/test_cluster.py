@@ -38,9 +38,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from lesc_core import wire
-from services.cluster import free_port, wait_for_listener
-from services.zenoh_transport import ZenohTransport
+from lesc_core.wire import messages as wire
+from services.run.cluster import free_port, wait_for_listener
+from services.transport.zenoh_transport import ZenohTransport
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "lesc/PointMaze-v0"
@@ -548,7 +548,7 @@ def test_b_sigkilled_actor_rejoins_and_its_recording_survives(cluster: Cluster) 
 
 def test_b2_replay_publish_and_plot(cluster: Cluster) -> None:
     """``lesc replay --publish`` streams the recovered recording into the running learner."""
-    from services.replaytools import load_episodes, plot_recordings, publish_recordings
+    from services.recording.replaytools import load_episodes, plot_recordings, publish_recordings
 
     obs = cluster.obs
     files = cluster.killed["files"]
@@ -699,7 +699,7 @@ def test_c_planner_absent_actors_fall_back(tmp_path: Path) -> None:
 def test_restart_budget_counts_a_window_not_a_lifetime(tmp_path: Path) -> None:
     """A learner that crashes now and then over a long run keeps being restarted; one that dies at every
     start is given up after the budget (here 3 restarts within the window)."""
-    from services.cluster import RESTART_WINDOW_S, Child
+    from services.run.cluster import RESTART_WINDOW_S, Child
 
     child = Child("learner", ["true"], tmp_path / "x.out")
     now = time.monotonic()
@@ -716,7 +716,7 @@ def test_cluster_file_is_never_seen_half_written(tmp_path: Path) -> None:
     new pids, never an empty or truncated file (CI of session 22: ``JSONDecodeError`` in the SIGKILL test)."""
     import threading
 
-    from services.cluster import write_cluster_file
+    from services.run.cluster import write_cluster_file
 
     cluster = {"router": "tcp/127.0.0.1:1", "run": "r", "pids": {f"actor-{i}": i for i in range(64)}}
     write_cluster_file(tmp_path, cluster)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
-from lesc_core.measures import discounted_novelty
-from lesc_core.replay import Episode, EpisodeReplay
+from lesc_core.agent.components import PhiLearner, RNDLearner, ValueLearner
+from lesc_core.agent.replay import Episode, EpisodeReplay
+from lesc_core.planning.measures import discounted_novelty
 
 torch.set_num_threads(1)
 

@@ -2,7 +2,7 @@
 
 Each service's command is turned into the argv its container would exec (shell commands are run
 through ``/bin/sh`` with a stand-in ``lesc`` that prints its arguments), parsed by the real typer
-CLI, and compared with ``services.cluster.role_argv`` — the command ``lesc train`` starts.
+CLI, and compared with ``services.run.cluster.role_argv`` — the command ``lesc train`` starts.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import typer.main
 import yaml
 
 from services import cli
-from services.cluster import role_argv
+from services.run.cluster import role_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker-compose.yml"
@@ -183,7 +183,7 @@ def test_router_listens_where_clients_connect(services: dict[str, dict[str, Any]
 
 
 def test_run_dir_and_config(compose: dict[str, Any], services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
-    from services.runio import build_config
+    from services.run.runio import build_config
 
     assert "runs" in compose["volumes"]
     run_dirs, configs = set(), set()
@@ -284,7 +284,7 @@ ZENOH_KEYS = ["mode", "connect/endpoints", "connect/timeout_ms", "listen/endpoin
 def test_zenoh_config_files_match_zenoh_config(name: str, mode: str) -> None:
     import zenoh
 
-    from services.zenoh_transport import zenoh_config
+    from services.transport.zenoh_transport import zenoh_config
 
     path = ROOT / "deploy" / name
     data = json.loads(_strip_comments(path.read_text()))  # strict JSON once the // lines go
@@ -303,7 +303,7 @@ def test_zenoh_config_files_match_zenoh_config(name: str, mode: str) -> None:
 
 def test_every_role_authenticates_as_its_own_user(services: dict[str, dict[str, Any]]) -> None:
     """issue 10: compose uses the files of `lesc auth init deploy/secrets --mount /secrets` by default."""
-    from services.zenoh_auth import ROLES
+    from services.transport.zenoh_auth import ROLES
 
     want = {"router": "router", "learner": "learner", "planner": "planner", "actor": "actor",
             "evaluator": "evaluator"}

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from lesc_core.config import PRESETS, TASK_DEFAULTS, ConfigError, RunConfig, parse_override, resolve_config
 from services.cli import app
-from services.runio import build_config, load_config_file, read_run_config, write_config
+from services.run.runio import build_config, load_config_file, read_run_config, write_config
 
 
 # --------------------------------------------------------------------------- defaults and presets

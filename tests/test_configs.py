@@ -1,17 +1,17 @@
 """The committed settings files (``configs/*.yaml``) are the reported runs' settings: every entry of the held-out
-plan (``bench/heldout.yaml``) runs its robot's file unchanged, so the README's command repeats a reported run and
+plan (``lesc_lab/heldout.yaml``) runs its robot's file unchanged, so the README's command repeats a reported run and
 no entry tunes on its own seed."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bench.campaign import load_plan
 from lesc_core.config import resolve_config
-from services.runio import build_config
+from lesc_lab.campaign import load_plan
+from services.run.runio import build_config
 
 ROOT = Path(__file__).resolve().parents[1]
-PLAN = ROOT / "bench" / "heldout.yaml"
+PLAN = ROOT / "lesc_lab" / "heldout.yaml"
 
 
 def test_every_held_out_entry_runs_its_settings_file_unchanged() -> None:

@@ -1,4 +1,4 @@
-"""bench/eval_checkpoint.py replays the run's own evaluation from a checkpoint, and swaps φ on request."""
+"""lesc_lab/eval_checkpoint.py replays the run's own evaluation from a checkpoint, and swaps φ on request."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from bench.eval_checkpoint import evaluate_checkpoint
-from services.runio import find_checkpoint, read_metrics
+from lesc_lab.eval_checkpoint import evaluate_checkpoint
+from services.run.runio import find_checkpoint, read_metrics
 from tests.test_trainer import make_cfg, train
 
 

@@ -3,7 +3,7 @@ weights, whether it stopped at its budget or at a SIGTERM in the middle of an ep
 
 The learner's own state was always checkpointed; these tests hold the rest to it: the actor's and the
 environment's random streams, the planner's networks, versions and stream, the learner's publish cadence,
-the φ round's permutation stream, and the next evaluation's step (`services.serial._save_roles`).
+the φ round's permutation stream, and the next evaluation's step (`services.run.serial._save_roles`).
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from typing import Any
 import pytest
 import torch
 
-from lesc_core.actor import Actor
-from services.checkpoints import MANIFEST
-from services.runio import find_checkpoint, load_checkpoint, read_metrics
-from services.serial import StopRequest, Terminated
+from lesc_core.roles.actor import Actor
+from services.run.checkpoints import MANIFEST
+from services.run.runio import find_checkpoint, load_checkpoint, read_metrics
+from services.run.serial import StopRequest, Terminated
 from tests.test_trainer import fingerprint, make_cfg, train
 
 # the Ant case runs the campaign's R23 setting: relative egocentric goals, travelled edges (R22), r_min (R23;

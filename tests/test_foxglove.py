@@ -18,13 +18,13 @@ import pytest
 import torch
 from mcap.reader import make_reader
 
-from lesc_core.actor import Actor
 from lesc_core.config import resolve_config
 from lesc_core.envs import ENV_SPECS, make_env
-from lesc_core.learner import Learner
-from lesc_core.planner import Planner
-from lesc_core.transport import InMemoryTransport
-from services.foxglove_scene import (
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire.transport import InMemoryTransport
+from services.recording.foxglove_scene import (
     MAZE_TOPIC,
     PLANNER_TOPIC,
     SCHEMA_DIR,
@@ -33,9 +33,9 @@ from services.foxglove_scene import (
     SceneBuilder,
     load_schema,
 )
-from services.processes import McapObserver
-from services.recording import summarise
-from services.replaytools import episode_batches, load_episodes
+from services.recording.recorder import summarise
+from services.recording.replaytools import episode_batches, load_episodes
+from services.run.processes import McapObserver
 from tests.test_roles import make_cfg
 
 EPISODES, ROTATE = 4, 2  # 2 pretrain + 2 train episodes, 2 per file
@@ -292,7 +292,7 @@ def test_replay_skips_the_scene_channels(recording: Recording) -> None:
 
 def test_ant_pose_is_the_torso_z_and_quaternion() -> None:
     """The Ant's transform carries qpos[2] (torso z) and qpos[3:7] (w, x, y, z) as Foxglove's (x, y, z, w)."""
-    from services.foxglove_scene import frame_transform
+    from services.recording.foxglove_scene import frame_transform
 
     env = make_env("lesc/AntMaze-v0")
     obs, info = env.reset(seed=0)
@@ -316,7 +316,7 @@ def test_live_stream_over_the_foxglove_websocket(tmp_path: Path) -> None:
 
     from websockets.sync.client import connect
 
-    from services.foxglove_live import FoxgloveLive, TeeObserver
+    from services.recording.foxglove_live import FoxgloveLive, TeeObserver
 
     n = torch.get_num_threads()
     torch.set_num_threads(1)

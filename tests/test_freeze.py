@@ -9,12 +9,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lesc_core import wire
-from lesc_core.actor import Actor
 from lesc_core.config import RunConfig
-from lesc_core.learner import Learner
-from lesc_core.low_learner import LowLearner
-from lesc_core.transport import InMemoryTransport
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.low_learner import LowLearner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.transport import InMemoryTransport
 from tests.test_roles import make_cfg
 
 FREEZE = ["freeze.success=0.9", "freeze.window=2", "utd.profile=paper", "high.min_transitions=1"]

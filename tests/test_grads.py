@@ -1,4 +1,4 @@
-"""The hand-derived SAC gradients (lesc_core/grads.py, issue 9) are autograd's, piece by piece and
+"""The hand-derived SAC gradients (lesc_core/agent/grads.py, issue 9) are autograd's, piece by piece and
 over whole updates."""
 
 from __future__ import annotations
@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core import grads as G
-from lesc_core.components import PhiLearner, RNDLearner, ValueLearner
-from lesc_core.networks import mlp
-from lesc_core.replay import Episode, EpisodeReplay
-from lesc_core.representation import triplet_loss, triplet_loss_grad
-from lesc_core.sac import LOG_STD_MAX, LOG_STD_MIN, SAC, SACConfig, TwinQ
+from lesc_core.agent import grads as G
+from lesc_core.agent.components import PhiLearner, RNDLearner, ValueLearner
+from lesc_core.agent.networks import mlp
+from lesc_core.agent.replay import Episode, EpisodeReplay
+from lesc_core.agent.representation import triplet_loss, triplet_loss_grad
+from lesc_core.agent.sac import LOG_STD_MAX, LOG_STD_MIN, SAC, SACConfig, TwinQ
 
 LOW = np.array([-1.0, -0.25, -3.0], np.float32)
 HIGH = np.array([1.0, 0.25, 5.0], np.float32)

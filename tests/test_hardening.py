@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lesc_core import wire
-from lesc_core.learner import Learner
-from lesc_core.planner import Planner
-from lesc_core.transport import InMemoryTransport
-from services.cluster import free_port
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.transport import InMemoryTransport
+from services.run.cluster import free_port
 from tests.test_roles import make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,8 +63,8 @@ def test_nested_payloads_on_every_learner_and_planner_key_are_counted() -> None:
 
 RAISES = textwrap.dedent("""
     import sys
-    from services.processes import exit_on_error
-    from services.zenoh_transport import ZenohTransport
+    from services.run.processes import exit_on_error
+    from services.transport.zenoh_transport import ZenohTransport
 
     def role() -> int:
         tx = ZenohTransport("run", sys.argv[1])
@@ -123,7 +123,7 @@ def test_a_batch_under_another_actors_key_is_counted() -> None:
 def test_non_finite_losses_are_skipped_and_poisoned_weights_never_published() -> None:
     import torch
 
-    from lesc_core.sac import SAC, SACConfig
+    from lesc_core.agent.sac import SAC, SACConfig
 
     sac = SAC(4, -np.ones(2), np.ones(2), SACConfig(hidden=(8,), batch_size=4))
     batch = {"obs": np.zeros((4, 4), np.float32), "action": np.zeros((4, 2), np.float32),
@@ -174,7 +174,7 @@ def test_a_held_batch_of_a_quiet_stream_is_taken_as_a_gap() -> None:
     """The jump-ahead hold must not wait forever: a rate-limited actor sends no next batch to confirm it."""
     from collections import Counter
 
-    from lesc_core.assembly import EpisodeAssembler
+    from lesc_core.roles.assembly import EpisodeAssembler
     from tests.test_wire import batch_arrays, batch_header
 
     counters: Counter[str] = Counter()

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core.inference import NumpyGaussianPolicy, NumpyMLP
-from lesc_core.networks import mlp
+from lesc_core.agent.inference import NumpyGaussianPolicy, NumpyMLP
+from lesc_core.agent.networks import mlp
 
 
 def test_numpy_mlp_matches_torch_and_follows_new_weights() -> None:

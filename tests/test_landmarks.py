@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from lesc_core.landmarks import LandmarkChoice, farthest_point_sampling, select_landmark
-from lesc_core.measures import balance_coefficient
+from lesc_core.planning.landmarks import LandmarkChoice, farthest_point_sampling, select_landmark
+from lesc_core.planning.measures import balance_coefficient
 
 TAU = 38.0
 CUT = -90.0  # a value whose edge is cut (-V > τ)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from services.runio import read_metrics
+from services.run.runio import read_metrics
 from tests.test_trainer import make_cfg, train
 
 

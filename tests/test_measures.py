@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lesc_core.measures import (
+from lesc_core.planning.measures import (
     balance_coefficient,
     discounted_novelty,
     normalize_unit,

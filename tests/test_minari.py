@@ -13,13 +13,13 @@ import pytest
 
 minari = pytest.importorskip("minari")
 
-from lesc_core.actor import Actor  # noqa: E402
 from lesc_core.config import RunConfig  # noqa: E402
 from lesc_core.envs import env_spec, make_env  # noqa: E402
-from lesc_core.transport import InMemoryTransport  # noqa: E402
-from services.minari_export import export_minari  # noqa: E402
-from services.processes import McapObserver  # noqa: E402
-from services.replaytools import RecordedEpisode, load_episodes  # noqa: E402
+from lesc_core.roles.actor import Actor  # noqa: E402
+from lesc_core.wire.transport import InMemoryTransport  # noqa: E402
+from services.recording.minari_export import export_minari  # noqa: E402
+from services.recording.replaytools import RecordedEpisode, load_episodes  # noqa: E402
+from services.run.processes import McapObserver  # noqa: E402
 from tests.test_roles import make_cfg  # noqa: E402
 
 

@@ -22,11 +22,11 @@ import json5
 import pytest
 import zenoh
 
-from lesc_core.transport import Subscription
-from services.cluster import free_port
-from services.zenoh_auth import ROLES, access_control, write_auth_configs
-from services.zenoh_mtls import make_certificates, uses_tls, write_tls_configs
-from services.zenoh_transport import ZenohTransport, zenoh_config
+from lesc_core.wire.transport import Subscription
+from services.run.cluster import free_port
+from services.transport.zenoh_auth import ROLES, access_control, write_auth_configs
+from services.transport.zenoh_mtls import make_certificates, uses_tls, write_tls_configs
+from services.transport.zenoh_transport import ZenohTransport, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = "mtls"

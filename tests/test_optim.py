@@ -1,4 +1,4 @@
-"""The lean Adam step (``lesc_core.optim``, issue 9) is ``torch.optim.Adam(fused=True).step()`` bit for bit:
+"""The lean Adam step (``lesc_core.agent.optim``, issue 9) is ``torch.optim.Adam(fused=True).step()`` bit for bit:
 SAC and RND trained with and without it end with identical weights and optimiser state, and after its
 first step an optimiser's own ``step()`` is no longer called."""
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core import optim as lean
-from lesc_core.components import RNDLearner
-from lesc_core.sac import SAC, SACConfig
+from lesc_core.agent import optim as lean
+from lesc_core.agent.components import RNDLearner
+from lesc_core.agent.sac import SAC, SACConfig
 
 
 def _batches(n: int = 6, B: int = 32, D: int = 9, A: int = 3) -> list[dict[str, torch.Tensor]]:

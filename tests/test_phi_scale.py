@@ -1,11 +1,11 @@
-"""bench/phi_scale.py: the least-squares fit of φ against xy, globally and per maze cell."""
+"""lesc_lab/phi_scale.py: the least-squares fit of φ against xy, globally and per maze cell."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from bench.phi_scale import linear_fits
 from lesc_core.envs import geometry_of
+from lesc_lab.phi_scale import linear_fits
 
 
 def test_linear_fits_recover_a_rotated_scaled_map_per_cell() -> None:
@@ -35,7 +35,7 @@ def test_linear_fits_recover_a_rotated_scaled_map_per_cell() -> None:
 
 def test_fold_measures_tell_a_faithful_phi_from_one_that_folds_the_goal_arm_onto_the_start() -> None:
     """φ = 3·xy keeps the U's order; φ that mirrors the goal's arm onto the start's does not."""
-    from bench.phi_scale import fold_measures
+    from lesc_lab.phi_scale import fold_measures
 
     env = "lesc/AntMaze-v0"
     geom = geometry_of(env)

@@ -1,4 +1,4 @@
-"""bench/plan_probe.py: the geodesic progress measure and a probe of a real checkpoint with its buffer."""
+"""lesc_lab/plan_probe.py: the geodesic progress measure and a probe of a real checkpoint with its buffer."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.plan_probe import (
+from lesc_lab.plan_probe import (
     RULES,
     Geodesic,
     episode_progress,
@@ -22,7 +22,7 @@ from bench.plan_probe import (
     subgoal_reach,
     summarise,
 )
-from services.runio import find_checkpoint
+from services.run.runio import find_checkpoint
 from tests.test_trainer import make_cfg, train
 
 
@@ -138,7 +138,7 @@ def test_progress_by_band_counts_each_segment_once_when_c_divides_t() -> None:
     the episode's, here a walk along the U's bottom arm from (0, 0) to (4, 0)."""
     from types import SimpleNamespace
 
-    from lesc_core.replay import Episode, EpisodeReplay
+    from lesc_core.agent.replay import Episode, EpisodeReplay
 
     T, c = 20, 5
     rb = EpisodeReplay(2 * T, T, 3, 2)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lesc_core.planner_core import SubgoalDecision, plan_subgoal
+from lesc_core.planning.planner_core import SubgoalDecision, plan_subgoal
 
 TAU = 38.0
 

@@ -12,10 +12,10 @@ import pytest
 from scipy import stats
 
 from lesc_core.config import resolve_config
-from services import plots
-from services.plots import plot_curves, plot_measures
-from services.runio import find_checkpoint
-from services.serial import run_serial
+from services.analysis import plots
+from services.analysis.plots import plot_curves, plot_measures
+from services.run.runio import find_checkpoint
+from services.run.serial import run_serial
 
 OVERRIDES = [
     "pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "eval.every=1000",
@@ -135,8 +135,8 @@ def test_measures_without_buffer(runs: dict[str, Path], tmp_path: Path) -> None:
 
 def test_training_diagnostics(runs: dict[str, Path], tmp_path: Path) -> None:
     """Rolling means match a hand computation from metrics.jsonl, and the figure is written."""
-    from services.diagnostics import plot_training_diagnostics, summarize_diagnostics, training_diagnostics
-    from services.runio import read_metrics
+    from services.analysis.diagnostics import plot_training_diagnostics, summarize_diagnostics, training_diagnostics
+    from services.run.runio import read_metrics
 
     rows = [r for r in read_metrics(runs["s1"] / "metrics.jsonl")
             if r.get("role") == "actor" and r.get("kind") == "train"]
@@ -168,7 +168,7 @@ def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(
 
     from matplotlib.figure import Figure
 
-    from services.diagnostics import RunDiagnostics, plot_training_diagnostics
+    from services.analysis.diagnostics import RunDiagnostics, plot_training_diagnostics
 
     texts: list[str] = []
     figure_text = Figure.text

@@ -18,12 +18,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lesc_core import wire
 from lesc_core.config import RunConfig
-from lesc_core.learner import Learner
-from lesc_core.transport import InMemoryTransport
-from services.cluster import ProgressWatch, free_port
-from services.runio import achieved_ratios, load_config_file
+from lesc_core.roles.learner import Learner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.transport import InMemoryTransport
+from services.run.cluster import ProgressWatch, free_port
+from services.run.runio import achieved_ratios, load_config_file
 from tests.test_roles import Forwarder, T, make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,7 +135,7 @@ def test_a_killed_learner_is_restarted_and_the_run_goes_on(tmp_path: Path) -> No
     import signal
     import time
 
-    from services.runio import read_metrics
+    from services.run.runio import read_metrics
 
     sets = ["pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "phi.round_interval=4",
             "phi.steps_per_round=100", "value.catchup_steps=50", "explore.hl_warmup_episodes=2",

@@ -1,4 +1,4 @@
-"""R22 (lesc_core/reach.py): edges the pool has travelled, and a planner that keeps only those."""
+"""R22 (lesc_core/planning/reach.py): edges the pool has travelled, and a planner that keeps only those."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from bench.plan_probe import inside_walls_m
 from lesc_core.envs import geometry_of
-from lesc_core.planner_core import plan_subgoal
-from lesc_core.reach import ReachIndex, cell_codes, episode_pairs, steps_for_tau
+from lesc_core.planning.planner_core import plan_subgoal
+from lesc_core.planning.reach import ReachIndex, cell_codes, episode_pairs, steps_for_tau
+from lesc_lab.plan_probe import inside_walls_m
 
 GAMMA, TAU = 0.99, 63.0
 
@@ -124,9 +124,9 @@ def test_plan_subgoal_needs_the_places_with_reach() -> None:
 def test_the_planner_keeps_its_index_with_its_pool() -> None:
     """Planner under ``plan.edges=experienced``: the index holds exactly the pool's episodes after evictions,
     and is rebuilt when ``reach_cell`` changes."""
-    from lesc_core.learner import Learner
-    from lesc_core.planner import Planner
-    from lesc_core.transport import InMemoryTransport
+    from lesc_core.roles.learner import Learner
+    from lesc_core.roles.planner import Planner
+    from lesc_core.wire.transport import InMemoryTransport
     from tests.test_replay import make_episode
     from tests.test_roles import make_cfg
 

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 from pydantic import BaseModel
 
-from services.recording import McapRecorder, inline_refs, read_messages, recover, summarise
+from services.recording.recorder import McapRecorder, inline_refs, read_messages, recover, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 20

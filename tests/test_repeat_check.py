@@ -1,11 +1,11 @@
-"""bench/repeat_check.py: a run started again from zero against its committed record."""
+"""lesc_lab/repeat_check.py: a run started again from zero against its committed record."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from bench.repeat_check import compare_run
+from lesc_lab.repeat_check import compare_run
 
 
 def _metrics(run_dir: Path, evals: list[tuple[int, float]], phi: list[tuple[int, float]]) -> None:

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from lesc_core.agent.replay import Episode, EpisodeReplay, low_level_input
 from lesc_core.config import ConfigError, resolve_config
-from lesc_core.replay import Episode, EpisodeReplay, low_level_input
 
 D, A = 5, 2
 
@@ -299,9 +299,9 @@ def test_low_level_pretrain_share_draws_relabelled_pretraining_states() -> None:
 def test_learners_pass_low_relabel_to_the_replay() -> None:
     """Both low-level learners (serial learner core and the split low learner) sample with ``low.relabel``,
     ``low.pretrain_share`` and ``low.egocentric``."""
-    from lesc_core.learner import Learner
-    from lesc_core.low_learner import LowLearner
-    from lesc_core.transport import InMemoryTransport
+    from lesc_core.roles.learner import Learner
+    from lesc_core.roles.low_learner import LowLearner
+    from lesc_core.wire.transport import InMemoryTransport
     from tests.test_roles import make_cfg
 
     cfg = make_cfg("low.relabel=0.25", "low.pretrain_share=0.125", "low.relative_goal=true", "low.egocentric=true")
@@ -368,9 +368,9 @@ def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(
 def test_keep_pretrain_pins_the_pool_in_the_learner_and_the_planner() -> None:
     """R20: the learner's pool manifest and the planner's pool mirror both keep the pretraining episodes past
     ``plan.pool_episodes`` training ones; with ``pretrain.keep_episodes=false`` both are plain FIFO."""
-    from lesc_core.learner import Learner
-    from lesc_core.planner import Planner
-    from lesc_core.transport import InMemoryTransport
+    from lesc_core.roles.learner import Learner
+    from lesc_core.roles.planner import Planner
+    from lesc_core.wire.transport import InMemoryTransport
     from tests.test_roles import make_cfg
 
     T, rng = 50, np.random.default_rng(3)

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from lesc_core.representation import stability_regulariser, triplet_loss, xy_floor_grad, xy_floor_loss
+from lesc_core.agent.representation import stability_regulariser, triplet_loss, xy_floor_grad, xy_floor_loss
 
 
 def test_hess_form_zero_case():

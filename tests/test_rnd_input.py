@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from lesc_core.actor import Actor
-from lesc_core.components import RNDLearner
+from lesc_core.agent.components import RNDLearner
+from lesc_core.agent.nets import RNDNets, Standardize
+from lesc_core.agent.replay import Episode, EpisodeReplay
 from lesc_core.config import ConfigError, resolve_config
-from lesc_core.learner import Learner
-from lesc_core.measures import discounted_novelty
-from lesc_core.nets import RNDNets, Standardize
-from lesc_core.planner import Planner
-from lesc_core.replay import Episode, EpisodeReplay
-from lesc_core.transport import InMemoryTransport
+from lesc_core.planning.measures import discounted_novelty
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire.transport import InMemoryTransport
 from tests.test_roles import FAST, make_cfg
 
 
@@ -137,8 +137,8 @@ def test_obs_norm_fixes_the_statistics_at_fit_and_ships_them_to_the_planner() ->
 
 
 def test_cell_density_counts_the_points_in_each_square() -> None:
-    """bench/rnd_input.py's visitation density: how many points share each point's xy cell."""
-    from bench.rnd_input import cell_density
+    """lesc_lab/rnd_input.py's visitation density: how many points share each point's xy cell."""
+    from lesc_lab.rnd_input import cell_density
 
     xy = np.array([[0.1, 0.1], [0.4, 0.2], [0.6, 0.1], [-0.1, 0.1], [0.2, 0.3]])
     assert cell_density(xy, 0.5).tolist() == [3, 3, 1, 1, 3]

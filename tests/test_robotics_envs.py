@@ -17,11 +17,11 @@ import pytest
 
 pytest.importorskip("gymnasium_robotics")
 
-from lesc_core.config import ROBOTICS_TASK_DEFAULTS, ConfigError, resolve_config  # noqa: E402
-from lesc_core.envs import ROBOTICS_SPECS, RoboticsMazeEnv, env_spec, geometry_of, make_env  # noqa: E402
-from lesc_core.envs.robotics import import_gymnasium_robotics  # noqa: E402
-from services.runio import find_checkpoint, read_metrics, read_run_config  # noqa: E402
-from tests.test_trainer import FAST, T  # noqa: E402
+from lesc_core.config import ROBOTICS_TASK_DEFAULTS, ConfigError, resolve_config
+from lesc_core.envs import ROBOTICS_SPECS, RoboticsMazeEnv, env_spec, geometry_of, make_env
+from lesc_core.envs.robotics import import_gymnasium_robotics
+from services.run.runio import find_checkpoint, read_metrics, read_run_config
+from tests.test_trainer import FAST, T
 
 U_IDS = ["PointMaze_UMaze-v3", "AntMaze_UMaze-v5"]
 

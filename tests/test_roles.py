@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from lesc_core import wire
-from lesc_core.actor import Actor
 from lesc_core.config import RunConfig, resolve_config
-from lesc_core.learner import Learner
-from lesc_core.planner import Planner
-from lesc_core.transport import InMemoryTransport
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.transport import InMemoryTransport
 
 T = 50
 FAST = [

@@ -1,4 +1,4 @@
-"""bench/route_walk.py: an oracle high level on a real checkpoint with its buffer."""
+"""lesc_lab/route_walk.py: an oracle high level on a real checkpoint with its buffer."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.route_walk import Oracle, PhiAtPoint
-from services.runio import find_checkpoint
+from lesc_lab.route_walk import Oracle, PhiAtPoint
+from services.run.runio import find_checkpoint
 from tests.test_trainer import make_cfg, train
 
 

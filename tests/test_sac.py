@@ -1,4 +1,4 @@
-"""SAC (lesc_core/sac.py): densities, bounds, target clamp, exact resume, Policy rebuild, learning."""
+"""SAC (lesc_core/agent/sac.py): densities, bounds, target clamp, exact resume, Policy rebuild, learning."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from safetensors.torch import save as st_save
 from torch.distributions import AffineTransform, Normal, TanhTransform, TransformedDistribution
 
 from bench.lean_updates import reference_update
-from lesc_core.sac import SAC, Policy, SACConfig, SquashedGaussianActor
+from lesc_core.agent.sac import SAC, Policy, SACConfig, SquashedGaussianActor
 
 torch.set_num_threads(1)
 

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lesc_core import wire
-from lesc_core.actor import Actor
-from lesc_core.bundles import unpack
-from lesc_core.learner import Learner
-from lesc_core.low_learner import LowLearner
-from lesc_core.transport import InMemoryTransport
-from services.cluster import free_port
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.low_learner import LowLearner
+from lesc_core.wire import messages as wire
+from lesc_core.wire.bundles import unpack
+from lesc_core.wire.transport import InMemoryTransport
+from services.run.cluster import free_port
 from tests.test_roles import make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -128,8 +128,8 @@ def test_a_low_learner_that_joined_late_still_pays_its_updates() -> None:
 def test_lesc_train_places_the_learner_by_task(tmp_path: Path) -> None:
     """issue 9: `lesc train` splits the learner on the Ant tasks by default, keeps one process elsewhere and
     for flat-sac, and never overrides a placement that the config file or a --set names."""
-    from services.cluster import default_learner_split
-    from services.runio import build_config
+    from services.run.cluster import default_learner_split
+    from services.run.runio import build_config
 
     def split(env: str, overrides: list[str] | None = None, preset: str = "lesc", file: Path | None = None) -> bool:
         cfg = build_config(file, overrides or [], env=env, preset=preset)

@@ -1,4 +1,4 @@
-"""bench/targets.py: issue 8's targets read from group reports; met only when every run needed has finished."""
+"""lesc_lab/targets.py: issue 8's targets read from group reports; met only when every run needed has finished."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.targets import check
+from lesc_lab.targets import check
 
 
 def _entry(group: str, d: str, seed: int, steps: int, preset: str = "lesc", compare: str | None = None) -> dict:
@@ -83,8 +83,8 @@ def test_an_earlier_run_of_an_ablation_is_listed_beside_it_and_not_counted(tmp_p
 
 
 def test_each_target_names_a_group_of_the_committed_plan() -> None:
-    from bench.campaign import DEFAULT_PLAN, load_plan
-    from bench.targets import TARGETS
+    from lesc_lab.campaign import DEFAULT_PLAN, load_plan
+    from lesc_lab.targets import TARGETS
 
     plan = load_plan(DEFAULT_PLAN)
     for name, spec in TARGETS.items():

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from services.runio import read_metrics
+from services.run.runio import read_metrics
 from tests.test_trainer import make_cfg, train
 
 

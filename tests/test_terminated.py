@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.serial import Terminated
+from services.run.serial import Terminated
 
 
 def test_terminated_passes_through_except_exception() -> None:

@@ -16,8 +16,8 @@ import torch
 import yaml
 
 from lesc_core.config import PRESETS, TASK_DEFAULTS, RunConfig, resolve_config
-from services.runio import find_checkpoint, load_checkpoint, read_metrics, read_run_config
-from services.serial import run_serial
+from services.run.runio import find_checkpoint, load_checkpoint, read_metrics, read_run_config
+from services.run.serial import run_serial
 
 T = 50
 FAST = [
@@ -233,7 +233,7 @@ def test_a_run_dir_in_use_is_refused(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    from services.runio import RunDirInUse, run_dir_lock
+    from services.run.runio import RunDirInUse, run_dir_lock
 
     run_dir = tmp_path / "run"
     argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", "lesc/PointMaze-v0",

@@ -17,7 +17,7 @@ import safetensors.numpy
 from pydantic import BaseModel
 from safetensors import safe_open
 
-from lesc_core import wire
+from lesc_core.wire import messages as wire
 
 D, A = 6, 2
 

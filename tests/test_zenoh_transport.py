@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from services.zenoh_transport import ZenohTransport, zenoh_config
+from services.transport.zenoh_transport import ZenohTransport, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = "ztest"
@@ -72,7 +72,7 @@ def stop(proc: subprocess.Popen[str], timeout: float = 10.0) -> int:
 @pytest.fixture(scope="module")
 def router() -> Iterator[str]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = spawn("services.router", "--listen", endpoint)
+    proc = spawn("services.transport.router", "--listen", endpoint)
     wait_line(proc, "router ready")
     yield endpoint
     t0 = time.monotonic()
@@ -178,7 +178,7 @@ def test_queries_liveliness_and_kill(router: str, client: ZenohTransport) -> Non
 
 def test_close_is_bounded_even_without_router() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = spawn("services.router", "--listen", endpoint)
+    proc = spawn("services.transport.router", "--listen", endpoint)
     wait_line(proc, "router ready")
     transport = ZenohTransport(RUN, endpoint)
     sub = transport.subscribe("status/*", newest_only=True)
@@ -236,7 +236,7 @@ if __name__ == "__main__":
 def test_a_flooded_key_loses_only_its_own_messages() -> None:
     """issue 10: a client flooding one key cannot crowd another key out of a subscription's queue; the
     losses are counted against the flooder, and polling takes the keys in turn."""
-    from lesc_core.transport import Message, Subscription
+    from lesc_core.wire.transport import Message, Subscription
 
     sub = Subscription("transitions/*", maxsize=64)
     for i in range(10_000):

@@ -258,7 +258,7 @@ class RoboticsMazeEnv(gym.Env[Obs, np.ndarray]):
     def inner_rng_state(self) -> dict[str, Any]:
         """The reset streams of gymnasium-robotics' own envs, JSON-able: the maze env's (start and goal noise)
         and its robot env's (qpos/qvel noise). This adapter's own ``np_random`` is the caller's to save; with
-        :meth:`load_inner_rng_state` a resumed serial run repeats the uninterrupted one (`lesc_core.actor`)."""
+        :meth:`load_inner_rng_state` a resumed serial run repeats the uninterrupted one (`lesc_core.roles.actor`)."""
         return {"maze": self.inner.np_random.bit_generator.state,
                 "robot": self._robot_env.np_random.bit_generator.state}
 

@@ -1,0 +1,1 @@
+"""Reading runs back: learning curves with intervals and training diagnostics."""

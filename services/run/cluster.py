@@ -1,0 +1,360 @@
+"""``lesc train``: a local cluster on loopback — router, learner, planner, N actors, evaluator.
+
+Each role is a subprocess running the same ``lesc <role>`` command docker-compose runs. The
+launcher writes ``cluster.json``, shows one live status view fed by the roles' ``status/**``
+messages, restarts actors, the planner and a learner that die (bounded retries; the learner from its newest valid
+checkpoint), stops the run if the learner keeps dying or makes no progress for
+``--stall-timeout`` seconds, and shuts everything down at the step budget or on Ctrl-C (SIGTERM, then
+SIGKILL after 10 s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from lesc_core.config import RunConfig
+from lesc_core.envs import env_spec
+from lesc_core.wire import messages as wire
+from services.run.checkpoints import guard_fresh_start
+from services.run.provenance import record_start
+from services.run.runio import atomic_write_text, load_config_file, write_config
+from services.transport.zenoh_mtls import uses_tls
+from services.transport.zenoh_transport import CONFIG_ENV, ZenohTransport
+
+LOW_DRAIN_S = 120.0  # the longest a stopping low learner spends on its owed updates before it exits
+
+MAX_ACTOR_RESTARTS = 5
+MAX_LEARNER_RESTARTS = 3
+RESTART_WINDOW_S = 600.0  # the budgets above count restarts in this window: a crash loop ends, a rare crash not
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for_listener(endpoint: str, timeout: float, poll_s: float = 0.02) -> bool:
+    """Wait until something accepts TCP connections at a ``tcp/`` or ``tls/`` ``HOST:PORT`` endpoint;
+    False after ``timeout`` seconds. A Zenoh client that finds no router retries only after 1, 2, 4 s
+    (its backoff), so a launcher that starts its roles once the router listens saves those seconds,
+    and a test's observer that subscribes then sees every message from the roles' first one on."""
+    host, _, port = endpoint.split("/", 1)[-1].rpartition(":")
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
+                return True
+        except OSError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(poll_s)
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log: Path
+    proc: subprocess.Popen[bytes] | None = None
+    restarts: int = 0
+    exit_codes: list[int] = field(default_factory=list)
+    restart_times: list[float] = field(default_factory=list)
+
+    def start(self) -> None:
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        with self.log.open("ab") as out:
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def may_restart(self, limit: int, window_s: float = RESTART_WINDOW_S) -> bool:
+        """Within its restart budget: fewer than ``limit`` restarts in the last ``window_s`` seconds (a
+        days-long run survives a crash now and then; a process that dies at every start is given up)."""
+        now = time.monotonic()
+        return sum(now - t < window_s for t in self.restart_times) < limit
+
+    def restart(self) -> None:
+        self.restarts += 1
+        self.restart_times.append(time.monotonic())
+        self.start()
+
+
+def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: list[str]) -> bool:
+    """``lesc train``'s placement when neither ``--learner-split`` nor ``--no-learner-split`` is given: the
+    config's own value where the config file or a ``--set`` names ``system.learner_split``, else the split
+    learner for the Ant tasks (measured 1.44× the one-process learner's env steps/s with 2 actors on this
+    2-core machine, ``bench/system.py``; issue 9) and one learner process elsewhere. It depends on nothing
+    but the configuration, so a resumed run gets the placement it started with."""
+    if any(o.split("=", 1)[0].strip() == "system.learner_split" for o in overrides):
+        return cfg.system.learner_split
+    if config_file is not None:
+        data = load_config_file(Path(config_file))  # JSON, YAML or TOML, as the config itself
+        if isinstance(data.get("system"), dict) and "learner_split" in data["system"]:
+            return cfg.system.learner_split
+    return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"
+
+
+def write_cluster_file(run_dir: Path, cluster: dict[str, Any]) -> None:
+    """``cluster.json`` (router endpoint, run name, pid of each role) written whole: a reader polling it while a
+    role restarts sees the old file or the new one, never a truncated one."""
+    atomic_write_text(run_dir / "cluster.json", json.dumps(cluster, indent=2))
+
+
+def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None,
+              auth_dir: Path | None = None) -> list[str]:
+    """The command line of one role (the same one docker-compose runs); with ``auth_dir`` (from
+    ``lesc auth init``) each role authenticates as its own user."""
+    argv = [sys.executable, "-m", "services.cli", role]
+    user = {"low-learner": "lowlearner", "actor": "evaluator" if "--eval" in (extra or []) else "actor"}.get(role, role)
+    auth = ["--zenoh-config", str(Path(auth_dir) / f"{user}.json5")] if auth_dir else []
+    if role == "router":
+        return argv + ["--listen", endpoint, *auth]
+    return argv + ["--connect", endpoint, "--run-dir", str(run_dir), "--config", str(run_dir / "config.yaml"),
+                   *auth, *(extra or [])]
+
+
+def _status_table(statuses: dict[str, dict[str, Any]], children: dict[str, Child], cfg: RunConfig,
+                  t_start: float) -> Table:
+    lrn = statuses.get("learner/0", {})
+    elapsed = max(time.monotonic() - t_start, 1e-9)
+    env_steps = lrn.get("env_steps", 0)
+    ups = sum(lrn.get("updates", {}).values())
+    title = (f"{cfg.env} · {cfg.preset} · phase {lrn.get('phase', '?')} · {env_steps:,}/{cfg.max_env_steps:,} steps"
+             f" · {env_steps / elapsed:.0f} steps/s · {ups / elapsed:.0f} updates/s"
+             f" · replay {lrn.get('buffer_transitions', 0):,} · p {lrn.get('p', 0):.2f}")
+    table = Table(title=title, expand=True)
+    for col in ("process", "state", "restarts", "env steps/s", "lag", "planner p50/p99 ms", "fallbacks", "notes"):
+        table.add_column(col)
+    counters = lrn.get("counters", {})
+    drops = sum(v for k, v in counters.items() if "drop" in k or "malformed" in k or "gap" in k)
+    for name, child in children.items():
+        key = {"evaluator": "evaluator/0", "lowlearner": "lowlearner/0"}.get(name, name.replace("-", "/", 1))
+        st = statuses.get(key, {})
+        state = "up" if child.alive() else f"exit {child.exit_codes[-1] if child.exit_codes else '?'}"
+        note = ""
+        if name == "learner":
+            v = lrn.get("versions", {})
+            note = f"drops {drops} · w{v.get('actor', 0)}/{v.get('planner', 0)} φ{v.get('phi', 0)}"
+        elif name == "planner":
+            pst = statuses.get("planner/0", {})
+            note = f"pool {pst.get('pool_episodes', 0)} eps" + ("" if pst.get("ready") else " · warming")
+        elif name == "lowlearner":
+            note = f"low updates {st.get('updates_low', 0):,} · φ{st.get('phi_version', '?')}"
+        elif name == "evaluator":
+            last = st.get("last_eval_success")
+            note = f"eval {last:.2f}" if last is not None else "no eval yet"
+        sps = f"{st['env_steps_per_s']:.0f}" if "env_steps_per_s" in st else ""
+        lag = str(st.get("version_lag", "")) if st else ""
+        pl = ""
+        if st.get("planner_ms_p50") is not None:
+            pl = f"{st['planner_ms_p50']:.1f}/{st['planner_ms_p99']:.1f}"
+        fb = str(sum(st.get("fallbacks", {}).values())) if st else ""
+        table.add_row(name, state, str(child.restarts), sps, lag, pl, fb, note)
+    return table
+
+
+class ProgressWatch:
+    """Flags a run whose learner has made no progress (phase, env steps, updates) for ``stall_s``."""
+
+    def __init__(self, stall_s: float | None, clock: Any = time.monotonic) -> None:
+        self.stall_s, self.clock = stall_s, clock
+        self._mark: tuple[Any, ...] | None = None
+        self._since = clock()
+
+    def stalled(self, lrn: dict[str, Any]) -> bool:
+        mark = (lrn.get("phase"), lrn.get("env_steps"), sum(lrn.get("updates", {}).values()),
+                lrn.get("env_steps_received"))
+        now = self.clock()
+        if mark != self._mark:
+            self._mark, self._since = mark, now
+        return bool(self.stall_s) and now - self._since > float(self.stall_s or 0)
+
+    def describe(self, lrn: dict[str, Any]) -> str:
+        return (f"stalled: no progress for {self.clock() - self._since:.0f} s (phase {lrn.get('phase', '?')}, "
+                f"env_steps {lrn.get('env_steps', 0):,}, allowed {lrn.get('env_steps_allowed', 0):,}, "
+                f"received {lrn.get('env_steps_received', 0):,}, learner: {lrn.get('idle_reason') or 'working'})")
+
+
+def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
+                resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
+                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False,
+                save_buffer: bool = False, auth_dir: Path | None = None) -> dict[str, Any]:
+    """Launch and supervise the cluster; returns the learner's last status.
+
+    ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
+    and received steps have not changed for that long (None or 0: never)."""
+    run_dir = Path(run_dir)
+    if not resume:
+        guard_fresh_start(run_dir, fresh)
+    write_config(run_dir, cfg)
+    record_start(run_dir, cfg, resume)
+    endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
+    logs = run_dir / "logs"
+    def argv(role: str, extra: list[str] | None = None) -> list[str]:
+        return role_argv(role, endpoint, run_dir, extra, auth_dir)
+
+    children: dict[str, Child] = {"router": Child("router", argv("router"), logs / "router.out")}
+    learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else []) + (
+        ["--save-buffer"] if save_buffer else [])
+    children["learner"] = Child("learner", argv("learner", learner_extra), logs / "learner.out")
+    if cfg.algo != "flat":
+        children["planner"] = Child("planner", argv("planner"), logs / "planner.out")
+    if cfg.system.learner_split and cfg.algo != "flat":
+        low_extra = ["--resume", resume] if resume else []
+        children["lowlearner"] = Child("lowlearner", argv("low-learner", low_extra), logs / "lowlearner.out")
+    for k in range(n_actors):
+        children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)]), logs / f"actor-{k}.out")
+    children["evaluator"] = Child("evaluator", argv("actor", ["--actor-id", "0", "--eval"]), logs / "evaluator.out")
+    children["router"].start()
+    if not wait_for_listener(endpoint, 30.0):  # the roles would still connect later, by Zenoh's backoff
+        print(f"[lesc] the router at {endpoint} does not listen after 30 s; see {children['router'].log}",
+              file=sys.stderr)
+    for name, child in children.items():
+        if name != "router":
+            child.start()
+    cluster = {"router": endpoint, "run": cfg.run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
+    write_cluster_file(run_dir, cluster)
+
+    if auth_dir is not None:
+        os.environ[CONFIG_ENV] = str((Path(auth_dir) / "monitor.json5").resolve())  # the supervisor only reads
+    tx = ZenohTransport(cfg.run, endpoint)
+    status_sub = tx.subscribe("status/**", maxsize=4096)
+    statuses: dict[str, dict[str, Any]] = {}
+    interrupted, reason = False, "budget"
+
+    def on_sigterm(_s: int, _f: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    t_start = time.monotonic()
+    watch = ProgressWatch(stall_timeout_s)
+    console = Console(stderr=True)
+    try:
+        with Live(console=console, refresh_per_second=2, transient=False) as live:
+            while True:
+                for msg in status_sub.poll():
+                    try:
+                        name = msg.key.split("/", 1)[1]
+                        if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
+                            st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
+                        else:
+                            st = wire.loads_bounded(msg.payload, "status")
+                        if isinstance(st, dict):
+                            statuses[name] = st
+                    except Exception:  # noqa: BLE001, S112 - no status message may stop the supervisor (issue 10)
+                        continue
+                if progress:
+                    try:
+                        live.update(_status_table(statuses, children, cfg, t_start))
+                    except Exception:  # noqa: BLE001 - odd values in a status never stop the supervisor
+                        statuses = {k: v for k, v in statuses.items() if k == "learner/0"}
+                lrn = statuses.get("learner/0", {})
+                if lrn.get("phase") == "done" or lrn.get("stop"):
+                    reason = "budget"
+                    break
+                learner = children["learner"]
+                if not learner.alive():
+                    code = learner.proc.returncode if learner.proc else None
+                    if not learner.may_restart(MAX_LEARNER_RESTARTS) or code == 2:  # 2: a checkpoint it cannot use
+                        reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
+                        break
+                    # issue 10: a dead learner comes back from its newest valid checkpoint; the actors see
+                    # its new boot id and restart their in-flight count
+                    learner.exit_codes.append(code if code is not None else -1)
+                    if any((run_dir / "checkpoints").glob("ckpt-*")) and "--resume" not in learner.argv:
+                        learner.argv += ["--resume", "latest"]
+                    learner.restart()
+                    cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
+                    write_cluster_file(run_dir, cluster)
+                router_child = children["router"]
+                if not router_child.alive() and router_child.proc is not None:  # issue 10: supervise it too
+                    router_child.exit_codes.append(router_child.proc.returncode)
+                    if not router_child.may_restart(MAX_ACTOR_RESTARTS):
+                        reason = (f"router exited {MAX_ACTOR_RESTARTS + 1} times in {RESTART_WINDOW_S:.0f} s; see "
+                                  f"{router_child.log}")
+                        break
+                    router_child.restart()  # same endpoint: clients reconnect by themselves
+                    cluster["pids"]["router"] = router_child.proc.pid if router_child.proc else None
+                    write_cluster_file(run_dir, cluster)
+                for name, child in children.items():
+                    if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
+                        if not child.alive() and child.proc is not None:
+                            child.exit_codes.append(child.proc.returncode)
+                            if child.may_restart(MAX_ACTOR_RESTARTS):
+                                child.restart()
+                                cluster["pids"][name] = child.proc.pid
+                                write_cluster_file(run_dir, cluster)
+                if timeout_s is not None and time.monotonic() - t_start > timeout_s:
+                    reason = "timeout"
+                    break
+                if watch.stalled(lrn):
+                    reason = watch.describe(lrn)
+                    break
+                time.sleep(0.25)
+    except KeyboardInterrupt:
+        interrupted, reason = True, "interrupted"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if reason == "budget" and "lowlearner" in children:  # it pays its owed updates, then exits by itself
+            _wait_exit(children["lowlearner"], time.monotonic() + LOW_DRAIN_S + 30.0)
+        stop_children(children)
+        tx.close(timeout=3.0)
+    if not reason.startswith(("learner exited", "stalled")):
+        console.print(f"[green]cluster stopped ({reason})[/green]")
+    else:
+        console.print(f"[red]run stopped: {reason}[/red]")
+    out = {"reason": reason, "interrupted": interrupted, "wall_s": time.monotonic() - t_start,
+           "learner": statuses.get("learner/0", {}),
+           "restarts": {n: c.restarts for n, c in children.items() if c.restarts}}
+    return out
+
+
+def stop_children(children: dict[str, Child], grace_s: float = 10.0) -> None:
+    """SIGTERM every child (router last), wait up to ``grace_s``, then SIGKILL what is left."""
+    order = [n for n in children if n != "router"] + ["router"]
+    for name in order[:-1]:
+        _signal(children[name], signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for name in order[:-1]:
+        _wait(children[name], deadline)
+    _signal(children["router"], signal.SIGTERM)
+    _wait(children["router"], time.monotonic() + 3.0)
+
+
+def _wait_exit(child: Child, deadline: float) -> None:
+    """Wait until ``child`` has exited on its own or ``deadline`` passes (then `stop_children` signals it)."""
+    while child.alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+
+
+def _signal(child: Child, sig: int) -> None:
+    if child.alive() and child.proc is not None:
+        try:
+            os.kill(child.proc.pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+def _wait(child: Child, deadline: float) -> None:
+    if child.proc is None:
+        return
+    try:
+        child.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        child.proc.kill()
+        child.proc.wait(timeout=5)

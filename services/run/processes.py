@@ -1,0 +1,408 @@
+"""The process loops of ``lesc learner``, ``lesc planner`` and ``lesc actor``: each wires one
+``lesc_core`` role to a Zenoh session, the run directory and the signals, and nothing more."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from lesc_core.config import RunConfig
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.low_learner import LowLearner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire import messages as wire
+from services.recording.foxglove_scene import MAZE_TOPIC, SceneBuilder, topic_schemas
+from services.recording.recorder import McapRecorder
+from services.run.checkpoints import CheckpointError, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.run.cluster import LOW_DRAIN_S
+from services.run.runio import MetricsWriter, write_config
+from services.transport.zenoh_transport import ZenohTransport
+
+STOP_GRACE_S = 10.0
+
+
+def exit_on_error(role: str, fn: Callable[..., int], *args: Any, **kwargs: Any) -> int:
+    """Run a role's loop. An uncaught exception is logged and ends the process at once with ``os._exit``
+    (2 for a checkpoint problem, with its message; 1 otherwise, with the traceback): an open zenoh
+    session's threads would otherwise keep the process, and its liveliness token, alive (issue 10)."""
+    try:
+        return fn(*args, **kwargs)
+    except KeyboardInterrupt:
+        os._exit(130)
+    except CheckpointError as exc:
+        logging.getLogger(f"lesc.{role}").error("%s", exc)
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        os._exit(2)
+    except BaseException:  # noqa: BLE001 - whatever it is, the process must not linger
+        logging.getLogger(f"lesc.{role}").exception("fatal error; exiting")
+        traceback.print_exc()
+        sys.stderr.flush()
+        os._exit(1)
+
+
+def install_stop_handlers() -> threading.Event:
+    """SIGTERM / SIGINT set the returned event; loops poll it and shut down cleanly."""
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    return stop
+
+
+def setup_logging(run_dir: Path, role: str, ident: str) -> logging.Logger:
+    """``logs/<role>-<id>.log`` with the pid and role id on every line (SPEC §5.15)."""
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    logging.basicConfig(
+        filename=run_dir / "logs" / f"{role}-{ident}.log", level=logging.INFO,
+        format=f"%(asctime)s pid={os.getpid()} {role}-{ident} %(levelname)s %(name)s: %(message)s",
+    )
+    return logging.getLogger(f"lesc.{role}")
+
+
+class _Control:
+    """Watches ``control`` for a stop command of this run and configuration (others are counted)."""
+
+    def __init__(self, tx: ZenohTransport, cfg: RunConfig) -> None:
+        self.sub = tx.subscribe("control", maxsize=16)
+        self.run, self.config_hash = cfg.run, cfg.config_hash()
+        self.counters: Any = {}  # set to the role's counters: malformed messages show in its status
+
+    def _count(self, name: str) -> None:
+        self.counters[name] = self.counters.get(name, 0) + 1
+
+    def stop_requested(self) -> bool:
+        for msg in self.sub.poll():
+            try:
+                ctl = wire.decode_json(msg.payload, wire.Control)
+            except wire.WireError:
+                self._count("malformed_control")
+                continue
+            if (ctl.run, ctl.config_hash) != (self.run, self.config_hash):
+                self._count("foreign_control")
+                continue
+            if ctl.cmd == "stop":
+                return True
+        return False
+
+
+# ---------------------------------------------------------------------------------------- learner
+def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
+                stop: threading.Event | None = None, force: bool = False, save_buffer: bool = False) -> int:
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "learner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    if not (run_dir / "config.yaml").exists():  # e.g. compose: plots and measures read it from the run dir
+        write_config(run_dir, cfg)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("learner", "0")
+    control = _Control(tx, cfg)
+    metrics = MetricsWriter(run_dir / "metrics.jsonl")
+
+    def on_alive(kind: str, key: str) -> None:  # liveliness: a SIGKILLed process shows up as a DELETE
+        log.info("liveliness %s %s", kind, key)
+        metrics({"event": f"alive_{kind}", "process": key.split("/", 1)[-1]})
+
+    tx.watch_alive("alive/**", on_alive)
+    learner = Learner(cfg, tx, metrics=metrics, serial=False)
+    if resume:
+        try:
+            ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=log.warning)
+        except FileNotFoundError as exc:
+            log.warning("no checkpoint to resume (%s); starting fresh", exc)
+        else:
+            tensors, state = load_checkpoint(ckpt, verify=False)
+            with_buffer = (ckpt / "buffer.npz").exists()
+            if with_buffer:
+                learner.replay.load_npz(str(ckpt / "buffer.npz"))
+            learner.load_state_dict(tensors, state, with_buffer=with_buffer)
+            log.info("resumed from %s at %d env steps (%s buffer)", ckpt, learner.env_steps,
+                     "with its" if with_buffer else "without a")
+            # as the serial runner: readers drop the lost timeline's records past this step (runio.read_metrics)
+            metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
+                     "updates": sum(learner.updates.values())})
+    control.counters = learner.counters
+
+    def checkpoint() -> None:
+        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+            log.error("non-finite weights at %d env steps; checkpoint skipped", learner.env_steps)
+            learner.counters["nonfinite_checkpoint"] += 1
+            return
+        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
+        save_checkpoint(run_dir, *learner.state_dict(), extra=extra, config=cfg.model_dump(mode="json"))
+
+    last_ckpt = time.monotonic()
+    log.info("learner up, phase %s", learner.phase)
+    while not stop.is_set() and not control.stop_requested():
+        t0 = time.perf_counter()
+        learner.pump(max_slices=1)
+        if learner.done:
+            tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps", run=cfg.run,
+                                                                config_hash=cfg.config_hash())))
+            learner.publish_status()
+            break
+        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
+            checkpoint()
+            last_ckpt = time.monotonic()
+        if time.perf_counter() - t0 < 0.002:
+            time.sleep(0.005)  # idle: nothing arrived and nothing owed
+    checkpoint()
+    log.info("final checkpoint at %d env steps; counters %s", learner.env_steps, dict(learner.counters))
+    metrics.close()
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- low learner
+def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
+                    stop: threading.Event | None = None) -> int:
+    """``lesc low-learner``: the low-level SAC of a split learner (issue 9), checkpointed in ``low/``."""
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "lowlearner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("lowlearner", "0")
+    control = _Control(tx, cfg)
+    metrics = MetricsWriter(run_dir / "metrics.jsonl", role="lowlearner")
+    low = LowLearner(cfg, tx, metrics=metrics)
+    ckpt_dir = run_dir / "low"
+    if resume:
+        try:
+            ckpt = resume_checkpoint(ckpt_dir, resume, cfg.model_dump(mode="json"), note=log.warning)
+        except FileNotFoundError as exc:
+            log.warning("no low-learner checkpoint to resume (%s); starting fresh", exc)
+        else:
+            low.load_state_dict(*load_checkpoint(ckpt, verify=False))
+            log.info("resumed from %s at %d updates", ckpt, low.updates_low)
+    control.counters = low.counters
+    last_ckpt = time.monotonic()
+    while not stop.is_set() and not control.stop_requested():
+        if low.main is not None and low.main.stop:
+            break
+        if low.pump() == 0:
+            time.sleep(0.005)
+        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
+            save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
+            last_ckpt = time.monotonic()
+    # a stop without a signal (the budget, `lesc stop`): pay the updates still owed (at most the rate slack),
+    # so the low SAC ends on its configured ratio; `lesc train` waits for this before it stops the children
+    deadline = time.monotonic() + LOW_DRAIN_S
+    while not stop.is_set() and time.monotonic() < deadline and low.pump() > 0:
+        pass
+    save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
+    log.info("low learner stopping at %d updates; counters %s", low.updates_low, dict(low.counters))
+    metrics.close()
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- planner
+def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Event | None = None) -> int:
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, "planner", "0")
+    torch.set_num_threads(cfg.torch_threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive("planner", "0")
+    control = _Control(tx, cfg)
+    planner = Planner(cfg, tx)
+    planner.refresh_on_query = False
+    planner.serve()
+    control.counters = planner.counters
+    last_status, caught_up = 0.0, False
+    while not stop.is_set() and not control.stop_requested():
+        if not caught_up or not planner.ready:
+            planner.catch_up()
+            caught_up = True
+        planner.refresh()
+        now = time.monotonic()
+        if now - last_status >= 1.0:
+            lat = np.array(planner.latencies_ms[-1000:]) if planner.latencies_ms else np.zeros(1)
+            tx.publish("status/planner/0", wire.json.dumps({
+                "schema": "PlannerStatus/1", "run": cfg.run, "ready": planner.ready,
+                "pool_episodes": len(planner.pool), "versions": planner.versions,
+                "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "counters": dict(planner.counters)}).encode())
+            last_status = now
+        time.sleep(0.05)
+    log.info("planner stopping; counters %s", dict(planner.counters))
+    tx.close(timeout=3.0)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- actors
+FINAL_STATE_SCHEMA = {
+    "title": "FinalState", "type": "object", "required": ["run", "actor", "episode", "t", "obs", "xy"],
+    "properties": {"run": {"type": "string"}, "actor": {"type": "string"}, "episode": {"type": "string"},
+                   "t": {"type": "integer"}, "obs": {"type": "array", "items": {"type": "number"}},
+                   "xy": {"type": "array", "items": {"type": "number"}}},
+}
+"""``/lesc/final``: the state s_T after an episode's last step (step messages hold s_0 … s_{T-1})."""
+
+
+class McapObserver:
+    """Records an actor's steps, planner decisions and episodes to MCAP (SPEC §5.12), and for actors the
+    Foxglove scene channels (``services/recording/foxglove_scene.py``). ``candidates`` (default: the environment
+    variable ``LESC_RECORD_CANDIDATES=1``) makes the actor ask the planner for its scored candidate set at
+    exploratory decisions, recorded on ``/lesc/planner`` and drawn on ``/foxglove/planner`` (larger replies)."""
+
+    def __init__(self, run_dir: Path, cfg: RunConfig, role: str, ident: str, boot: str,
+                 candidates: bool | None = None) -> None:
+        meta = {"run": cfg.run, "role": role, "id": ident, "boot": boot, "env_id": cfg.env, "preset": cfg.preset,
+                "config_hash": cfg.config_hash(), "seed": str(cfg.seed)}
+        self.rec = McapRecorder(run_dir / "recordings" / f"{role}-{ident}", cfg.run, role, ident, boot, meta)
+        self.rec.register("/lesc/step", wire.StepRecord)
+        self.rec.register("/lesc/episode", wire.EpisodeSummary)
+        self.rec.register("/lesc/planner", wire.PlannerDecision)
+        self.rec.register("/lesc/eval", wire.EvalResult)
+        self.rec.register("/lesc/final", FINAL_STATE_SCHEMA)
+        self.run, self.actor = cfg.run, f"{role}-{ident}"
+        self.want_candidates = (os.environ.get("LESC_RECORD_CANDIDATES", "") == "1") if candidates is None \
+            else bool(candidates)
+        self.scene: SceneBuilder | None = SceneBuilder.for_config(cfg) if role == "actor" else None
+        if self.scene is not None:
+            for topic, schema in topic_schemas().items():
+                self.rec.register(topic, schema)
+            scene = self.scene
+            if scene.maze is not None:
+                self.rec.add_preamble(MAZE_TOPIC, lambda ns: scene.static(ns)[0][1])
+
+    def _write_scene(self, messages: list[tuple[str, dict[str, Any]]], ns: int, t: int) -> None:
+        for topic, msg in messages:
+            self.rec.write(topic, msg, log_time_ns=ns, sequence=t)
+
+    def on_step(self, record: dict[str, Any]) -> None:
+        ns = time.time_ns()
+        self.rec.write("/lesc/step", record, log_time_ns=ns, sequence=record["t"])
+        if self.scene is not None:
+            self._write_scene(self.scene.on_step(record, ns), ns, record["t"])
+
+    def on_decision(self, request: dict[str, Any], reply: dict[str, Any] | None) -> None:
+        self.rec.write("/lesc/planner", {"request": request, "reply": reply}, sequence=request["t"])
+        if self.scene is not None:
+            self.scene.on_decision(request, reply)
+
+    def on_final_state(self, episode: str, t: int, obs: np.ndarray, xy: np.ndarray) -> None:
+        """s_T of an episode (``/lesc/final``), so ``lesc replay --publish`` can rebuild its final batch."""
+        ns = time.time_ns()
+        self.rec.write("/lesc/final", {"run": self.run, "actor": self.actor, "episode": episode, "t": int(t),
+                                       "obs": np.asarray(obs).tolist(), "xy": np.asarray(xy).tolist()},
+                       log_time_ns=ns, sequence=int(t))
+        if self.scene is not None:
+            self._write_scene(self.scene.on_final(np.asarray(xy).tolist(), np.asarray(obs).tolist(), ns), ns, int(t))
+
+    def on_episode(self, summary: wire.EpisodeSummary) -> None:
+        self.rec.write("/lesc/episode", summary.model_dump(by_alias=True))
+        self.rec.end_episode()
+
+    def close(self) -> None:
+        self.rec.close()
+
+
+def _actor_status(actor: Actor, t_start: float, steps_start: int, eval_success: float | None) -> bytes:
+    st = actor.status
+    latest = st.versions.get("actor", 0) if st else 0
+    pm = np.array(actor.planner_ms) if actor.planner_ms else None
+    return wire.encode_json(wire.ActorStatus(
+        run=actor.cfg.run, actor=actor.id, boot=actor.boot, env_steps=actor.env_steps, episodes=actor.episodes_run,
+        env_steps_per_s=(actor.env_steps - steps_start) / max(time.monotonic() - t_start, 1e-9),
+        weights_version=actor.weights_version, version_lag=max(0, latest - actor.weights_version),
+        planner_ms_p50=float(np.percentile(pm, 50)) if pm is not None else None,
+        planner_ms_p99=float(np.percentile(pm, 99)) if pm is not None else None,
+        fallbacks=dict(actor.fallbacks_total), rate_limited_s=actor.counters["rate_limited_ms"] / 1000.0,
+        counters=dict(actor.counters), last_eval_success=eval_success,
+    ))
+
+
+def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eval_mode: bool = False,
+              record: bool = True, stop: threading.Event | None = None, foxglove_port: int | None = None,
+              foxglove_host: str = "127.0.0.1") -> int:
+    """An actor process (or, with ``eval_mode``, the evaluator); ``foxglove_port`` also streams the Foxglove
+    scene channels live on a Foxglove SDK WebSocket server (actors only)."""
+    stop = stop or install_stop_handlers()
+    role, ident = ("evaluator", str(actor_index)) if eval_mode else ("actor", str(actor_index))
+    log = setup_logging(run_dir, role, ident)
+    torch.set_num_threads(1)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive(role, ident)
+    control = _Control(tx, cfg)
+    boot = uuid.uuid4().hex[:8]
+    observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
+    live = None
+    if foxglove_port is not None and not eval_mode:
+        from services.recording.foxglove_live import FoxgloveLive, TeeObserver
+
+        live = FoxgloveLive(cfg, foxglove_port, foxglove_host, os.environ.get("LESC_RECORD_CANDIDATES", "") == "1")
+        log.info("foxglove websocket server on ws://%s:%d", foxglove_host, live.port)
+    t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
+
+    def publish_status() -> None:
+        nonlocal last_status
+        if time.monotonic() - last_status >= 1.0:
+            tx.publish(f"status/{role}/{ident}", _actor_status(actor, t_start, 0, eval_success))
+            last_status = time.monotonic()
+
+    def rate_limit_sleep(seconds: float) -> None:  # the 1 Hz status goes on while the rate limit waits
+        time.sleep(seconds)
+        publish_status()
+
+    actor = Actor(cfg, tx, f"{role}-{ident}", actor_index + (99 if eval_mode else 0), boot=boot,
+                  observer=TeeObserver(observer, live) if live else observer,
+                  rate_limit=cfg.utd.rate_limit and not eval_mode,
+                  should_stop=lambda: stop.is_set(), sleep=rate_limit_sleep)
+    control.counters = actor.counters
+    log.info("%s-%s up (boot %s)", role, ident, boot)
+    try:
+        while not stop.is_set() and not control.stop_requested():
+            if eval_mode:
+                actor.refresh()
+                st = actor.status
+                if st is not None and st.phase in ("train", "done") and st.env_steps >= next_eval:
+                    validate = (cfg.freeze.success is not None and st.phase == "train" and not st.low_frozen
+                                and cfg.algo != "flat")
+                    results = [actor.evaluate(cfg.freeze.episodes, st.env_steps, purpose="validation")] \
+                        if validate else []  # the freeze's own episodes; the reported ones decide nothing
+                    results.append(actor.evaluate(cfg.eval.episodes, st.env_steps))
+                    if observer:
+                        for result in results:
+                            observer.rec.write("/lesc/eval", result.model_dump(by_alias=True))
+                        observer.rec.end_episode()
+                    eval_success = results[-1].success_rate
+                    next_eval = (st.env_steps // cfg.eval.every + 1) * cfg.eval.every
+                else:
+                    time.sleep(0.2)
+            elif actor.run_episode() is None:
+                time.sleep(0.2)
+            publish_status()
+            if actor.status is not None and actor.status.stop:
+                break
+    finally:
+        if observer:
+            observer.close()
+        if live:
+            live.close()
+        log.info("%s-%s stopping after %d env steps; counters %s", role, ident, actor.env_steps,
+                 dict(actor.counters))
+        actor.close()
+        tx.close(timeout=3.0)
+    return 0
+
+
+def run_router(listen: str) -> int:
+    from services.transport.router import main
+
+    return main(listen)

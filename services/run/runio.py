@@ -1,0 +1,190 @@
+"""Run directories: the resolved config, ``metrics.jsonl``, and atomic checkpoints (SPEC §5.15).
+
+Checkpoints (``checkpoints/ckpt-<env_steps>/``) are written, verified and found by
+:mod:`services.run.checkpoints`, re-exported here. Nothing is pickled.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from lesc_core.config import ConfigError, RunConfig, resolve_config
+from services.run.checkpoints import (  # noqa: F401 - re-exported: the run directory's checkpoint API
+    CheckpointError,
+    find_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+
+class RunDirInUse(OSError):
+    """Another trainer holds the run directory's lock."""
+
+
+@contextlib.contextmanager
+def run_dir_lock(run_dir: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``<run_dir>/.lock`` (``fcntl.flock``) while training, so that two
+    trainers (a campaign started twice, a resume beside a live run) never write one run directory. The
+    kernel drops the lock when the process ends, however it ends: no stale lock survives a kill -9.
+    Raises :class:`RunDirInUse` (an ``OSError``) naming the holder's pid."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    f = (run_dir / ".lock").open("a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "pid unknown"
+        f.close()
+        raise RunDirInUse(f"{run_dir} is in use by another trainer ({holder}); stop it first, or use another "
+                          f"--run-dir") from None
+    try:
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}\n")
+        f.flush()
+        yield
+    finally:
+        f.close()  # closing the descriptor releases the lock
+
+
+def run_dir_busy(run_dir: Path) -> bool:
+    """True while a trainer holds ``run_dir``'s lock (:func:`run_dir_lock`); probes without keeping it."""
+    lock = Path(run_dir) / ".lock"
+    if not lock.exists():
+        return False
+    with lock.open("a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return False
+
+
+def run_dir_holder(run_dir: Path) -> int | None:
+    """The pid of the trainer holding ``run_dir`` (written into its lock file), or None when none holds it."""
+    if not run_dir_busy(run_dir):
+        return None
+    text = (Path(run_dir) / ".lock").read_text().split()
+    return int(text[1]) if len(text) == 2 and text[0] == "pid" and text[1].isdigit() else None
+
+
+def load_config_file(path: Path | None) -> dict[str, Any]:
+    """A JSON, YAML or TOML file as a dict (empty for None); unreadable files raise ConfigError."""
+    if path is None:
+        return {}
+    try:
+        text = Path(path).read_text()
+        if path.suffix == ".json":
+            data = json.loads(text)
+        elif path.suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        else:
+            data = yaml.safe_load(text)
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping")
+    data.pop("config_hash", None)  # written beside a resolved config; derived, not an input
+    return data
+
+
+def build_config(config_file: Path | None, overrides: list[str] | None,
+                 warn: Callable[[str], None] | None = None, **top: Any) -> RunConfig:
+    return resolve_config(load_config_file(config_file), overrides, warn=warn, **top)
+
+
+def write_config(run_dir: Path, cfg: RunConfig) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    data = cfg.model_dump(mode="json")
+    data["config_hash"] = cfg.config_hash()
+    atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(data, sort_keys=False))
+
+
+def read_run_config(run_dir: Path) -> RunConfig:
+    data = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+    data.pop("config_hash", None)
+    return RunConfig.model_validate(data)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class MetricsWriter:
+    """Appends one flat JSON object per line; every record gets ``time`` and a default ``role``. With
+    ``tensorboard`` (the default) the numeric fields also go to ``tensorboard/<role>-<id>/`` beside it."""
+
+    def __init__(self, path: Path, role: str = "learner", ident: str = "0", tensorboard: bool = True) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = path.open("a", buffering=1)
+        self._lock = threading.Lock()
+        self.role, self.ident = role, ident
+        self.last: dict[str, dict[str, Any]] = {}
+        self._tb = None
+        if tensorboard:
+            from services.recording.tensorboard_sink import TensorBoardSink
+
+            self._tb = TensorBoardSink(path.parent / "tensorboard" / f"{role}-{ident}")
+
+    def __call__(self, record: dict[str, Any]) -> None:
+        rec = {"time": time.time(), "role": self.role, "id": self.ident, **record}
+        with self._lock:
+            self._f.write(json.dumps(rec, default=float) + "\n")
+            if self._tb is not None:
+                self._tb(rec)
+        self.last[str(rec.get("event") or rec["role"])] = rec
+
+    def close(self) -> None:
+        self._f.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def read_metrics(path: Path, *, replayed: bool = False) -> list[dict[str, Any]]:
+    """The records of a ``metrics.jsonl`` in file order, skipping a torn last line.
+
+    A serial run killed after its newest checkpoint runs the steps past it again on ``--resume``: the file then
+    holds that span twice, first as the lost run wrote it. Unless ``replayed``, each ``resume`` event at env
+    step S drops the earlier records with ``env_steps`` > S, so curves and window means count every step once.
+    """
+    out: list[dict[str, Any]] = []
+    for line in Path(path).read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a torn last line of a killed process
+        if not replayed and rec.get("event") == "resume" and isinstance(rec.get("env_steps"), int):
+            out = [r for r in out if not r.get("env_steps", 0) > rec["env_steps"]]
+        out.append(rec)
+    return out
+
+
+def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
+    """Each component's updates per env step over the run, over its configured ratio (1.0 = exact), from the
+    newest checkpoint: low, V and π_h over the train phase, RND over every step (SPEC §3.11). The low count
+    is the low learner's own (``low/checkpoints``) in a split run."""
+    state = json.loads((find_checkpoint(run_dir) / "state.json").read_text())
+    if (run_dir / "low" / "checkpoints").exists():
+        low = json.loads((find_checkpoint(run_dir / "low") / "state.json").read_text())
+        state["updates"]["low"] = low["updates_low"]
+    trained = max(state["env_steps"] - state["train_start"], 1)
+    u = state["updates"]
+    return {"low": u.get("low", 0) / trained / cfg.utd.low, "v": u.get("v", 0) / trained / cfg.value.utd,
+            "rnd": u.get("rnd", 0) / state["env_steps"] / cfg.rnd.utd,
+            "high": u.get("high", 0) / trained * cfg.task.c}

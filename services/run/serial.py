@@ -1,0 +1,202 @@
+"""``lesc train --serial``: learner, planner, one actor and the evaluator in one process.
+
+The roles are the same classes the distributed processes run, wired through the in-memory
+transport and interleaved deterministically (one actor episode, then one learner pump), so
+the same seed gives the same run.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from lesc_core.config import RunConfig
+from lesc_core.roles.actor import Actor
+from lesc_core.roles.learner import Learner
+from lesc_core.roles.planner import Planner
+from lesc_core.wire.transport import InMemoryTransport
+from services.run.checkpoints import guard_fresh_start, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.run.provenance import record_start
+from services.run.runio import MetricsWriter, write_config
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: the run stops after a final checkpoint. A BaseException, like KeyboardInterrupt, so the
+    ``except Exception`` guards that keep a bad message from stopping the learner, planner or actor cannot
+    swallow it (a SIGTERM that landed inside a planner query was once lost that way)."""
+
+
+class StopRequest:
+    """The SIGTERM / Ctrl-C handler of a serial run.
+
+    While ``defer`` is set (an actor episode and the learner pump after it, in the ``train`` phase) the first
+    signal only sets ``requested``: the loop stops at the next episode boundary, where a checkpoint resumes the
+    run exactly. Anywhere else (pre-training, the ``fit`` phase, an evaluation), and at a second signal, it
+    raises :class:`Terminated` at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.defer = False
+
+    def __call__(self, _signum: int, _frame: Any) -> None:
+        if self.defer and not self.requested:
+            self.requested = True
+            return
+        raise Terminated
+
+
+def run_serial(
+    cfg: RunConfig,
+    run_dir: Path,
+    resume: str | None = None,
+    save_buffer: bool = False,
+    progress: bool = True,
+    checkpoint_every_s: float | None = None,
+    fresh: bool = False,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Train until ``cfg.max_env_steps``; returns the final counters.
+
+    SIGTERM and Ctrl-C end the run with a final checkpoint (and ``interrupted: True``). Without
+    ``resume``, a run directory that holds checkpoints is refused unless ``fresh``; a resume whose
+    configuration differs from the checkpoint's is refused unless ``force``."""
+    run_dir = Path(run_dir)
+    console = Console(stderr=True)
+    if not resume:
+        guard_fresh_start(run_dir, fresh)
+    write_config(run_dir, cfg)
+    record_start(run_dir, cfg, resume)
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    metrics = MetricsWriter(run_dir / "metrics.jsonl")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, metrics=metrics, serial=True)
+    planner = Planner(cfg, tx)
+    planner.serve()
+    actor = Actor(cfg, tx, "actor-0", 0)
+    evaluator = Actor(cfg, tx, "evaluator-0", 99)
+
+    def eval_after(env_steps: int) -> int:
+        """The first evaluation milestone past ``env_steps`` (every ``eval.every`` steps)."""
+        return (env_steps // cfg.eval.every + 1) * cfg.eval.every
+
+    next_eval = eval_after(learner.env_steps)
+    if resume:  # after building the roles, whose networks draw from the torch RNG the learner's state restores
+        def note(m: str) -> None:
+            console.print(f"[yellow]checkpoint:[/yellow] {m}")
+
+        ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=note)
+        tensors, state = load_checkpoint(ckpt, verify=False)  # resume_checkpoint verified it
+        buffer_file = ckpt / "buffer.npz"
+        if buffer_file.exists():
+            learner.replay.load_npz(str(buffer_file))
+        learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
+        metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
+                 "updates": sum(learner.updates.values())})
+        next_eval = _load_roles(tensors, state, learner, planner, actor, eval_after(learner.env_steps), note)
+    learner.publish_status()
+    every_s = cfg.system.checkpoint_every_s if checkpoint_every_s is None else checkpoint_every_s
+    last_ckpt = time.monotonic()
+    t_start, steps_start = time.monotonic(), learner.env_steps
+    last_eval = float("nan")
+
+    def checkpoint() -> Path | None:
+        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+            metrics({"event": "alarm", "counter": "nonfinite_checkpoint", "env_steps": learner.env_steps,
+                     "message": "non-finite weights; checkpoint skipped"})
+            return None
+        tensors, state = learner.state_dict()
+        _save_roles(tensors, state, learner, planner, actor, next_eval)
+        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
+        return save_checkpoint(run_dir, tensors, state, extra=extra, config=cfg.model_dump(mode="json"))
+
+    bar = Progress(
+        TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
+        TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+        TextColumn("{task.fields[sps]:.0f} steps/s · {task.fields[ups]:.0f} upd/s · eval {task.fields[eval]}"),
+        TimeElapsedColumn(), console=console, disable=not progress, transient=False,
+    )
+    interrupted = False
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        with bar:
+            task = bar.add_task("train", total=cfg.max_env_steps, completed=learner.env_steps, phase=learner.phase,
+                                sps=0.0, ups=0.0, eval="-")
+            while not learner.done:
+                stop.defer = learner.phase == "train"
+                summary = actor.run_episode()
+                learner.pump()
+                stop.defer = False
+                if stop.requested and not learner.done:  # at the budget, the final evaluation still runs
+                    raise Terminated
+                if summary is None and learner.phase == "fit":
+                    continue
+                if learner.env_steps >= next_eval or learner.done:
+                    if learner.wants_validation:  # the freeze's own episodes first; the report decides nothing
+                        evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
+                    result = evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
+                    last_eval = result.success_rate
+                    next_eval = eval_after(learner.env_steps)
+                    learner.pump()
+                if every_s >= 0 and time.monotonic() - last_ckpt >= every_s:
+                    checkpoint()
+                    last_ckpt = time.monotonic()
+                dt = max(time.monotonic() - t_start, 1e-9)
+                bar.update(task, completed=learner.env_steps, phase=learner.phase,
+                           sps=(learner.env_steps - steps_start) / dt, ups=sum(learner.updates.values()) / dt,
+                           eval="-" if np.isnan(last_eval) else f"{last_eval:.2f}")
+    except (Terminated, KeyboardInterrupt):
+        interrupted = True
+    finally:
+        for sig in previous:  # a second signal must not cut the final checkpoint
+            signal.signal(sig, signal.SIG_IGN)
+        checkpoint()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        metrics.close()
+        actor.close()
+        evaluator.close()
+    return {"env_steps": learner.env_steps, "updates": dict(learner.updates), "phase": learner.phase,
+            "eval_success_rate": last_eval, "wall_s": time.monotonic() - t_start, "interrupted": interrupted}
+
+
+# --------------------------------------------------------------------------- exact resume
+SERIAL_STATE = 1
+"""Version of the ``serial`` entry a serial run adds to its checkpoints' state."""
+
+
+def _save_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner: Learner, planner: Planner,
+                actor: Actor, next_eval: int) -> None:
+    """Add what the learner's own state lacks for an exact resume: the actor's random streams, the planner's
+    networks, versions and random stream, the learner's publish cadence, and the next evaluation's step."""
+    planner.refresh()  # take the bundle and pool episodes in flight, as its next query would
+    planner_tensors, planner_state = planner.resume_state()
+    tensors.update({f"serial_planner/{k}": torch.from_numpy(v) for k, v in planner_tensors.items()})
+    state["serial"] = {"version": SERIAL_STATE, "actor": actor.rng_state(), "planner": planner_state,
+                       "publish": learner.publish_state(), "next_eval": int(next_eval)}
+
+
+def _load_roles(tensors: dict[str, torch.Tensor], state: dict[str, Any], learner: Learner, planner: Planner,
+                actor: Actor, next_eval: int, note: Callable[[str], None]) -> int:
+    """Restore :func:`_save_roles`' entries; returns the step of the next evaluation. A checkpoint without
+    them (an older one, or a distributed learner's) resumes as before: the streams restart from the seed."""
+    saved = state.get("serial")
+    if not saved or saved.get("version") != SERIAL_STATE:
+        note("no actor or planner state in this checkpoint: the resumed run will not repeat the uninterrupted one")
+        return next_eval
+    p = "serial_planner/"
+    planner.load_resume_state({k[len(p):]: v.numpy() for k, v in tensors.items() if k.startswith(p)},
+                              saved["planner"])
+    actor.load_rng_state(saved["actor"])
+    learner.load_publish_state(saved["publish"])
+    return int(saved["next_eval"])
