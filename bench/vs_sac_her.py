@@ -272,7 +272,7 @@ def train(a: argparse.Namespace) -> None:
     model = build_model(a)
     eval_env = make_task_env(a.env, a.contact_forces)
     ckpt = latest_checkpoint(run_dir)
-    next_eval, wall0, cpu0 = a.eval_every, 0.0, 0.0
+    next_eval, last_eval, wall0, cpu0 = a.eval_every, -1, 0.0, 0.0
     if ckpt is not None:
         saved = json.loads((ckpt / "state.json").read_text())["args"]
         keys = ("env", "seed", "contact_forces", "device", "buffer_size")
@@ -284,7 +284,7 @@ def train(a: argparse.Namespace) -> None:
             console.print(f"{run_dir}: already done at a budget of {a.steps:,} steps")
             return
         state = load_checkpoint(ckpt, model)
-        next_eval, wall0, cpu0 = state["next_eval"], state["wall_s"], state["cpu_s"]
+        next_eval, last_eval, wall0, cpu0 = state["next_eval"], state["last_eval"], state["wall_s"], state["cpu_s"]
     elif metrics_path.exists():  # lines of a start that wrote no checkpoint: set aside, this run starts afresh
         metrics_path.rename(run_dir / f"metrics.jsonl.stale-{int(time.time())}")
     import gymnasium_robotics
@@ -304,7 +304,7 @@ def train(a: argparse.Namespace) -> None:
         return {"wall_s": wall0 + time.monotonic() - t0, "cpu_s": cpu0 + time.process_time() - c0}
 
     def checkpoint() -> None:
-        save_checkpoint(run_dir, model, {"args": vars(a), "next_eval": next_eval, **clocks()})
+        save_checkpoint(run_dir, model, {"args": vars(a), "next_eval": next_eval, "last_eval": last_eval, **clocks()})
 
     if ckpt is not None:
         log({"event": "resume", "env_steps": model.num_timesteps, "checkpoint": ckpt.name})
@@ -321,23 +321,26 @@ def train(a: argparse.Namespace) -> None:
         with bar:
             task = bar.add_task("train", total=a.steps, completed=model.num_timesteps, sps=0.0, ev="-")
             start_steps = model.num_timesteps
-            while model.num_timesteps < a.steps and not stop:
-                model.collect_rollouts(model.get_env(), train_freq=model.train_freq, action_noise=model.action_noise,
-                                       callback=callback, learning_starts=model.learning_starts,
-                                       replay_buffer=model.replay_buffer, log_interval=None)
-                if model.num_timesteps > model.learning_starts:
-                    model.train(batch_size=model.batch_size, gradient_steps=model.gradient_steps)
+            while not stop:  # SB3's learn() loop (one step, one update), with lesc's evaluation and checkpoints
+                if model.num_timesteps < a.steps:
+                    model.collect_rollouts(model.get_env(), train_freq=model.train_freq, callback=callback,
+                                           action_noise=model.action_noise, learning_starts=model.learning_starts,
+                                           replay_buffer=model.replay_buffer, log_interval=None)
+                    if model.num_timesteps > model.learning_starts:
+                        model.train(batch_size=model.batch_size, gradient_steps=model.gradient_steps)
                 steps = model.num_timesteps
-                if steps >= next_eval or steps >= a.steps:
+                if steps >= next_eval or (steps >= a.steps and last_eval < steps):
                     res = evaluate(model, eval_env, a.seed, a.eval_episodes, stop=lambda: bool(stop))
                     if res is None:
                         break  # stopped mid-evaluation: it runs again after the resume
                     log({"role": "evaluator", "eval": "report", "env_steps": steps, **res, "updates":
                          model._n_updates, "episodes": a.eval_episodes, **clocks()})
-                    next_eval = (steps // a.eval_every + 1) * a.eval_every
+                    next_eval, last_eval = (steps // a.eval_every + 1) * a.eval_every, steps
                     bar.update(task, ev=f"{res['eval_success_rate']:.2f}")
                     console.print(f"{a.env} seed {a.seed}: {steps:,} steps, eval success {res['eval_success_rate']:.2f}"
                                   f", final dist {res['eval_final_dist']:.2f} m, {clocks()['wall_s']:.0f} s")
+                if steps >= a.steps:
+                    break
                 if 0 <= a.checkpoint_every_s <= time.monotonic() - last_ckpt:
                     checkpoint()
                     last_ckpt = time.monotonic()
@@ -347,7 +350,7 @@ def train(a: argparse.Namespace) -> None:
         for s in previous:
             signal.signal(s, signal.SIG_IGN)  # a second signal must not cut the final checkpoint
         checkpoint()
-        if model.num_timesteps >= a.steps:
+        if model.num_timesteps >= a.steps and last_eval == model.num_timesteps:  # the budget's evaluation ran
             log({"event": "done", "env_steps": model.num_timesteps, **clocks()})
         metrics.close()
         for s, h in previous.items():
@@ -363,7 +366,7 @@ def _clock_of(rows: list[dict[str, Any]]) -> dict[str, float | None]:
     steps = max((int(r["env_steps"]) for r in rows if "env_steps" in r), default=0)
     clocked = [r for r in rows if "wall_s" in r and "cpu_s" in r and "env_steps" in r]
     if clocked:
-        last = max(clocked, key=lambda r: r["env_steps"])
+        last = max(clocked, key=lambda r: (r["env_steps"], r.get("time", 0.0)))
         wall, cpu = float(last["wall_s"]), float(last["cpu_s"])
         steps = int(last["env_steps"])
     else:

@@ -34,11 +34,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-import yaml
 from rich.console import Console
 from rich.table import Table
 
 from lesc_lab.learn import summarise
+from lesc_lab.plan import load_plan
 from lesc_lab.repeat_check import committed_report, compare_records, compare_run
 from lesc_lab.runner import progress_of, recent_rate, run_all
 from services.analysis.diagnostics import (
@@ -53,24 +53,8 @@ from services.run.runio import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
-DEFAULT_PLAN = Path(__file__).with_name("campaign.yaml")
-
-
-def load_plan(path: Path) -> list[dict[str, Any]]:
-    runs = yaml.safe_load(Path(path).read_text())["runs"]
-    for r in runs:
-        for key in ("group", "dir", "env", "preset", "seed", "steps"):
-            if key not in r:
-                raise SystemExit(f"{path}: entry {r} has no {key!r}")
-        nice = r.get("nice", 0)
-        if type(nice) is not int or not 0 <= nice <= 19:  # a bool is no priority
-            raise SystemExit(f"{path}: entry {r['dir']} has nice={nice!r}; it must be an integer from 0 to 19")
-    dirs = {r["dir"] for r in runs}
-    for r in runs:
-        unknown = [d for d in r.get("compare", []) if d not in dirs]
-        if unknown:
-            raise SystemExit(f"{path}: entry {r['dir']} compares with {unknown}, which no entry runs")
-    return runs
+DEFAULT_PLAN = Path(__file__).with_name("heldout.yaml")
+ARCHIVE = Path(__file__).with_name("archive.yaml")
 
 
 def select_entries(plan: list[dict[str, Any]], only: list[str]) -> list[dict[str, Any]]:
@@ -290,8 +274,10 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
 
 def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
     table = Table(title=f"campaign in {root}")
-    for col in ("group", "dir", "steps", "budget", "state", "last eval", "steps/s (30 min)", "to budget"):
-        table.add_column(col)
+    for col in ("group", "dir"):  # the keys a user copies: folded, never cut
+        table.add_column(col, overflow="fold", min_width=len(col))
+    for col in ("steps", "budget", "state", "last eval", "steps/s (30 min)", "to budget"):
+        table.add_column(col, no_wrap=col in ("steps", "budget"))
     for r in plan:
         rd = root / r["dir"]
         steps, state = progress_of(rd, int(r["steps"]))
@@ -307,13 +293,55 @@ def status_table(plan: list[dict[str, Any]], root: Path) -> Table:
     return table
 
 
+def run_plan(plan_path: Path, root: Path, jobs: int = 2, only: list[str] | None = None, nice: int = 0,
+             console: Console | None = None) -> None:
+    """Start or resume every live unfinished entry, ``jobs`` at a time, then write each group's report."""
+    if not 0 <= nice <= 19:
+        raise SystemExit(f"--nice {nice}: it must be from 0 to 19")
+    console = console or Console()
+
+    def selected() -> list[dict[str, Any]]:
+        whole = load_plan(plan_path)
+        return select_entries(whole, only) if only else whole
+
+    run_all(selected(), root, jobs, console, named=only or (), reload=selected, default_nice=nice)
+    report_plan(plan_path, root, only, console=console)
+
+
+def report_plan(plan_path: Path, root: Path, only: list[str] | None = None, earlier_from: str | None = None,
+                console: Console | None = None) -> None:
+    """Write ``bench/results/<group>.*`` for the plan's groups (``earlier_from``: first adopt earlier runs)."""
+    console = console or Console()
+    full_plan = load_plan(plan_path)
+    plan = select_entries(full_plan, only) if only else full_plan
+    if earlier_from:
+        for group in dict.fromkeys(r["group"] for r in plan):
+            report_json = ROOT / "bench" / "results" / f"{group}.json"
+            try:
+                older = committed_report(group, earlier_from)
+            except SystemExit:  # the group had no report at that revision
+                continue
+            if report_json.exists() and (dirs := add_earlier_runs(report_json, older)):
+                redraw_curves(report_json)
+                console.print(f"{group}: earlier runs adopted from {earlier_from}: {', '.join(dirs)}")
+    report(plan, root, console, full_plan=full_plan)
+
+
+def show_status(plan_path: Path, root: Path, only: list[str] | None = None, show_all: bool = False,
+                console: Console | None = None) -> None:
+    """Each entry's steps, last evaluation, recent env steps/s and time to its budget."""
+    full_plan = load_plan(plan_path)
+    plan = select_entries(full_plan, only) if only else full_plan
+    (console or Console()).print(status_table([r for r in plan if show_all or not r.get("retired")], root))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", type=Path, default=Path.home() / "lesc-runs")
     ap.add_argument("--plan", type=Path, default=DEFAULT_PLAN)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", help="only entries whose dir starts with, or whose group contains, one of "
-                    "these strings (e.g. ab/r31/AntMaze-v0-s2, ab/r31/, learn_PointMaze_R29)")
+                    "these strings (e.g. heldout/AntMaze-v0-s3, heldout/, heldout_PointMaze)")
     ap.add_argument("--nice", type=int, default=0, help="run each trainer at this lower priority (0-19), unless its "
                     "entry sets its own `nice`")
     ap.add_argument("--report-only", action="store_true")
@@ -324,34 +352,12 @@ def main() -> None:
     args = ap.parse_args()
     if not 0 <= args.nice <= 19:
         ap.error(f"--nice {args.nice}: it must be from 0 to 19")
-    full_plan = load_plan(args.plan)
-    plan = select_entries(full_plan, args.only) if args.only else full_plan
-    console = Console()
     if args.status:
-        console.print(status_table([r for r in plan if args.all or not r.get("retired")], args.root))
-        return
-    if not args.report_only:
-        def reload() -> list[dict[str, Any]]:
-            try:
-                whole = load_plan(args.plan)
-            except yaml.YAMLError as exc:
-                raise SystemExit(f"{args.plan}: {exc}") from None
-            return select_entries(whole, args.only) if args.only else whole
-
-        run_all(plan, args.root, args.jobs, console, named=args.only or (), reload=reload, default_nice=args.nice)
-        full_plan = load_plan(args.plan)  # the plan as it is now, for the report
-        plan = select_entries(full_plan, args.only) if args.only else full_plan
-    if args.earlier_from:
-        for group in dict.fromkeys(r["group"] for r in plan):
-            report_json = ROOT / "bench" / "results" / f"{group}.json"
-            try:
-                older = committed_report(group, args.earlier_from)
-            except SystemExit:  # the group had no report at that revision
-                continue
-            if report_json.exists() and (dirs := add_earlier_runs(report_json, older)):
-                redraw_curves(report_json)
-                console.print(f"{group}: earlier runs adopted from {args.earlier_from}: {', '.join(dirs)}")
-    report(plan, args.root, console, full_plan=full_plan)
+        show_status(args.plan, args.root, args.only, args.all)
+    elif args.report_only:
+        report_plan(args.plan, args.root, args.only, args.earlier_from)
+    else:
+        run_plan(args.plan, args.root, args.jobs, args.only, args.nice)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from lesc_lab.campaign import DEFAULT_PLAN, load_plan
+from lesc_lab.campaign import ARCHIVE, load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -173,7 +173,7 @@ def table(found: dict[str, Any]) -> Table:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--plan", type=Path, default=DEFAULT_PLAN)
+    ap.add_argument("--plan", type=Path, default=ARCHIVE)
     ap.add_argument("--results", type=Path, default=ROOT / "bench" / "results")
     ap.add_argument("--out", type=Path, default=None, help="default: <results>/targets.json")
     args = ap.parse_args()

@@ -109,9 +109,9 @@ def train(
 
 
 def _run_id(name: str | None) -> str | None:
-    if name is None:
-        return None
-    return "".join(ch if ch.isalnum() or ch in "_-" else "-" for ch in name) or "run"
+    from services.run.runio import run_id_of
+
+    return None if name is None else run_id_of(name)
 
 
 @app.command()
@@ -323,6 +323,45 @@ def export_minari_cmd(
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
     console.print_json(json.dumps(out))
+
+
+DEFAULT_ROOT = Path.home() / "lesc-runs"
+campaign_app = typer.Typer(help="Experiment plans on one machine: run, watch and report many `lesc train` runs.")
+app.add_typer(campaign_app, name="campaign")
+PlanArg = Annotated[Path, typer.Argument(help="A plan file (lesc_lab/plan.py), e.g. lesc_lab/heldout.yaml.",
+                                         exists=True, dir_okay=False)]
+RootOpt = Annotated[Path, typer.Option("--root", help="Where the run directories live (outside the work tree).")]
+OnlyOpt = Annotated[list[str] | None, typer.Option("--only", help="Entries whose dir starts with, or group "
+                                                                  "contains, this (repeatable).")]
+
+
+@campaign_app.command("run")
+def campaign_run(plan: PlanArg, root: RootOpt = DEFAULT_ROOT,
+                 jobs: Annotated[int, typer.Option("--jobs", min=1, help="Trainers at a time.")] = 2,
+                 only: OnlyOpt = None,
+                 nice: Annotated[int, typer.Option("--nice", min=0, max=19, help="Lower CPU priority.")] = 0) -> None:
+    """Start or resume every live unfinished entry (each with its buffer in every checkpoint), `--jobs` at a
+    time, then write each group's report. SIGTERM stops every trainer with a checkpoint; the same command resumes."""
+    from lesc_lab.campaign import run_plan
+
+    run_plan(plan, root, jobs, only, nice)
+
+
+@campaign_app.command("status")
+def campaign_status(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt = None,
+                    show_all: Annotated[bool, typer.Option("--all", help="Retired entries too.")] = False) -> None:
+    """Each entry's steps, last evaluation, env steps/s over the last half hour and time to its budget."""
+    from lesc_lab.campaign import show_status
+
+    show_status(plan, root, only, show_all)
+
+
+@campaign_app.command("report")
+def campaign_report(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt = None) -> None:
+    """Write bench/results/<group>.{png,csv,json} (+ diagnostics) for the plan's groups from the runs under --root."""
+    from lesc_lab.campaign import report_plan
+
+    report_plan(plan, root, only)
 
 
 auth_app = typer.Typer(help="Credentials and the access-control list of an authenticated cluster.")

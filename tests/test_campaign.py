@@ -19,7 +19,7 @@ from rich.console import Console
 
 from lesc_core.config import resolve_config
 from lesc_lab import runner
-from lesc_lab.campaign import DEFAULT_PLAN, add_earlier_runs, load_plan, missing_runs, report, select_entries
+from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, add_earlier_runs, load_plan, missing_runs, report, select_entries
 from lesc_lab.learn import summarise
 from lesc_lab.runner import finished, pending, progress_of
 from services.run.runio import run_dir_busy, run_dir_holder, write_config
@@ -27,15 +27,16 @@ from services.run.runio import run_dir_busy, run_dir_holder, write_config
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_committed_plan_loads_with_unique_dirs() -> None:
-    plan = load_plan(DEFAULT_PLAN)
-    dirs = [r["dir"] for r in plan]
+def test_committed_plans_load_with_unique_dirs() -> None:
+    dirs = [r["dir"] for r in load_plan(ARCHIVE)]
     assert len(dirs) == len(set(dirs))
     assert all(d.startswith(("long/", "ab/")) for d in dirs)
+    live = [r["dir"] for r in load_plan(DEFAULT_PLAN)]
+    assert live and all(d.startswith("heldout/") for d in live) and not set(live) & set(dirs)
 
 
 def test_only_matches_dirs_by_prefix_and_groups_by_substring() -> None:
-    plan = load_plan(DEFAULT_PLAN)
+    plan = load_plan(ARCHIVE)
     assert [r["dir"] for r in select_entries(plan, ["long/AntMaze-v0-lesc-s0"])] == ["long/AntMaze-v0-lesc-s0"]
     point = select_entries(plan, ["long/PointMaze-v0-lesc-s"])
     assert sorted(r["seed"] for r in point) == [0, 1, 2]
@@ -77,12 +78,12 @@ def test_a_parked_entry_resumes_only_when_named_by_its_dir(tmp_path: Path) -> No
     assert [r["dir"] for r in pending(plan, tmp_path, named=["ab/r9/Ant-s0"])] == ["ab/r9/Ant-s0", "ab/r9/Ant-s1"]
 
 
-def test_the_committed_plan_runs_only_current_settings() -> None:
-    """The bare command (`lesc_lab/campaign.py --root …`) must not start a superseded run: every entry not retired
-    or parked is an R29 or R32 Point run, an R31 Ant run or a task on the R31 setting."""
-    live = [r for r in load_plan(DEFAULT_PLAN) if not r.get("retired") and not r.get("parked")]
-    current = ("ab/r29/", "ab/r32-fork/", "ab/r32/", "ab/r31/", "ab/r31abl/", "ab/r31tasks/")
-    assert live and all(r["dir"].startswith(current) for r in live)
+def test_the_live_plan_holds_only_live_entries() -> None:
+    """The live plan runs the current settings files and nothing retired or parked: those live in the archive."""
+    live = load_plan(DEFAULT_PLAN)
+    assert live and not any(r.get("retired") or r.get("parked") for r in live)
+    robot = {True: "configs/ant-maze.yaml", False: "configs/point-maze.yaml"}
+    assert all(r["args"][:2] == ["--config", robot["Ant" in r["env"]]] for r in live)
 
 
 def test_a_report_is_kept_while_a_run_it_was_made_from_is_gone(tmp_path: Path) -> None:
@@ -245,10 +246,10 @@ def test_a_compare_with_no_entry_fails_at_load(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("nice", [-1, 20, "low", True])
 def test_a_bad_nice_fails_at_load(tmp_path: Path, nice: object) -> None:
-    entry = {"group": "g", "dir": "ab/a", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 10,
+    entry = {"group": "g", "dir": "ab/a", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": 0, "steps": 1000,
              "nice": nice}
     (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))
-    with pytest.raises(SystemExit, match="ab/a has nice="):
+    with pytest.raises(SystemExit, match="entry ab/a: nice"):
         load_plan(tmp_path / "plan.yaml")
     entry["nice"] = 19
     (tmp_path / "plan.yaml").write_text(json.dumps({"runs": [entry]}))
@@ -368,3 +369,51 @@ def test_a_trainer_can_run_at_a_lower_priority(tmp_path: Path) -> None:
             p.wait()
     with pytest.raises(ValueError, match="lower priorities"):
         spawn(["true"], tmp_path / "x.log", nice=-1)
+
+
+def test_a_plan_is_validated_at_load_with_the_entry_and_the_reason(tmp_path: Path) -> None:
+    from lesc_lab.plan import PlanError, read_plan
+
+    good = ("{group: g, dir: x/a, env: lesc/PointMaze-v0, seed: 0, steps: 1000, config: configs/point-maze.yaml, "
+            "overrides: [freeze.window=2], priority: 1}")
+    cases = {
+        "overrides: [freeze.windw=2]": "entry x/b: .*freeze.windw",  # an unknown key, caught by RunConfig
+        "overrides: [eval.every=-1]": "entry x/b: .*eval.every",
+        "config: configs/nowhere.yaml": "entry x/b: settings file configs/nowhere.yaml does not exist",
+        "nice: true": "entry x/b: nice",
+        "sede: 1": "entry x/b: sede",
+        "args: [--preset, lesc]": "entry x/b: .*--config and --set only",
+    }
+    for extra, message in cases.items():
+        (tmp_path / "p.yaml").write_text(f"runs:\n  - {good}\n  - {{group: g, dir: x/b, env: lesc/PointMaze-v0, "
+                                         f"seed: 1, steps: 1000, {extra}}}\n")
+        with pytest.raises(PlanError, match=f"(?s){message}"):
+            read_plan(tmp_path / "p.yaml")
+    (tmp_path / "p.yaml").write_text(f"runs:\n  - {{group: g, dir: x/b, env: lesc/PointMaze-v0, seed: 1, steps: 1000}}\n"
+                                     f"  - {good}\n")
+    plan = read_plan(tmp_path / "p.yaml")
+    assert [r.dir for r in plan.ordered()] == ["x/a", "x/b"]  # priority first
+    cfg = plan.runs[1].run_config()
+    assert cfg.freeze.window == 2 and cfg.freeze.success == 0.9 and cfg.run == "a"
+    assert plan.runs[1].train_args() == ["--config", "configs/point-maze.yaml", "--set", "freeze.window=2"]
+
+
+def test_an_entry_resolves_to_the_configuration_lesc_train_writes(tmp_path: Path) -> None:
+    """The same RunConfig, hash for hash, as `lesc train` with the entry's arguments writes into config.yaml."""
+    from lesc_lab.plan import read_plan
+    from services.run.runio import read_run_config
+
+    entry = read_plan(DEFAULT_PLAN).runs[2]  # a Point entry: a short start is enough
+    run_dir = tmp_path / Path(entry.dir).name
+    argv = [sys.executable, "-m", "services.cli", "train", "--serial", "--env", entry.env, "--preset", entry.preset,
+            "--seed", str(entry.seed), "--max-env-steps", str(entry.steps), "--run-dir", str(run_dir), "--no-progress",
+            "--eval-episodes", str(entry.eval_episodes), *entry.train_args()]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not (run_dir / "config.yaml").exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+    finally:
+        proc.terminate()
+        proc.wait(60)
+    assert read_run_config(run_dir).config_hash() == entry.run_config().config_hash()

@@ -83,9 +83,9 @@ def test_an_earlier_run_of_an_ablation_is_listed_beside_it_and_not_counted(tmp_p
 
 
 def test_each_target_names_a_group_of_the_committed_plan() -> None:
-    from lesc_lab.campaign import DEFAULT_PLAN, load_plan
+    from lesc_lab.campaign import ARCHIVE, load_plan
     from lesc_lab.targets import TARGETS
 
-    plan = load_plan(DEFAULT_PLAN)
+    plan = load_plan(ARCHIVE)
     for name, spec in TARGETS.items():
         assert any(r["group"] == spec["group"] and not r.get("parked") for r in plan), name

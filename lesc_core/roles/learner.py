@@ -72,6 +72,14 @@ class Learner(LearnerCore):
         for (sub, _), name in zip(self._subs[:3], ("tx_dropped", "episode_dropped", "eval_dropped"), strict=True):
             self.counters[name] = sub.dropped
 
+    def drain_low(self) -> None:
+        """Split learner at the budget: take only the low learner's newest π_l and update count, so its owed
+        updates show in the status while no episode still in flight moves ``env_steps`` past the budget."""
+        for sub, ingest in self._subs[3:]:
+            msg = sub.latest()
+            if msg is not None:
+                ingest(msg.key, msg.payload)
+
     def _publish_outbox(self) -> None:
         while self.outbox:
             key, payload = self.outbox.pop(0)

@@ -136,6 +136,7 @@ class LearnerCore:
         self._job: Iterator[None] | None = None
         self._phi_round_due = False
         self.low_status: wire.LowLearnerStatus | None = None
+        self.awaiting_low = False  # split, at the budget: the low learner still pays its owed updates
         self.outbox: list[tuple[str, bytes]] = []  # (key, payload) for the node to publish, in order
         self.stale: set[str] = set(b for b in BUNDLES if not (self.flat and b == "planner"))
         self.urgent: set[str] = set(self.stale) if self.phase == "train" else set()
@@ -370,8 +371,10 @@ class LearnerCore:
         """Why the learner cannot make progress on its own now, or None while it has work it can do."""
         if self.phase == "collect":
             return f"waiting for pretrain episodes ({self.replay.n_episodes}/{self.cfg.pretrain.episodes})"
-        if self.phase in ("fit", "done"):
-            return None if self.phase == "fit" else "done"
+        if self.phase == "fit":
+            return None
+        if self.phase == "done":
+            return "done; waiting for the low learner's owed updates" if self.awaiting_low else "done"
         if self._job is not None or (self._phi_round_due and self.replay.n_episodes):
             return None
         if self.replay.n_train_episodes == 0:
@@ -542,8 +545,17 @@ class LearnerCore:
             if self.phase == "train" and self._job is None and self.replay.n_train_episodes:
                 self._pay_owed()
             self.phase = "done"
-            self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
-                       "updates": sum(self.updates.values())})
+            if self.split:  # its low count is final only once the low learner has drained: the node emits it then
+                self.awaiting_low = True
+            else:
+                self.emit_done()
+
+    def emit_done(self) -> None:
+        """The ``done`` event: the budget's env steps and every component's final update count. A split
+        learner's node calls it once the low learner has paid its owed updates (``awaiting_low`` until then)."""
+        self.awaiting_low = False
+        self.emit({"role": "learner", "event": "done", "env_steps": self.env_steps,
+                   "updates": sum(self.updates.values()), **{f"updates_{k}": v for k, v in self.updates.items()}})
 
     def _train_work(self, slices: int, max_updates: int | None) -> None:
         cfg = self.cfg

@@ -73,6 +73,7 @@ class LowLearner:
         self.base_steps, self.base_updates = 0, 0  # ratio bases, moved on resume without a buffer
         self._rebase = False
         self.version = 0
+        self._published_updates = 0  # the update count of the π_l last published
         self.main: wire.LearnerStatus | None = None
         self.max_updates_per_pump = 25
         self._last_publish = -1e9
@@ -181,6 +182,14 @@ class LowLearner:
         self._latest = wire.encode_weights(header, pack({B.LO_ACTOR: self.low.actor}))
         self.tx.publish("weights/low", self._latest)
         self._last_publish = self.clock()
+        self._published_updates = self.updates_low
+
+    def publish_final(self) -> None:
+        """After the last owed update: π_l (if it changed since it was last published) and the final count, so
+        the main learner's final status, ``done`` event and checkpoint hold what the low learner ended on."""
+        if self.updates_low != self._published_updates:
+            self.publish_weights()
+        self.publish_status()
 
     def status(self) -> wire.LowLearnerStatus:
         return wire.LowLearnerStatus(run=self.cfg.run, boot=self.boot, env_steps=self.env_steps,

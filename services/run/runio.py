@@ -80,6 +80,11 @@ def run_dir_holder(run_dir: Path) -> int | None:
     return int(text[1]) if len(text) == 2 and text[0] == "pid" and text[1].isdigit() else None
 
 
+def run_id_of(name: str) -> str:
+    """The run id ``lesc train`` gives a run directory named ``name``: [A-Za-z0-9_-] kept, anything else ``-``."""
+    return "".join(ch if ch.isalnum() or ch in "_-" else "-" for ch in name) or "run"
+
+
 def load_config_file(path: Path | None) -> dict[str, Any]:
     """A JSON, YAML or TOML file as a dict (empty for None); unreadable files raise ConfigError."""
     if path is None:
