@@ -1,4 +1,4 @@
-# The lesc cluster in containers (SPEC §5.16; docs/deployment.md).
+# The lesc cluster in containers (docs/algorithm.md §5.16; docs/deployment.md).
 #
 #   deploy/build-image.sh                         # the image lesc:latest (no Docker Hub needed)
 #   docker-compose up -d                          # router, learner, planner, 2 actors, evaluator
@@ -23,7 +23,7 @@
 x-image: &image
   image: lesc:latest       # deploy/build-image.sh [--tag lesc:latest]
   init: true               # tini as PID 1: forwards SIGTERM, reaps children
-  stop_grace_period: 15s   # roles exit within 10 s of SIGTERM (SPEC §5.9); docker then SIGKILLs
+  stop_grace_period: 15s   # roles exit within 10 s of SIGTERM (docs/algorithm.md §5.9); docker then SIGKILLs
 
 x-client: &client
   <<: *image

@@ -1,4 +1,4 @@
-"""Env wrapper cost: gymnasium env steps/s vs the raw MuJoCo rate of the same compiled model (SPEC §6).
+"""Env wrapper cost: gymnasium env steps/s vs the raw MuJoCo rate of the same compiled model (docs/algorithm.md §6).
 
     .venv/bin/python bench/env_speed.py [--steps 5000] [--repeats 2] [--ids lesc/AntMaze-v0 ...]
 

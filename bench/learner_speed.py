@@ -31,7 +31,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "learner_speed.json"
 
 
 def cases(batch: int) -> dict[str, tuple[int, float, SACConfig]]:
-    """name → (obs_dim, action bound, config) for the SPEC §3.3/§3.4/§3.13 learners."""
+    """name → (obs_dim, action bound, config) for the docs/algorithm.md §3.3/§3.4/§3.13 learners."""
     low = SACConfig(batch_size=batch, target_clamp=(None, 0.0))
     high = SACConfig(batch_size=batch, auto_entropy=False, fixed_alpha=0.2, target_clamp=(-500.0, 0.0))
     flat = SACConfig(batch_size=batch)

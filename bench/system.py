@@ -1,4 +1,4 @@
-"""System benchmark (issue 4, SPEC §6): distributed vs serial throughput, planner latency, actor overhead.
+"""System benchmark (issue 4, docs/algorithm.md §6): distributed vs serial throughput, planner latency, actor overhead.
 
 1. ``lesc train`` with 1 and 2 actors, and 2 actors with the split learner (issue 9), next to
    ``--serial``: env steps/s and learner updates/s in the train phase, same env, preset and UTD, and

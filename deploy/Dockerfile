@@ -1,4 +1,4 @@
-# One image for every lesc role: router, learner, planner, actor and evaluator (SPEC §5.16).
+# One image for every lesc role: router, learner, planner, actor and evaluator (docs/algorithm.md §5.16).
 #
 # Build it with deploy/build-image.sh (docs/deployment.md), which prepares the build context:
 #   requirements.txt   the dependencies of pyproject.toml, without the project itself

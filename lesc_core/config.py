@@ -1,4 +1,4 @@
-"""The run configuration: one pydantic model with every hyper-parameter (SPEC §3.14).
+"""The run configuration: one pydantic model with every hyper-parameter (docs/algorithm.md §3.14).
 
 Precedence, lowest first: field defaults → per-task defaults (c, n_cov, T, budget) → preset →
 config file (JSON / YAML / TOML) → ``--set a.b=value`` overrides. Validation errors are turned
@@ -23,7 +23,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "no-explore": {"explore": {"p_mode": "off"}},
     "flat-sac": {"algo": "flat", "explore": {"p_mode": "off"}},
 }
-"""Paper ablations (SPEC §3.13) as config overrides."""
+"""Paper ablations (docs/algorithm.md §3.13) as config overrides."""
 
 ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
 """R2 on the Ant mazes (φ spans ≈ 5.5 units/m there): δ = 3, τ = 63. Measured on Ant Maze U, seed 0, 250k steps
@@ -62,7 +62,7 @@ TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/AntMazeW-v0": {"task": {"c": 50, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
     "lesc/AntFourRooms-v0": {"task": {"c": 50, "n_cov": 60}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
 }
-"""Per-task values that belong to the task config, not the env (SPEC §2.1, §3.14)."""
+"""Per-task values that belong to the task config, not the env (docs/algorithm.md §2.1, §3.14)."""
 
 ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "PointMaze_UMaze-v3": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
@@ -120,7 +120,7 @@ class HighConfig(SACSection):
 
 class LowConfig(SACSection):
     relative_goal: bool = Field(
-        False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (SPEC §3.4)")
+        False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (docs/algorithm.md §3.4)")
     egocentric: bool = Field(
         False, description="with relative_goal: the low level's input also has the robot's xy and φ(obs) set to "
                            "zero, so the same offset from the same pose asks for the same walk anywhere (R21)")
@@ -129,7 +129,7 @@ class LowConfig(SACSection):
                                      "later in the same segment (R18; HESS: 0)")
     pretrain_share: float = Field(
         0.0, ge=0, le=1, description="share of low-level samples drawn from the random-start pretraining episodes, "
-                                     "relabelled the same way (R19; SPEC: 0, they are not SAC data)")
+                                     "relabelled the same way (R19; docs/algorithm.md: 0, they are not SAC data)")
 
     @model_validator(mode="after")
     def _egocentric_needs_relative(self) -> LowConfig:
@@ -247,7 +247,7 @@ class UTDConfig(_Section):
 
 
 class EvalConfig(_Section):
-    """The reported evaluation (SPEC §3.12): ``episodes`` deterministic episodes every ``every`` env steps,
+    """The reported evaluation (docs/algorithm.md §3.12): ``episodes`` deterministic episodes every ``every`` env steps,
     episode j reset with seed ``seed + seed_offset + j``. Its results are logged and plotted, and nothing in
     training reads them (the freeze decides on its own validation episodes, :class:`FreezeConfig`)."""
 
@@ -337,7 +337,7 @@ class RunConfig(_Section):
         return int(self.env_kwargs.get("max_episode_steps", env_spec(self.env).T))
 
     def config_hash(self) -> str:
-        """First 12 hex digits of sha256 over the canonical resolved JSON (SPEC §5.15)."""
+        """First 12 hex digits of sha256 over the canonical resolved JSON (docs/algorithm.md §5.15)."""
         canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:12]
 

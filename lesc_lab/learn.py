@@ -1,4 +1,4 @@
-"""Learning benchmark: eval success vs env steps for presets × seeds (SPEC §6, issue 3).
+"""Learning benchmark: eval success vs env steps for presets × seeds (docs/algorithm.md §6, issue 3).
 
 Runs ``lesc train --serial`` for each (preset, seed) as a subprocess (``--jobs`` at a time),
 resuming unfinished runs from their latest checkpoint (``lesc_lab.runner.run_all``, which the campaign uses too:

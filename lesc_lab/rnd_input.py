@@ -1,7 +1,7 @@
 """Does RND novelty track where the agent has been? Which input makes it (revision R8, issue 8).
 
 Offline, from one saved checkpoint with its buffer: for each candidate RND input, a fresh RND
-(SPEC §3.6: 128-128-128, Adam 1e-3, batch 128, MSE) is trained for ``--steps`` updates on states uniform
+(docs/algorithm.md §3.6: 128-128-128, Adam 1e-3, batch 128, MSE) is trained for ``--steps`` updates on states uniform
 over the whole buffer, as the learner trains it; then, over the planner pool (the most recent
 ``plan.pool_episodes`` episodes):
 
@@ -19,7 +19,7 @@ over the whole buffer, as the learner trains it; then, over the planner pool (th
   (mean and standard error), its progress along the maze (``progress_step_m``), and how far from the start
   the chosen candidates lie.
 
-Inputs: ``obs`` (the raw observation; SPEC's default), ``obs_norm`` (Burda et al.'s per-dimension
+Inputs: ``obs`` (the raw observation; docs/algorithm.md's default), ``obs_norm`` (Burda et al.'s per-dimension
 standardisation, clipped to ±5, with the statistics of the buffer's first ``pretrain.episodes`` episodes, as
 the learner fixes them), ``xy`` (the achieved goal) and ``phi`` (φ(s) from the checkpoint's cache).
 

@@ -23,7 +23,7 @@ def _specs(robotics: bool) -> list[MazeEnvSpec]:
 
 
 def env_table(robotics: bool = False) -> Table:
-    """A rich table of the registered ids and their key numbers (SPEC §2.1); ``robotics`` adds the adapted
+    """A rich table of the registered ids and their key numbers (docs/algorithm.md §2.1); ``robotics`` adds the adapted
     gymnasium-robotics mazes below ours, in their own frame (``lesc_core/envs/robotics.py``)."""
     t = Table(title="lesc maze environments")
     for col in ("id", "robot", "grid", "cell", "T", "start", "goal", "r_succ", "obs", "act"):

@@ -1,4 +1,4 @@
-"""φ, RND and V learners on real data: a 2-D random walk and random-start Point Maze (SPEC §3.5–§3.7)."""
+"""φ, RND and V learners on real data: a 2-D random walk and random-start Point Maze (docs/algorithm.md §3.5–§3.7)."""
 
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def walk() -> EpisodeReplay:
 
 @pytest.fixture(scope="module")
 def point_maze() -> EpisodeReplay:
-    """40 random-start Point Maze episodes of 100 uniform random actions (SPEC §3.1 collect, shortened)."""
+    """40 random-start Point Maze episodes of 100 uniform random actions (docs/algorithm.md §3.1 collect, shortened)."""
     gymnasium = pytest.importorskip("gymnasium")
     pytest.importorskip("lesc_core.envs")
     env = gymnasium.make("lesc/PointMaze-v0", random_start=True, max_episode_steps=T)
@@ -132,7 +132,7 @@ def test_value_ranks_near_goals_on_random_walk(walk: EpisodeReplay) -> None:
 
 
 def test_phi_then_value_on_point_maze(point_maze: EpisodeReplay) -> None:
-    """SPEC §3.1 `fit` in miniature: φ round 0, commit, V pre-training; V ranks near goals above far ones."""
+    """docs/algorithm.md §3.1 `fit` in miniature: φ round 0, commit, V pre-training; V ranks near goals above far ones."""
     rb, c = point_maze, 20
     phi, before, _, _, after = _phi_round(rb, c, 1000)
     assert after["phi_triplet"] < 0.6 * before["phi_triplet"]

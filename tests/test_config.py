@@ -1,4 +1,4 @@
-"""Configuration (SPEC §3.13, §3.14, §5.15): task defaults, presets, ``--set`` parsing, config
+"""Configuration (docs/algorithm.md §3.13, §3.14, §5.15): task defaults, presets, ``--set`` parsing, config
 files, readable errors, ``config_hash`` and the CLI's exit status on a bad config."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def test_task_defaults(env: str, c: int, n_cov: int, T: int, budget: int) -> Non
 
 
 def test_revised_defaults_and_their_old_options() -> None:
-    """SPEC revisions R1, R3, R5: the new defaults, and the old behaviour one --set away."""
+    """docs/algorithm.md revisions R1, R3, R5: the new defaults, and the old behaviour one --set away."""
     cfg = resolve_config({}, [])
     assert cfg.novelty.form == "mean" and cfg.phi.lam_early == cfg.phi.lam_late == 0.1 and cfg.phi.align_on_commit
     assert cfg.utd.profile == "paper" and cfg.utd.low == 1.0

@@ -1,4 +1,4 @@
-"""Maze environments: real MuJoCo physics, no mocks (SPEC §2)."""
+"""Maze environments: real MuJoCo physics, no mocks (docs/algorithm.md §2)."""
 
 from __future__ import annotations
 

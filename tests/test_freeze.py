@@ -1,4 +1,4 @@
-"""HESS's early stop as an option (``freeze``, SPEC §8 row 20).
+"""HESS's early stop as an option (``freeze``, docs/algorithm.md §4 pitfall 20).
 
 Once the mean of the last ``freeze.window`` evaluations reaches ``freeze.success``: no more φ rounds and no
 more π_l updates (in the learner, and in a split low learner), π_h, V and RND go on, the rate limit follows

@@ -1,4 +1,4 @@
-"""FPS and Algorithm 1's graph, shortest path and l_sel rule (SPEC §3.8, §3.15)."""
+"""FPS and Algorithm 1's graph, shortest path and l_sel rule (docs/algorithm.md §3.8, §3.15)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Eqs. 4, 6, 7 and 8 against hand-computed cases and the SPEC §3.15 vectors."""
+"""Eqs. 4, 6, 7 and 8 against hand-computed cases and the docs/algorithm.md §3.15 vectors."""
 
 import numpy as np
 import pytest

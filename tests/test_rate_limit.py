@@ -1,4 +1,4 @@
-"""The rate limit never deadlocks (SPEC §5.5, issues 13 and 10).
+"""The rate limit never deadlocks (docs/algorithm.md §5.5, issues 13 and 10).
 
 * in-memory: a pretrain episode that completes after the fit leaves the learner with low updates owed
   but no training episode to run them on; the allowance must stay open, and the status says why;

@@ -16,7 +16,7 @@ GAMMA, TAU = 0.99, 63.0
 
 
 def test_steps_for_tau_inverts_the_discounted_step_count() -> None:
-    """−V(k) = (1 − γ^k)/(1 − γ) (SPEC §3.7): k(τ) is the last k within τ."""
+    """−V(k) = (1 − γ^k)/(1 − γ) (docs/algorithm.md §3.7): k(τ) is the last k within τ."""
     for tau in (10.0, 38.0, 63.0, 90.0):
         k = steps_for_tau(tau, GAMMA)
         assert (1 - GAMMA**k) / (1 - GAMMA) <= tau < (1 - GAMMA ** (k + 1)) / (1 - GAMMA)

@@ -1,4 +1,4 @@
-"""MCAP recorder, crash recovery, reading and summaries (SPEC §5.12–§5.14)."""
+"""MCAP recorder, crash recovery, reading and summaries (docs/algorithm.md §5.12–§5.14)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""EpisodeReplay: FIFO, φ cache (no stale φ), samplers, pool, export (SPEC §3.2–§3.4, §3.7)."""
+"""EpisodeReplay: FIFO, φ cache (no stale φ), samplers, pool, export (docs/algorithm.md §3.2–§3.4, §3.7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Wire formats (SPEC §5.4, §5.6): every message round-trips, every malformed payload raises
+"""Wire formats (docs/algorithm.md §5.4, §5.6): every message round-trips, every malformed payload raises
 WireError, batches stay under the message cap, and safetensors headers are readable by tools
 that know nothing of lesc."""
 
@@ -373,7 +373,7 @@ def test_metadata_readable_without_lesc(tmp_path: Path, kind: str) -> None:
 
 
 def test_weights_metadata_from_a_clean_interpreter(tmp_path: Path) -> None:
-    """A process that never imports lesc reads a bundle's header (SPEC §5.6 fields)."""
+    """A process that never imports lesc reads a bundle's header (docs/algorithm.md §5.6 fields)."""
     path = tmp_path / "actor.safetensors"
     path.write_bytes(weights_blob(version=4)[2])
     code = (

@@ -1,5 +1,5 @@
 """ZenohTransport across real processes on loopback: a router subprocess, a peer role in another
-subprocess and the test process as the third client (SPEC §5.2, §5.3, §5.7, §5.9).
+subprocess and the test process as the third client (docs/algorithm.md §5.2, §5.3, §5.7, §5.9).
 
 The child roles live at the bottom of this file and run as ``python -m tests.test_zenoh_transport``.
 """

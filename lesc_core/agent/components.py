@@ -1,8 +1,8 @@
-"""The three auxiliary learners: representation φ (SPEC §3.5), RND novelty (§3.6) and the goal-conditioned
+"""The three auxiliary learners: representation φ (docs/algorithm.md §3.5), RND novelty (§3.6) and the goal-conditioned
 value V (§3.7). (Past 400 lines: three small classes that share their persistence and batching helpers.)
 
 Each learner owns its torch networks and Adam optimiser, trains from an :class:`EpisodeReplay`, and exports a
-flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, SPEC §5.6/§5.15).
+flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, docs/algorithm.md §5.6/§5.15).
 Network initialisation is seeded without touching the global torch RNG.
 """
 
@@ -72,7 +72,7 @@ def _load_optim(prefix: str, opt: torch.optim.Optimizer, sd: Tensors) -> None:
 
 # ---------------------------------------------------------------------------------------------- φ
 class PhiLearner(PhiNet):
-    """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (SPEC §3.5, paper Eq. 9).
+    """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (docs/algorithm.md §3.5, paper Eq. 9).
 
     A round is ``begin_round`` → ``train_steps`` (any number of slices) → ``end_round``. Anchors are
     (slot, t) with t ∈ [0, T − c]; each keeps its last triplet loss (initially 1). At round start the
@@ -345,7 +345,7 @@ class PhiLearner(PhiNet):
         return _batched_numpy(self.committed, obs, self.device, chunk)
 
     def weights_state_dict(self) -> Tensors:
-        """Network tensors only, ``phi.<key>`` (the φ entry of both bundles, SPEC §5.6)."""
+        """Network tensors only, ``phi.<key>`` (the φ entry of both bundles, docs/algorithm.md §5.6)."""
         return _module_tensors("phi", self.net)
 
     def state_dict(self) -> Tensors:
@@ -381,7 +381,7 @@ class PhiLearner(PhiNet):
 
 # ---------------------------------------------------------------------------------------------- RND
 class RNDLearner(RNDNets):
-    """Random network distillation (SPEC §3.6, paper Eq. 5/6): fixed random target f̄ and trained
+    """Random network distillation (docs/algorithm.md §3.6, paper Eq. 5/6): fixed random target f̄ and trained
     predictor f̂, both x → 128 → 128 → 128 (ReLU, linear output, PyTorch default init, seeded); x is the
     observation or, with ``input="xy"`` (R8), the achieved goal.
 
@@ -443,7 +443,7 @@ class RNDLearner(RNDNets):
                 else e.astype(float))
 
     def weights_state_dict(self) -> Tensors:
-        """``rnd_predictor.*`` and ``rnd_target.*`` (planner bundle, SPEC §5.6)."""
+        """``rnd_predictor.*`` and ``rnd_target.*`` (planner bundle, docs/algorithm.md §5.6)."""
         return {
             **_module_tensors("rnd_predictor", self.predictor),
             **_module_tensors("rnd_target", self.target),
@@ -460,7 +460,7 @@ class RNDLearner(RNDNets):
 
 # ---------------------------------------------------------------------------------------------- V
 class ValueLearner(ValueNet):
-    """Goal-conditioned value V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1 (SPEC §3.7, paper Eq. 3).
+    """Goal-conditioned value V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1 (docs/algorithm.md §3.7, paper Eq. 3).
 
     Reward R(s′, g) = 0 if ‖φ(s′) − g‖₂ < δ else −1; reaching is terminal; TD(0) target
     y = R + γ(1 − reached)V′(s′, g) clamped to [−1/(1−γ), 0], V′ a polyak target network; MSE loss. So −V is a
@@ -523,7 +523,7 @@ class ValueLearner(ValueNet):
         return self.update(replay.sample_value(self.batch_size, rng, self.future_prob, self.window))
 
     def weights_state_dict(self) -> Tensors:
-        """``v.*`` (planner bundle, SPEC §5.6)."""
+        """``v.*`` (planner bundle, docs/algorithm.md §5.6)."""
         return _module_tensors("v", self.net)
 
     def state_dict(self) -> Tensors:

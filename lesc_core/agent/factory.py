@@ -19,16 +19,16 @@ def sac_config(cfg: RunConfig, section: Any, clamp: tuple[float | None, float | 
 
 
 def low_sac(cfg: RunConfig, obs_dim: int, act_low: np.ndarray, act_high: np.ndarray) -> SAC:
-    """π_l and its critics: input obs ⊕ φ(obs) ⊕ g (D + 4), env action box, targets ≤ 0 (SPEC §3.4)."""
+    """π_l and its critics: input obs ⊕ φ(obs) ⊕ g (D + 4), env action box, targets ≤ 0 (docs/algorithm.md §3.4)."""
     return SAC(obs_dim + 4, act_low, act_high, sac_config(cfg, cfg.low, (None, 0.0)), device=cfg.device)
 
 
 def high_sac(cfg: RunConfig, obs_dim: int) -> SAC:
-    """π_h: input obs ⊕ g (D + 2), the ±action_scale subgoal box, targets in [−T, 0] (SPEC §3.3)."""
+    """π_h: input obs ⊕ g (D + 2), the ±action_scale subgoal box, targets in [−T, 0] (docs/algorithm.md §3.3)."""
     box = np.full(2, cfg.high.action_scale, np.float32)
     return SAC(obs_dim + 2, -box, box, sac_config(cfg, cfg.high, (-float(cfg.horizon()), 0.0)), device=cfg.device)
 
 
 def flat_sac(cfg: RunConfig, obs_dim: int, act_low: np.ndarray, act_high: np.ndarray) -> SAC:
-    """The flat-sac baseline: obs ⊕ g → env action (SPEC §3.13)."""
+    """The flat-sac baseline: obs ⊕ g → env action (docs/algorithm.md §3.13)."""
     return SAC(obs_dim + 2, act_low, act_high, sac_config(cfg, cfg.flat, (None, 0.0)), device=cfg.device)

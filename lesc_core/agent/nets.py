@@ -38,7 +38,7 @@ def batched_numpy(net: nn.Module, x: np.ndarray, device: torch.device, chunk: in
 
 
 class PhiNet:
-    """φ: obs → 100 → 100 → 2 (SPEC §3.5)."""
+    """φ: obs → 100 → 100 → 2 (docs/algorithm.md §3.5)."""
 
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (100, 100), seed: int = 0,
                  device: str | torch.device = "cpu") -> None:
@@ -78,7 +78,7 @@ RNDInput = Literal["obs", "obs_norm", "xy"]
 
 
 class RNDNets:
-    """Random network distillation's fixed target f̄ and predictor f̂, x → 128 → 128 → 128 (SPEC §3.6).
+    """Random network distillation's fixed target f̄ and predictor f̂, x → 128 → 128 → 128 (docs/algorithm.md §3.6).
 
     ``input`` says what x is (revision R8): ``"obs"``, the raw observation (D); ``"obs_norm"``, the
     observation standardised per dimension by a :class:`Standardize` first layer of both networks, fitted
@@ -129,7 +129,7 @@ class RNDNets:
 
 
 class ValueNet:
-    """V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1, every output clamped to [−1/(1−γ), 0] (SPEC §3.7)."""
+    """V(s, g) on obs ⊕ φ(obs) ⊕ g → 256 → 256 → 1, every output clamped to [−1/(1−γ), 0] (docs/algorithm.md §3.7)."""
 
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (256, 256), delta: float = 1.0, gamma: float = 0.99,
                  seed: int = 0, device: str | torch.device = "cpu") -> None:

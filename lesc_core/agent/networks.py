@@ -10,7 +10,7 @@ from torch import nn
 
 def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
     """A fully connected network ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between
-    layers and a linear output. ``mlp([29, 100, 100, 2])`` is the φ network of SPEC §3.5."""
+    layers and a linear output. ``mlp([29, 100, 100, 2])`` is the φ network of docs/algorithm.md §3.5."""
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))

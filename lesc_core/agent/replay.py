@@ -1,10 +1,10 @@
-"""Episode replay buffer B with the φ cache (SPEC §3.2) and every sampler the learners need.
+"""Episode replay buffer B with the φ cache (docs/algorithm.md §3.2) and every sampler the learners need.
 
 Whole episodes live in preallocated float32 arrays keyed by an episode *slot*; slots are reused FIFO by
 episode (with ``keep_pretrain``, FIFO among the training episodes only: the random-start pretraining
 episodes stay for the whole run, R20). φ is never stored by the actors: the buffer keeps a cache φ(obs)
 for every stored state, computed on insert with the current φ and recomputed in full at each φ commit
-(``set_phi``). Every sampler reads φ from that cache, so nothing downstream can see a stale φ (SPEC §3.4, pitfall 3).
+(``set_phi``). Every sampler reads φ from that cache, so nothing downstream can see a stale φ (docs/algorithm.md §3.4, pitfall 3).
 
 Shapes: T = horizon (env steps per episode), D = obs_dim, A = act_dim, S = number of slots.
 """
@@ -20,9 +20,9 @@ import numpy as np
 __all__ = ["HL_SOURCES", "KINDS", "Episode", "EpisodeReplay"]
 
 KINDS: tuple[str, ...] = ("pretrain", "train")
-"""Episode kinds, stored as their index (SPEC §3.1)."""
+"""Episode kinds, stored as their index (docs/algorithm.md §3.1)."""
 HL_SOURCES: tuple[str, ...] = ("policy", "random", "explore", "fallback", "none")
-"""Meaning of ``hl_source`` codes 0 … 4 (SPEC §3.10)."""
+"""Meaning of ``hl_source`` codes 0 … 4 (docs/algorithm.md §3.10)."""
 
 PhiFn = Callable[[np.ndarray], np.ndarray]
 """Maps observations (N, D) float32 to φ (N, 2)."""
@@ -30,7 +30,7 @@ PhiFn = Callable[[np.ndarray], np.ndarray]
 
 def low_level_input(obs: np.ndarray, phi: np.ndarray, subgoal: np.ndarray, relative_goal: bool,
                     egocentric: bool = False) -> np.ndarray:
-    """The low-level policy's input x_l (SPEC §3.4): obs ⊕ φ(obs) ⊕ g, with g the absolute subgoal, or
+    """The low-level policy's input x_l (docs/algorithm.md §3.4): obs ⊕ φ(obs) ⊕ g, with g the absolute subgoal, or
     obs ⊕ φ(obs) ⊕ (g − φ(obs)) when ``relative_goal`` (the HIRO-style offset, translation-invariant in φ).
     ``egocentric`` (R21, with ``relative_goal``) also sets the robot's xy (obs[..., :2], in every maze here)
     and φ(obs) to zero, so that nothing in x_l says where the robot is: the same offset from the same pose
@@ -74,7 +74,7 @@ _SLOT_FIELDS = ("goal", "kind", "weights_version", "insert_seq", "actor")
 
 
 class EpisodeReplay:
-    """FIFO-by-episode replay buffer with a φ cache (SPEC §3.2).
+    """FIFO-by-episode replay buffer with a φ cache (docs/algorithm.md §3.2).
 
     Parameters
     ----------
@@ -90,7 +90,7 @@ class EpisodeReplay:
     keep_pretrain : bool
         R20: once the buffer is full, a new episode replaces the oldest *training* episode, so the
         pretraining episodes (and their states in the planner pool, :meth:`pool_slots`) are never evicted.
-        False is plain FIFO (SPEC §3.2), under which they are all gone once the buffer has turned over.
+        False is plain FIFO (docs/algorithm.md §3.2), under which they are all gone once the buffer has turned over.
     """
 
     def __init__(self, capacity_transitions: int, horizon: int, obs_dim: int, act_dim: int, seed: int = 0,
@@ -202,7 +202,7 @@ class EpisodeReplay:
         return out
 
     def set_phi(self, fn: PhiFn, chunk: int = 4096) -> None:
-        """Install the committed φ and recompute the cache of every stored state (SPEC §3.2, §3.5).
+        """Install the committed φ and recompute the cache of every stored state (docs/algorithm.md §3.2, §3.5).
 
         ``fn`` maps (N, D) float32 → (N, 2); it is called on chunks of ``chunk`` states."""
         self._phi_fn = fn
@@ -220,22 +220,22 @@ class EpisodeReplay:
 
     def subgoal(self, slot: np.ndarray, t: np.ndarray) -> np.ndarray:
         """The absolute subgoal in force at (slot, t), rebuilt from the CURRENT cache:
-        g_t = φ(s_{hl_t0}) + hl_action (SPEC §3.4). Shape (B, 2)."""
+        g_t = φ(s_{hl_t0}) + hl_action (docs/algorithm.md §3.4). Shape (B, 2)."""
         return self.phi[slot, self.hl_t0[slot, t]] + self.hl_action[slot, t]
 
     def sample_low(self, batch: int, rng: np.random.Generator | None = None, relative_goal: bool = False,
                    relabel: float = 0.0, c: int = 1, pretrain_share: float = 0.0,
                    egocentric: bool = False) -> dict[str, np.ndarray]:
-        """Low-level SAC batch from ``kind=train`` episodes (SPEC §3.4).
+        """Low-level SAC batch from ``kind=train`` episodes (docs/algorithm.md §3.4).
 
         Keys: ``obs`` (B, D+4) = :func:`low_level_input` (obs_t, φ(obs_t), g_t); ``action`` (B, A); ``reward`` (B,) =
         −‖φ(s_{t+1}) − g_t‖₂; ``next_obs`` (B, D+4) = obs_{t+1} ⊕ φ(obs_{t+1}) ⊕ g_t (same subgoal across a
         segment end); ``mask`` (B,) = 1; plus ``subgoal`` (B, 2) = g_t.
 
-        ``relabel`` > 0 (R18; HESS and SPEC: 0) replaces g_t, for that share of the batch, by a subgoal the
+        ``relabel`` > 0 (R18; HESS and docs/algorithm.md: 0) replaces g_t, for that share of the batch, by a subgoal the
         agent did reach: φ(s_k) with k uniform in [t + 1, t0 + c], t0 the segment's first step (capped at T), so
         the low level also learns from the directions it moved in rather than only the ones it was sent.
-        ``pretrain_share`` > 0 (R19; SPEC: 0) draws that share of the batch from the random-start, random-action
+        ``pretrain_share`` > 0 (R19; docs/algorithm.md: 0) draws that share of the batch from the random-start, random-action
         pretraining episodes instead, always relabelled so (their segments: t0 = ⌊t/c⌋·c): the only data from
         the parts of the maze no training episode has reached yet. ``egocentric``: see :func:`low_level_input`."""
         rng = rng or self.rng
@@ -267,13 +267,13 @@ class EpisodeReplay:
         self, batch: int, c: int, rng: np.random.Generator | None = None, relabel: float = 0.0,
         success_radius: float = 1.5,
     ) -> dict[str, np.ndarray]:
-        """High-level SAC batch: one transition per c-step segment of ``kind=train`` episodes (SPEC §3.3).
+        """High-level SAC batch: one transition per c-step segment of ``kind=train`` episodes (docs/algorithm.md §3.3).
 
         For t0 ∈ {0, c, 2c, …}: ``obs`` (B, D+2) = obs_t0 ⊕ goal; ``action`` (B, 2) = hl_action[t0];
         ``reward`` (B,) = Σ_{k=t0}^{min(t0+c, T)−1} r_k; ``next_obs`` = obs_{min(t0+c, T)} ⊕ goal (the last
         segment ends at s_T, a time-limit cut); ``mask`` (B,) = 0 if any step of the segment succeeds.
 
-        ``relabel`` > 0 (R25; HESS and SPEC: 0) replaces the goal, for that share of the batch, by the xy the
+        ``relabel`` > 0 (R25; HESS and docs/algorithm.md: 0) replaces the goal, for that share of the batch, by the xy the
         episode reached at a step t′ uniform in [t0 + 1, T] (hindsight, HER's "future"), and recomputes the
         reward and mask as the environment would for that goal: r′_k = −1 while ‖xy_{k+1} − g′‖ ≥
         ``success_radius`` else 0, plus the step's fall penalty (r_k + 1 − success_k)."""
@@ -307,7 +307,7 @@ class EpisodeReplay:
         }
 
     def sample_flat(self, batch: int, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
-        """Flat-SAC batch (preset ``flat-sac``, SPEC §3.13) from ``kind=train`` episodes: ``obs`` = obs_t ⊕
+        """Flat-SAC batch (preset ``flat-sac``, docs/algorithm.md §3.13) from ``kind=train`` episodes: ``obs`` = obs_t ⊕
         goal, ``action``, env ``reward``, ``next_obs`` = obs_{t+1} ⊕ goal, ``mask`` = 1 (episodes run on
         after success; the horizon is a time-limit cut)."""
         rng = rng or self.rng
@@ -325,7 +325,7 @@ class EpisodeReplay:
     def sample_triplet_indices(
         self, batch: int, c: int, rng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Uniform φ anchors (slot, t), t ∈ [0, T − c], over all kinds (SPEC §3.5). Two (B,) int arrays."""
+        """Uniform φ anchors (slot, t), t ∈ [0, T − c], over all kinds (docs/algorithm.md §3.5). Two (B,) int arrays."""
         rng = rng or self.rng
         return self._pick(self._all, batch, rng, "stored"), rng.integers(0, self.T - c + 1, batch)
 
@@ -338,7 +338,7 @@ class EpisodeReplay:
     def sample_states(self, batch: int, rng: np.random.Generator | None = None,
                       field: Literal["obs", "xy"] = "obs") -> np.ndarray:
         """Observations (B, D), or with ``field="xy"`` achieved goals (B, 2), uniform over every stored
-        state s_0 … s_T of every kind (RND, SPEC §3.6)."""
+        state s_0 … s_T of every kind (RND, docs/algorithm.md §3.6)."""
         rng = rng or self.rng
         s = self._pick(self._all, batch, rng, "stored")
         return getattr(self, field)[s, rng.integers(0, self.T + 1, batch)]
@@ -350,7 +350,7 @@ class EpisodeReplay:
         future_prob: float = 0.8,
         window: int = 200,
     ) -> dict[str, np.ndarray]:
-        """V batch (SPEC §3.7): transitions uniform over B (all kinds); with probability ``future_prob`` the
+        """V batch (docs/algorithm.md §3.7): transitions uniform over B (all kinds); with probability ``future_prob`` the
         goal is φ(s_{t+k}) of the same episode, k ~ U{1 … min(window, T − t)}, else φ of a uniform buffer
         state; φ from the current cache.
 
@@ -388,7 +388,7 @@ class EpisodeReplay:
         return keep[np.argsort(self.insert_seq[keep], kind="stable")]
 
     def pool_arrays(self, max_episodes: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The planner pool (SPEC §5.8, §3.14): every state of the most recent ``max_episodes`` episodes.
+        """The planner pool (docs/algorithm.md §5.8, §3.14): every state of the most recent ``max_episodes`` episodes.
 
         Returns obs (P, D), xy (P, 2), φ (P, 2) with P = n·(T+1); state i belongs to episode
         ``pool_slots()[i // (T+1)]`` at step ``i % (T+1)`` (see :meth:`pool_index`)."""
@@ -431,7 +431,7 @@ class EpisodeReplay:
         self._refresh_slot_lists()
 
     def save_npz(self, path: str) -> None:
-        """Write :meth:`state_dict` to a compressed ``.npz`` (``--save-buffer``, SPEC §5.15)."""
+        """Write :meth:`state_dict` to a compressed ``.npz`` (``--save-buffer``, docs/algorithm.md §5.15)."""
         np.savez_compressed(path, **self.state_dict())
 
     def load_npz(self, path: str) -> None:

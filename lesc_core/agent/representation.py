@@ -1,4 +1,4 @@
-"""Losses of the subgoal representation φ (paper Eq. 9, SPEC §3.5).
+"""Losses of the subgoal representation φ (paper Eq. 9, docs/algorithm.md §3.5).
 
 Pure torch functions on batches of 2-D embeddings; the φ network and its training rounds live in
 the learner.
@@ -44,7 +44,7 @@ def triplet_loss(
     .. math::
         L_φ = E[‖φ(s_t) - φ(s_{t+1})‖₂ + max(0, ζ - ‖φ(s_t) - φ(s_{t+c})‖₂)]
 
-    HESS form (``form="hess"``, the default, SPEC §3.5), with ½‖Δ‖² the mean over the two
+    HESS form (``form="hess"``, the default, docs/algorithm.md §3.5), with ½‖Δ‖² the mean over the two
     dimensions of Δ²:
 
     .. math::
@@ -116,7 +116,7 @@ def triplet_loss_grad(
 def stability_regulariser(
     phi_new: torch.Tensor, phi_old: torch.Tensor, reduction: Literal["mean", "none"] = "mean"
 ) -> torch.Tensor:
-    """HESS's stability regulariser (not in the paper; SPEC §3.5): mean_b ½‖φ(s_b) - φ_old(s_b)‖².
+    """HESS's stability regulariser (not in the paper; docs/algorithm.md §3.5): mean_b ½‖φ(s_b) - φ_old(s_b)‖².
 
     ½‖Δ‖² is the mean over the embedding dimensions of Δ²; ``phi_old`` (φ frozen at round
     start) gets no gradient.

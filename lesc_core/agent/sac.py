@@ -1,8 +1,8 @@
-"""Soft Actor-Critic (SPEC §3.3, §3.4, §3.13 `flat-sac`), one implementation for every level.
+"""Soft Actor-Critic (docs/algorithm.md §3.3, §3.4, §3.13 `flat-sac`), one implementation for every level.
 (Past 400 lines: the update is written twice, with hand-derived gradients and through autograd, so that
 each checks the other.)
 
-Paper Eq. 1 (soft value loss) and Eq. 2 (policy loss), written the standard way (SPEC pitfall 29):
+Paper Eq. 1 (soft value loss) and Eq. 2 (policy loss), written the standard way (docs/algorithm.md §4 pitfall 29):
 
     y      = r + γ·m·(min_i Q′_i(s′, a′) − α·log π(a′|s′)),   a′ ~ π(·|s′),   y ← clamp(y, *target_clamp)
     L_Q    = E[½ Σ_i (Q_i(s, a) − y)²]                                             (Eq. 1)
@@ -47,7 +47,7 @@ Batch = Mapping[str, torch.Tensor | np.ndarray]
 
 @dataclass
 class SACConfig:
-    """Hyper-parameters (SPEC §3.14). Defaults are the low level; the high level uses
+    """Hyper-parameters (docs/algorithm.md §3.14). Defaults are the low level; the high level uses
     ``auto_entropy=False, fixed_alpha=0.2, target_clamp=(-T, 0)``."""
 
     hidden: tuple[int, ...] = (256, 256)
@@ -128,7 +128,7 @@ class SquashedGaussianActor(nn.Module):
         return [(m.weight, m.bias) for m in self.net if isinstance(m, nn.Linear)]
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
-        """Evaluation action centre + half·tanh(μ) in env units (e.g. 20·tanh(μ), SPEC §3.3)."""
+        """Evaluation action centre + half·tanh(μ) in env units (e.g. 20·tanh(μ), docs/algorithm.md §3.3)."""
         return self.to_env(torch.tanh(self.dist_params(obs)[0]))
 
 
@@ -184,7 +184,7 @@ def _unflatten_optim(prefix: str, opt: torch.optim.Optimizer, flat: Mapping[str,
 
 
 class SAC:
-    """Twin-critic SAC with a tanh-squashed Gaussian actor (SPEC §3.3 high level, §3.4 low level,
+    """Twin-critic SAC with a tanh-squashed Gaussian actor (docs/algorithm.md §3.3 high level, §3.4 low level,
     §3.13 flat-sac). All randomness (exploration in `act`, a′ and ã in `update`) comes from one
     seeded `torch.Generator` whose state is part of `state_dict`, so a resume is exact."""
 

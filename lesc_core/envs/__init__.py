@@ -1,4 +1,4 @@
-"""MuJoCo maze environments (SPEC §2).
+"""MuJoCo maze environments (docs/algorithm.md §2).
 
 Importing this package registers the six gymnasium ids of :data:`ENV_SPECS`::
 

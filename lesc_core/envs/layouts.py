@@ -1,4 +1,4 @@
-"""Maze layouts and the registered task table (SPEC §2.1, §2.3).
+"""Maze layouts and the registered task table (docs/algorithm.md §2.1, §2.3).
 
 Layouts are data: each is a list of printed rows, top row first, with space-separated tokens
 ``1`` (wall), ``0`` (free), ``r`` (start / origin cell), ``g`` (goal cell) and ``B`` (movable block).
@@ -75,7 +75,7 @@ def free_cells(layout: list[str], exclude: tuple[tuple[int, int], ...] = ()) -> 
     return tuple(out)
 
 
-#: HIGL's 50 W start cells: every free cell except (4, 1) and (5, 1) (SPEC §2.3, §2.7).
+#: HIGL's 50 W start cells: every free cell except (4, 1) and (5, 1) (docs/algorithm.md §2.3, §2.7).
 W_START_CELLS: tuple[tuple[int, int], ...] = free_cells(W_MAZE, exclude=((4, 1), (5, 1)))
 
 ROBOT_DIMS: dict[str, tuple[int, int, int]] = {"ant": (29, 8, 10), "point": (6, 2, 1)}
@@ -171,5 +171,5 @@ _SPECS: tuple[MazeEnvSpec, ...] = (
     MazeEnvSpec("lesc/AntMazeImages-v0", "Images", "ant", 4.0, 500, (0.0, 8.0), 1.5, top_down_view=True),
 )
 
-#: id -> spec, in SPEC §2.1 order.
+#: id -> spec, in docs/algorithm.md §2.1 order.
 ENV_SPECS: dict[str, MazeEnvSpec] = {s.id: s for s in _SPECS}

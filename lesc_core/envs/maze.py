@@ -1,4 +1,4 @@
-"""Maze geometry (SPEC §2.2) and the MJCF builder.
+"""Maze geometry (docs/algorithm.md §2.2) and the MJCF builder.
 
 World frame: cell (i, j) (row i of the printed grid, top row 0; column j) has centre
 ``x = j·s − x_r, y = i·s − y_r`` with ``(x_r, y_r) = (j_r·s, i_r·s)`` and (i_r, j_r) the first ``r`` cell,

@@ -1,4 +1,4 @@
-"""Goal-conditioned MuJoCo maze environment (SPEC §2.4–§2.7).
+"""Goal-conditioned MuJoCo maze environment (docs/algorithm.md §2.4–§2.7).
 
 Observation: a dict of float64 arrays ``observation`` (D,), ``achieved_goal`` (2,) = true robot xy and
 ``desired_goal`` (2,) = g. Reward −1 per step unless ‖xy − g‖ < r_succ after the step (then 0), plus −10
@@ -30,7 +30,7 @@ class MazeEnv(gym.Env[Obs, np.ndarray]):
     """A maze (any layout grid) with the Ant or the Point.
 
     Args:
-        layout: rows of tokens ``1 0 r g B`` (SPEC §2.3).
+        layout: rows of tokens ``1 0 r g B`` (docs/algorithm.md §2.3).
         robot: ``"ant"`` or ``"point"``.
         cell_size: s.
         goal: goal xy; None → the centre of the ``g`` cell.

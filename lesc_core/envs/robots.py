@@ -1,4 +1,4 @@
-"""MJCF fragments of the two robots (SPEC §2.4).
+"""MJCF fragments of the two robots (docs/algorithm.md §2.4).
 
 Each robot is a :class:`RobotModel`: the ``<option>``, ``<default>``, worldbody and ``<actuator>`` pieces
 that :func:`lesc_core.envs.maze.build_mjcf` splices into one model, plus the numbers the env needs
@@ -36,7 +36,7 @@ class RobotModel:
         act_low: action lower bounds, shape (act_dim,).
         act_high: action upper bounds, shape (act_dim,).
         obs_dim: length of the robot observation.
-        start_margin: random-start clearance from wall/block cells (SPEC §2.7).
+        start_margin: random-start clearance from wall/block cells (docs/algorithm.md §2.7).
         torso: name of the body whose xy is the goal space.
     """
 
@@ -56,7 +56,7 @@ class RobotModel:
     torso: str = "torso"
 
 
-# (body name, xy sign, hip, ankle, ankle axis, ankle range in degrees), body order (SPEC §2.4 table).
+# (body name, xy sign, hip, ankle, ankle axis, ankle range in degrees), body order (docs/algorithm.md §2.4 table).
 _ANT_LEGS: tuple[tuple[str, tuple[int, int], str, str, str, tuple[int, int]], ...] = (
     ("front_left_leg", (1, 1), "hip_1", "ankle_1", "-1 1 0", (30, 70)),
     ("front_right_leg", (-1, 1), "hip_2", "ankle_2", "1 1 0", (-70, -30)),

@@ -1,4 +1,4 @@
-"""The Images variant's robot-centred 5×5×3 top-down view (SPEC §2.6).
+"""The Images variant's robot-centred 5×5×3 top-down view (docs/algorithm.md §2.6).
 
 Pixel (r, c), r, c ∈ {0..4}, is an s×s square centred at robot xy + ((c − 2)·s, (r − 2)·s): rows follow +y,
 columns +x, and the view translates with the robot without rotating. Its value in channel ch is the summed

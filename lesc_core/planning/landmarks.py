@@ -1,4 +1,4 @@
-"""Landmark selection of LESC (paper Algorithm 1, SPEC §3.8).
+"""Landmark selection of LESC (paper Algorithm 1, docs/algorithm.md §3.8).
 
 Two pure pieces: farthest point sampling over buffer states in φ-space, and the shortest path on
 the value-weighted graph s_t → landmarks → g with the l_sel rule. The planner glues them together
@@ -26,7 +26,7 @@ def farthest_point_sampling(
 
     Starts at ``first`` and repeatedly adds the point farthest (Euclidean) from its nearest
     chosen point; ties go to the lowest index. Stops after ``k`` points, or earlier when every
-    remaining point lies within ``eps`` of the chosen set (duplicates, SPEC pitfall 15).
+    remaining point lies within ``eps`` of the chosen set (duplicates, docs/algorithm.md §4 pitfall 15).
 
     Parameters
     ----------
@@ -132,7 +132,7 @@ def select_landmark(v_from_state: np.ndarray, v_between: np.ndarray, tau: float,
     weights[source, :n_nodes] = np.where(w_source <= tau, w_source, np.inf)
     np.fill_diagonal(weights, np.inf)  # no self loops; column `source` stays inf (nothing enters s_t)
 
-    # null_value=inf keeps w = 0 as a real edge (dense input would drop it, SPEC pitfall 14).
+    # null_value=inf keeps w = 0 as a real edge (dense input would drop it, docs/algorithm.md §4 pitfall 14).
     graph = csgraph_from_dense(weights, null_value=np.inf)
     dist, pred = dijkstra(graph, directed=True, indices=source, return_predecessors=True)
     if not np.isfinite(dist[goal]):

@@ -1,9 +1,9 @@
 """Subgoal measures of LESC: prospect, discounted novelty, the balance coefficient and Eq. 8.
 
-Everything here is pure numpy and lives in the learned 2-D goal space φ (SPEC §3.6, §3.9).
+Everything here is pure numpy and lives in the learned 2-D goal space φ (docs/algorithm.md §3.6, §3.9).
 Signs follow the paper: both measures are *maximised* (prospect is a negative distance,
 novelty a positive RND error), and they are min–max normalised over the candidate set before
-they are mixed (SPEC §4, pitfall 5).
+they are mixed (docs/algorithm.md §4, pitfall 5).
 """
 
 from __future__ import annotations
@@ -76,11 +76,11 @@ def discounted_novelty(errors: np.ndarray, c: int, gamma: float, normalized: boo
         N(s_i) = \\sum_{j=0}^{J_i} γ^j ‖f̄(s_{i+jc}) - f̂(s_{i+jc})‖₂,   J_i = ⌊(T_e - 1 - i)/c⌋
 
     An episode of T env steps stores T_e = T + 1 observations s_0 … s_T, so the sum runs over
-    i + j·c < T_e and never past s_T (SPEC §3.6, pitfall 6). Computed with the backwards
+    i + j·c < T_e and never past s_T (docs/algorithm.md §3.6, pitfall 6). Computed with the backwards
     recursion N_i = e_i + γ·N_{i+c} (N_i = e_i when i + c ≥ T_e), one block of c states at a
     time.
 
-    With ``normalized=True`` it returns the discounted *mean* of the same terms (SPEC revision R1),
+    With ``normalized=True`` it returns the discounted *mean* of the same terms (docs/algorithm.md revision R1),
 
     .. math::
         N̄(s_i) = N(s_i) / \\sum_{j=0}^{J_i} γ^j,
@@ -159,7 +159,7 @@ def normalize_unit(x: np.ndarray) -> np.ndarray:
     Returns
     -------
     np.ndarray, shape (M,)
-        Values in [0, 1]; a constant (or empty) vector maps to zeros (SPEC §3.9).
+        Values in [0, 1]; a constant (or empty) vector maps to zeros (docs/algorithm.md §3.9).
     """
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     if x.size == 0:

@@ -1,4 +1,4 @@
-"""Weight bundles (SPEC §5.6): how networks are packed for actors and the planner, and rebuilt.
+"""Weight bundles (docs/algorithm.md §5.6): how networks are packed for actors and the planner, and rebuilt.
 
 Tensors are named ``<module>.<state-dict key>``; ``actor`` = {hi_actor, lo_actor, phi} (or
 {flat_actor}), ``planner`` = {phi, v, rnd_predictor, rnd_target}. Bundles travel as safetensors

@@ -1,4 +1,4 @@
-"""Messages that cross role boundaries and their byte encodings (SPEC §5.4, docs/protocol.md).
+"""Messages that cross role boundaries and their byte encodings (docs/algorithm.md §5.4, docs/protocol.md).
 
 (Past 400 lines on purpose: this is the one module that names every message, field and bound on the wire,
 so that a wire change touches this file and the node adapters only.)
@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 SCHEMA_VERSION = "1"
 MAX_BATCH_BYTES = 65_000
 SOURCE_CODES = {"policy": 0, "random": 1, "explore": 2, "fallback": 3, "none": 4}
-"""``hl_source`` codes stored per step (SPEC §5.4)."""
+"""``hl_source`` codes stored per step (docs/algorithm.md §5.4)."""
 
 
 class WireError(ValueError):

@@ -4,7 +4,7 @@ curve when success is still 0 (issues 3 and 8).
 Nine panels against env steps, one line per run; episode fields are rolling means over ``window``
 training episodes that logged them:
 
-1. training-episode success (the f behind p, SPEC §3.10),
+1. training-episode success (the f behind p, docs/algorithm.md §3.10),
 2. ``max_travel`` (solid): how far (m) an episode gets from its start, and ``maze_progress`` (dashed): how far
    it gets toward the goal *along the maze* (the start's geodesic distance minus the least one reached),
 3. ``subgoal_dist_start`` (dashed) and ``subgoal_dist_end`` (solid): ‖g − φ(s)‖ at a decision and when its

@@ -5,7 +5,7 @@ one Minari episode with:
 
 * observations: the env's Dict observation, T + 1 entries (``observation``, ``achieved_goal`` = xy,
   ``desired_goal`` = the goal), the last one s_T from ``/lesc/final``;
-* actions, rewards (the sparse −1 per step of SPEC §2), terminations (none: training episodes run to T)
+* actions, rewards (the sparse −1 per step of docs/algorithm.md §2), terminations (none: training episodes run to T)
   and truncations (True at the last step);
 * infos: ``xy`` and ``success`` (T + 1 entries), ``subgoal`` (the φ-space subgoal in force at each step,
   repeated for s_T) and ``hl_source`` (the codes of ``lesc_core.wire.messages.SOURCE_CODES``).

@@ -1,4 +1,4 @@
-"""MCAP recording, crash recovery and summaries (SPEC §5.12–§5.14).
+"""MCAP recording, crash recovery and summaries (docs/algorithm.md §5.12–§5.14).
 
 Files are ``<dir>/<run>_<role><id>_<boot>_<NNNN>.mcap.part`` while written and ``….mcap`` once
 finished. Every message is a JSON object on a ``json`` channel whose ``jsonschema`` schema has its

@@ -1,4 +1,4 @@
-"""Checkpoints that survive a kill at any moment (SPEC §5.15, issue 10).
+"""Checkpoints that survive a kill at any moment (docs/algorithm.md §5.15, issue 10).
 
 A checkpoint is a directory ``checkpoints/ckpt-<env_steps>/`` holding ``model.safetensors``,
 ``state.json``, optionally ``buffer.npz`` and ``config.json``, and a ``manifest.json`` with the sha256

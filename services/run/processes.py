@@ -114,9 +114,14 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     control = _Control(tx, cfg)
     metrics = MetricsWriter(run_dir / "metrics.jsonl")
 
+    low_alive = threading.Event()  # the low learner's liveliness token is up: at the budget, wait for it to drain
+
     def on_alive(kind: str, key: str) -> None:  # liveliness: a SIGKILLed process shows up as a DELETE
         log.info("liveliness %s %s", kind, key)
-        metrics({"event": f"alive_{kind}", "process": key.split("/", 1)[-1]})
+        process = key.split("/", 1)[-1]
+        metrics({"event": f"alive_{kind}", "process": process})
+        if process == "lowlearner/0":
+            (low_alive.set if kind == "put" else low_alive.clear)()
 
     tx.watch_alive("alive/**", on_alive)
     learner = Learner(cfg, tx, metrics=metrics, serial=False)
@@ -152,9 +157,13 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
         t0 = time.perf_counter()
         learner.pump(max_slices=1)
         if learner.done:
+            learner.publish_status()  # first: a low learner that sees the stop then counts its debt at the budget
             tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps", run=cfg.run,
                                                                 config_hash=cfg.config_hash())))
-            learner.publish_status()
+            if learner.split:
+                await_low_learner(learner, low_alive, stop, log)
+                learner.emit_done()
+                learner.publish_status()
             break
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
             checkpoint()
@@ -166,6 +175,23 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     metrics.close()
     tx.close(timeout=3.0)
     return 0
+
+
+def await_low_learner(learner: Learner, low_alive: threading.Event, stop: threading.Event, log: logging.Logger,
+                      timeout_s: float = LOW_DRAIN_S + 20.0) -> None:
+    """At the budget of a split learner: publish the status (phase ``done``, ``stop``) at 10 Hz and take the low
+    learner's count until it has paid its owed updates and exited (its liveliness token goes; it publishes its
+    final π_l and count before), a signal arrives or ``timeout_s`` passes. Episodes still in flight are not
+    taken: ``env_steps`` stays at the budget the low learner's debt is counted against."""
+    deadline = time.monotonic() + timeout_s
+    while low_alive.is_set() and not stop.is_set() and time.monotonic() < deadline:
+        learner.drain_low()
+        learner.publish_status()
+        time.sleep(0.1)
+    learner.drain_low()
+    if low_alive.is_set():
+        log.warning("the low learner is still up after %.0f s at the budget; final count %d", timeout_s,
+                    learner.updates["low"])
 
 
 # ---------------------------------------------------------------------------------------- low learner
@@ -204,6 +230,7 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
     deadline = time.monotonic() + LOW_DRAIN_S
     while not stop.is_set() and time.monotonic() < deadline and low.pump() > 0:
         pass
+    low.publish_final()  # before its liveliness token goes: the main learner waits for that
     save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
     log.info("low learner stopping at %d updates; counters %s", low.updates_low, dict(low.counters))
     metrics.close()

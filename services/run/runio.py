@@ -1,4 +1,4 @@
-"""Run directories: the resolved config, ``metrics.jsonl``, and atomic checkpoints (SPEC §5.15).
+"""Run directories: the resolved config, ``metrics.jsonl``, and atomic checkpoints (docs/algorithm.md §5.15).
 
 Checkpoints (``checkpoints/ckpt-<env_steps>/``) are written, verified and found by
 :mod:`services.run.checkpoints`, re-exported here. Nothing is pickled.
@@ -182,7 +182,7 @@ def read_metrics(path: Path, *, replayed: bool = False) -> list[dict[str, Any]]:
 
 def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
     """Each component's updates per env step over the run, over its configured ratio (1.0 = exact), from the
-    newest checkpoint: low, V and π_h over the train phase, RND over every step (SPEC §3.11). The low count
+    newest checkpoint: low, V and π_h over the train phase, RND over every step (docs/algorithm.md §3.11). The low count
     is the low learner's own (``low/checkpoints``) in a split run."""
     state = json.loads((find_checkpoint(run_dir) / "state.json").read_text())
     if (run_dir / "low" / "checkpoints").exists():

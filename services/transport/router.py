@@ -1,4 +1,4 @@
-"""The Zenoh router as our own Python process (SPEC §5.1, §5.2): a router-mode session, nothing else.
+"""The Zenoh router as our own Python process (docs/algorithm.md §5.1, §5.2): a router-mode session, nothing else.
 
 ``python -m services.transport.router --listen tcp/127.0.0.1:7447`` prints one ``router ready <endpoint>`` line
 once listening and exits cleanly on SIGTERM or SIGINT.

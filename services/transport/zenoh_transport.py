@@ -1,4 +1,4 @@
-"""Zenoh implementation of :class:`lesc_core.wire.transport.Transport` (SPEC §5.2, §5.3, §5.5, §5.10).
+"""Zenoh implementation of :class:`lesc_core.wire.transport.Transport` (docs/algorithm.md §5.2, §5.3, §5.5, §5.10).
 
 Every key the roles use is relative to the run and is mapped to ``lesc/<run>/<key>``. Rules kept here:
 
@@ -36,7 +36,7 @@ AliveCallback = Callable[[str, str], None]
 """``callback(kind, key)`` with kind ``"put"`` or ``"delete"`` and key relative to the run."""
 
 DROP_PREFIXES: tuple[str, ...] = ("weights/", "status/")
-"""Keys published DROP ("newest wins"); everything else is BLOCK + RELIABLE (SPEC §5.3, §5.5)."""
+"""Keys published DROP ("newest wins"); everything else is BLOCK + RELIABLE (docs/algorithm.md §5.3, §5.5)."""
 DATA_PREFIXES: tuple[str, ...] = ("transitions/", "pool/")
 """Bulk keys published at priority DATA."""
 
@@ -62,7 +62,7 @@ def zenoh_config(
     shared_memory: bool = False,
     config_file: str | os.PathLike[str] | None = None,
 ) -> zenoh.Config:
-    """Build a session configuration per SPEC §5.2, merged under a user's JSON5 file (issue 10).
+    """Build a session configuration per docs/algorithm.md §5.2, merged under a user's JSON5 file (issue 10).
 
     Multicast scouting is off, endpoints are explicit, shared memory is off unless asked for, and a
     client waits for its router forever (``connect/timeout_ms`` −1) instead of failing after 2 ms.
