@@ -120,7 +120,8 @@ class HighConfig(SACSection):
 
 class LowConfig(SACSection):
     relative_goal: bool = Field(
-        False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g (docs/algorithm.md §3.4)")
+        False, description="feed the low level obs ⊕ φ(obs) ⊕ (g − φ(obs)) instead of the absolute g "
+                           "(docs/algorithm.md §3.4)")
     egocentric: bool = Field(
         False, description="with relative_goal: the low level's input also has the robot's xy and φ(obs) set to "
                            "zero, so the same offset from the same pose asks for the same walk anywhere (R21)")

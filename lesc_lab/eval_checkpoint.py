@@ -1,4 +1,4 @@
-"""Evaluate a saved checkpoint as the run's evaluator does (docs/algorithm.md §3.12), optionally with φ from another one.
+"""Evaluate a saved checkpoint as the run's evaluator does (algorithm.md §3.12), optionally with φ from another one.
 
     python lesc_lab/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 [--episodes 50]
     python lesc_lab/eval_checkpoint.py RUN/checkpoints/ckpt-000300000 --phi-from RUN/checkpoints/ckpt-000282000

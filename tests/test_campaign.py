@@ -389,8 +389,8 @@ def test_a_plan_is_validated_at_load_with_the_entry_and_the_reason(tmp_path: Pat
                                          f"seed: 1, steps: 1000, {extra}}}\n")
         with pytest.raises(PlanError, match=f"(?s){message}"):
             read_plan(tmp_path / "p.yaml")
-    (tmp_path / "p.yaml").write_text(f"runs:\n  - {{group: g, dir: x/b, env: lesc/PointMaze-v0, seed: 1, steps: 1000}}\n"
-                                     f"  - {good}\n")
+    other = "{group: g, dir: x/b, env: lesc/PointMaze-v0, seed: 1, steps: 1000}"
+    (tmp_path / "p.yaml").write_text(f"runs:\n  - {other}\n  - {good}\n")
     plan = read_plan(tmp_path / "p.yaml")
     assert [r.dir for r in plan.ordered()] == ["x/a", "x/b"]  # priority first
     cfg = plan.runs[1].run_config()

@@ -132,7 +132,7 @@ def test_value_ranks_near_goals_on_random_walk(walk: EpisodeReplay) -> None:
 
 
 def test_phi_then_value_on_point_maze(point_maze: EpisodeReplay) -> None:
-    """docs/algorithm.md §3.1 `fit` in miniature: φ round 0, commit, V pre-training; V ranks near goals above far ones."""
+    """algorithm.md §3.1 `fit` in miniature: φ round 0, commit, V pre-training; V ranks near goals above far ones."""
     rb, c = point_maze, 20
     phi, before, _, _, after = _phi_round(rb, c, 1000)
     assert after["phi_triplet"] < 0.6 * before["phi_triplet"]

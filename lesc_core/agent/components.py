@@ -2,7 +2,7 @@
 value V (§3.7). (Past 400 lines: three small classes that share their persistence and batching helpers.)
 
 Each learner owns its torch networks and Adam optimiser, trains from an :class:`EpisodeReplay`, and exports a
-flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, docs/algorithm.md §5.6/§5.15).
+flat ``{"<module>.<key>": tensor}`` dict (optimiser state included, safetensors-compatible, algorithm.md §5.6/§5.15).
 Network initialisation is seeded without touching the global torch RNG.
 """
 
@@ -72,7 +72,7 @@ def _load_optim(prefix: str, opt: torch.optim.Optimizer, sd: Tensors) -> None:
 
 # ---------------------------------------------------------------------------------------------- φ
 class PhiLearner(PhiNet):
-    """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (docs/algorithm.md §3.5, paper Eq. 9).
+    """Subgoal representation φ: obs → 100 → 100 → 2 trained in prioritised rounds (algorithm.md §3.5, paper Eq. 9).
 
     A round is ``begin_round`` → ``train_steps`` (any number of slices) → ``end_round``. Anchors are
     (slot, t) with t ∈ [0, T − c]; each keeps its last triplet loss (initially 1). At round start the

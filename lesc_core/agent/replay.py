@@ -4,7 +4,8 @@ Whole episodes live in preallocated float32 arrays keyed by an episode *slot*; s
 episode (with ``keep_pretrain``, FIFO among the training episodes only: the random-start pretraining
 episodes stay for the whole run, R20). φ is never stored by the actors: the buffer keeps a cache φ(obs)
 for every stored state, computed on insert with the current φ and recomputed in full at each φ commit
-(``set_phi``). Every sampler reads φ from that cache, so nothing downstream can see a stale φ (docs/algorithm.md §3.4, pitfall 3).
+(``set_phi``). Every sampler reads φ from that cache, so nothing downstream can see a stale φ
+(docs/algorithm.md §3.4, pitfall 3).
 
 Shapes: T = horizon (env steps per episode), D = obs_dim, A = act_dim, S = number of slots.
 """
@@ -235,7 +236,7 @@ class EpisodeReplay:
         ``relabel`` > 0 (R18; HESS and docs/algorithm.md: 0) replaces g_t, for that share of the batch, by a subgoal the
         agent did reach: φ(s_k) with k uniform in [t + 1, t0 + c], t0 the segment's first step (capped at T), so
         the low level also learns from the directions it moved in rather than only the ones it was sent.
-        ``pretrain_share`` > 0 (R19; docs/algorithm.md: 0) draws that share of the batch from the random-start, random-action
+        ``pretrain_share`` > 0 (R19; algorithm.md: 0) draws that share of the batch from the random-start, random-action
         pretraining episodes instead, always relabelled so (their segments: t0 = ⌊t/c⌋·c): the only data from
         the parts of the maze no training episode has reached yet. ``egocentric``: see :func:`low_level_input`."""
         rng = rng or self.rng
@@ -273,7 +274,7 @@ class EpisodeReplay:
         ``reward`` (B,) = Σ_{k=t0}^{min(t0+c, T)−1} r_k; ``next_obs`` = obs_{min(t0+c, T)} ⊕ goal (the last
         segment ends at s_T, a time-limit cut); ``mask`` (B,) = 0 if any step of the segment succeeds.
 
-        ``relabel`` > 0 (R25; HESS and docs/algorithm.md: 0) replaces the goal, for that share of the batch, by the xy the
+        ``relabel`` > 0 (R25; HESS and algorithm.md: 0) replaces the goal, for that share of the batch, by the xy the
         episode reached at a step t′ uniform in [t0 + 1, T] (hindsight, HER's "future"), and recomputes the
         reward and mask as the environment would for that goal: r′_k = −1 while ‖xy_{k+1} − g′‖ ≥
         ``success_radius`` else 0, plus the step's fall penalty (r_k + 1 − success_k)."""
@@ -350,7 +351,7 @@ class EpisodeReplay:
         future_prob: float = 0.8,
         window: int = 200,
     ) -> dict[str, np.ndarray]:
-        """V batch (docs/algorithm.md §3.7): transitions uniform over B (all kinds); with probability ``future_prob`` the
+        """V batch (algorithm.md §3.7): transitions uniform over B (all kinds); with probability ``future_prob`` the
         goal is φ(s_{t+k}) of the same episode, k ~ U{1 … min(window, T − t)}, else φ of a uniform buffer
         state; φ from the current cache.
 

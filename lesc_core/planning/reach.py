@@ -1,7 +1,7 @@
 """Experienced reachability between places of the maze (R22): which edges the stored episodes have travelled.
 
 Algorithm 1 keeps a landmark edge when V says it is short, −V(x_i, φ(x_j)) ≤ τ. V is trained on pairs of one
-episode's states (docs/algorithm.md §3.7), so for two places no episode has gone between it can only extrapolate, and on the
+episode's states (algorithm.md §3.7), so for two places no episode has gone between it can only extrapolate, and on the
 Ant Maze U it does so across the inner wall: 97–100 % of the planner's paths ran from the bottom arm straight
 into the top arm, an edge V scored at −44 to −50 although the maze makes it ≈ 20 m (``plan_probe``,
 session 12). R22 keeps an edge only if, in addition, some stored episode has gone from the first place to the
@@ -13,7 +13,7 @@ each pool state, as RND's input under R8). For one episode, the cell sequence c_
     E = {(c_t, c_t′) : 0 ≤ t < t′ ≤ t + K},
 
 and the index is the union over the pool. K = ``plan.reach_steps``, by default the steps a cut of τ allows,
-k(τ) = ⌊ln(1 − τ(1 − γ)) / ln γ⌋ (from −V(k) = (1 − γ^k)/(1 − γ), docs/algorithm.md §3.7): 98 steps for τ = 63, γ = 0.99.
+k(τ) = ⌊ln(1 − τ(1 − γ)) / ln γ⌋ (from −V(k) = (1 − γ^k)/(1 − γ), algorithm.md §3.7): 98 steps for τ = 63, γ = 0.99.
 A cell should be well under the thinnest wall (the Ant U's is 4 m, W's and FourRooms' 2 m), since s_t's
 place is widened by one cell.
 

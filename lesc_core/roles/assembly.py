@@ -1,4 +1,4 @@
-"""Episode assembly: TransitionBatches in, complete :class:`~lesc_core.agent.replay.Episode` s out (docs/algorithm.md §5.5).
+"""Episode assembly: TransitionBatches in, complete :class:`~lesc_core.agent.replay.Episode` s out (algorithm.md §5.5).
 
 Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap (confirmed by
 the next batch, see :meth:`EpisodeAssembler.feed`) drops the episode in progress (``episodes_dropped_gap``)
