@@ -26,6 +26,6 @@ runs:
   - {group: heldout_AntMaze, dir: heldout/AntMaze-v0-s2, env: lesc/AntMaze-v0, preset: lesc, seed: 2,
      steps: 1000000, config: configs/ant-maze.yaml}
   - {group: heldout_AntMaze_ablations, dir: heldout/AntMaze-v0-fixed-alpha-0.5-s0, env: lesc/AntMaze-v0,
-     preset: fixed-alpha-0.5, seed: 0, steps: 1000000, config: configs/ant-maze.yaml}
+     preset: fixed-alpha-0.5, seed: 0, steps: 1000000, compare: [heldout/AntMaze-v0-s0], config: configs/ant-maze.yaml}
   - {group: heldout_AntMaze_ablations, dir: heldout/AntMaze-v0-prospect-only-s0, env: lesc/AntMaze-v0,
-     preset: prospect-only, seed: 0, steps: 1000000, config: configs/ant-maze.yaml}
+     preset: prospect-only, seed: 0, steps: 1000000, compare: [heldout/AntMaze-v0-s0], config: configs/ant-maze.yaml}

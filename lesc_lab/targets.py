@@ -26,7 +26,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from lesc_lab.campaign import ARCHIVE, load_plan
+from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,7 +36,14 @@ TARGETS: dict[str, dict[str, Any]] = {
     "point": {"group": "learn_PointMaze_R32", "success": 0.9, "first": 0.8, "floor": 0.5},
     "ant_u": {"group": "learn_AntMaze_R31", "success": 0.8},
     "ablations": {"group": "learn_AntMaze_R31_ablations"},
+    # the settings files (R33: the freeze on validation episodes) on seeds they were not chosen on (issue 33)
+    "heldout_ant": {"group": "heldout_AntMaze", "success": 0.8, "heldout": (3, 4)},
+    "heldout_point": {"group": "heldout_PointMaze", "success": 0.9, "first": 0.9, "floor": 0.0},
+    "mazes": {"groups": {"heldout_AntPush": 0.5, "heldout_AntMazeW": 0.5, "heldout_AntFourRooms": 0.0,
+                         "heldout_AntMazeImages": 0.0}},
+    "heldout_ablations": {"group": "heldout_AntMaze_ablations"},
 }
+"""Each target: the plan group(s) whose committed reports answer it, and its thresholds."""
 
 
 def report_evals(results: Path, group: str) -> dict[str, Evals]:
@@ -130,16 +137,55 @@ def ablation_target(entries: list[dict[str, Any]], evals: dict[str, Evals],
     return {"state": state, "ablations": rows}
 
 
+def heldout_target(entries: list[dict[str, Any]], evals: dict[str, Evals], success: float,
+                   heldout: tuple[int, ...]) -> dict[str, Any]:
+    """Each held-out seed reaches ``success`` at some evaluation by its budget, and so does the mean over every
+    seed of the setting (:func:`mean_curve_target`); open until every seed has its budget."""
+    mean = mean_curve_target(entries, evals, success)
+    rows = []
+    for e in sorted((e for e in entries if e["seed"] in heldout), key=lambda r: r["seed"]):
+        ev = [(s, v) for s, v in evals.get(e["dir"], []) if s <= int(e["steps"])]
+        rows.append({"seed": e["seed"], "dir": e["dir"], "first_at": next((s for s, v in ev if v >= success), None),
+                     "last": ev[-1] if ev else None, "at_budget": at_budget(ev, int(e["steps"]))})
+    done = len(rows) == len(heldout) and all(r["at_budget"] is not None for r in rows) and mean["state"] != "open"
+    met = done and mean["state"] == "met" and all(r["first_at"] is not None for r in rows)
+    return {**mean, "state": "open" if not done else "met" if met else "not met", "heldout": rows}
+
+
+def mazes_target(plan: list[dict[str, Any]], results: Path, groups: dict[str, float]) -> dict[str, Any]:
+    """Seed 0 on each maze: success > 0 at some evaluation by its budget, and at least the group's floor."""
+    rows, state = [], "met"
+    for group, floor in groups.items():
+        entry = next((r for r in plan if r["group"] == group), None)
+        ev = [] if entry is None else [(s, v) for s, v in report_evals(results, group).get(entry["dir"], [])
+                                       if s <= int(entry["steps"])]
+        best = max((v for _, v in ev), default=None)
+        final = None if entry is None else at_budget(ev, int(entry["steps"]))
+        passes = best is not None and best > 0 and best >= floor
+        rows.append({"group": group, "dir": entry["dir"] if entry else None, "best": best, "floor": floor,
+                     "last": ev[-1] if ev else None, "at_budget": final, "passes": passes})
+        if final is None and not passes:
+            state = "open" if state == "met" else state
+        elif final is not None and not passes:
+            state = "not met"
+    return {"state": state, "mazes": rows}
+
+
 def check(plan: list[dict[str, Any]], results: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, spec in TARGETS.items():
+        if name == "mazes":
+            out[name] = {"groups": list(spec["groups"]), **mazes_target(plan, results, spec["groups"])}
+            continue
         # a retired entry still counts: retired means "never started again", its results stay in the report
         entries = [r for r in plan if r["group"] == spec["group"] and not r.get("parked")]
         evals = report_evals(results, spec["group"])
-        if name == "point":
+        if name in ("point", "heldout_point"):
             res = point_target(entries, evals, spec["success"], spec["first"], spec["floor"])
         elif name == "ant_u":
             res = mean_curve_target(entries, evals, spec["success"])
+        elif name == "heldout_ant":
+            res = heldout_target(entries, evals, spec["success"], spec["heldout"])
         else:
             res = ablation_target(entries, evals, report_earlier(results, spec["group"]))
         out[name] = {"group": spec["group"], **res}
@@ -150,36 +196,90 @@ def _fmt(v: float | None) -> str:
     return "-" if v is None else f"{v:.2f}"
 
 
-def table(found: dict[str, Any]) -> Table:
-    t = Table(title="issue 8 targets (50-episode evaluations, from bench/results/<group>.json)")
-    for col in ("target", "state", "figures"):
-        t.add_column(col)
+def _k(step: int | None) -> str:
+    return "-" if step is None else f"{step // 1000}k" if step % 1000 == 0 else f"{step:,}"
+
+
+def _last(x: list[Any] | None) -> str:
+    return "-" if not x else f"{_fmt(x[1])} at {_k(x[0])}"
+
+
+def target_rows(found: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(target, state, figures) for each target: the one source of the terminal table and the README's."""
+    rows = []
     p = found["point"]
-    t.add_row("point: each seed ≥ 0.9 at 300k, none < 0.5 after its first 0.8", p["state"], "\n".join(
-        f"s{s['seed']}: {_fmt(s['at_budget'])} at budget, lowest {_fmt(s['lowest_after_first'])} after its first "
-        f"0.8 ({s['first_at']})" for s in p["seeds"]))
+    rows.append(("Point Maze (R32): each seed ≥ 0.9 at 300k, none < 0.5 after its first 0.8", p["state"], "; ".join(
+        f"s{s['seed']} {_fmt(s['at_budget'])} (lowest after first 0.8: {_fmt(s['lowest_after_first'])})"
+        for s in p["seeds"])))
     a = found["ant_u"]
-    t.add_row("ant_u: mean of 3 seeds ≥ 0.8 by 1M", a["state"],
-              f"seeds {a['seeds']}: mean first ≥ 0.8 at {a['mean_first_at']}; at budget "
-              f"{', '.join(_fmt(v) for v in a['at_budget'])}")
-    b = found["ablations"]
-    t.add_row("ablations: lesc above novelty-only and no-explore", b["state"], "\n".join(
-        f"{r['preset']}: lesc {_fmt(r['lesc_mean'])} vs {_fmt(r['ablation_mean'])} over {r['common_evals']} evals "
-        f"to {r['up_to']}{'' if r['finished'] else ' (running)'}" + "".join(
-            f"\n  earlier run: lesc {_fmt(x['lesc_mean'])} vs {_fmt(x['ablation_mean'])} over {x['common_evals']} "
-            f"evals to {x['up_to']}" for x in r["earlier_runs"]) for r in b["ablations"]) or "-")
+    rows.append(("Ant Maze U (R31): mean of 3 seeds ≥ 0.8 by 1M", a["state"],
+                 f"mean first ≥ 0.8 at {_k(a['mean_first_at'])}; at 1M " + " / ".join(
+                     f"s{s} {_fmt(v)}" for s, v in zip(a["seeds"], a["at_budget"], strict=True))))
+    for key, title in (("ablations", "Ant Maze U: lesc above novelty-only and no-explore (seed 0)"),
+                       ("heldout_ablations", "Ant Maze U (R33): lesc above fixed-alpha-0.5 and prospect-only")):
+        b = found[key]
+        rows.append((title, b["state"], "; ".join(
+            f"{r['preset']}: not started" if r["ablation_mean"] is None else
+            f"{r['preset']}: lesc {_fmt(r['lesc_mean'])} vs {_fmt(r['ablation_mean'])} over {r['common_evals']} "
+            f"evaluations{'' if r['finished'] else ' (running)'}" for r in b["ablations"]) or "not started"))
+    h = found["heldout_ant"]
+    rows.append(("Ant Maze U (R33), held-out seeds 3, 4: each ≥ 0.8 by 1M; mean of 5 seeds ≥ 0.8 by 1M", h["state"],
+                 "; ".join(f"s{r['seed']} first ≥ 0.8 at {_k(r['first_at'])}, last {_last(r['last'])}"
+                           for r in h["heldout"]) or "not started"))
+    q = found["heldout_point"]
+    rows.append(("Point Maze (R33), held-out seeds 3, 4: ≥ 0.9 at 300k", q["state"], "; ".join(
+        f"s{s['seed']} {_fmt(s['at_budget'])} at 300k" for s in q["seeds"]) or "not started"))
+    m = found["mazes"]
+    rows.append(("Push, W, FourRooms, Images (R33, seed 0): > 0 by the budget; ≥ 0.5 on Push and W", m["state"],
+                 "; ".join(f"{r['group'].removeprefix('heldout_')}: best {_fmt(r['best'])}, last {_last(r['last'])}"
+                           for r in m["mazes"])))
+    return rows
+
+
+def table(found: dict[str, Any]) -> Table:
+    t = Table(title="learning targets (50-episode reported evaluations, from bench/results/<group>.json)")
+    t.add_column("target", overflow="fold")
+    t.add_column("state", no_wrap=True)
+    t.add_column("figures", overflow="fold")
+    for row in target_rows(found):
+        t.add_row(*row)
     return t
+
+
+BEGIN, END = "<!-- results:begin (lesc_lab/targets.py --readme) -->", "<!-- results:end -->"
+
+
+def markdown(found: dict[str, Any]) -> str:
+    """The README's results table."""
+    lines = ["| target | state | figures |", "|---|---|---|"]
+    lines += [f"| {t} | **{s}** | {f} |" for t, s, f in target_rows(found)]
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, found: dict[str, Any]) -> bool:
+    """Replace the table between the README's markers; True if it changed."""
+    text = readme.read_text()
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f"{readme} has no results markers ({BEGIN} … {END})")
+    head, rest = text.split(BEGIN, 1)
+    _old, tail = rest.split(END, 1)
+    new = f"{head}{BEGIN}\n{markdown(found)}\n{END}{tail}"
+    readme.write_text(new)
+    return new != text
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--plan", type=Path, default=ARCHIVE)
+    ap.add_argument("--plan", type=Path, nargs="+", default=[ARCHIVE, DEFAULT_PLAN])
     ap.add_argument("--results", type=Path, default=ROOT / "bench" / "results")
     ap.add_argument("--out", type=Path, default=None, help="default: <results>/targets.json")
+    ap.add_argument("--readme", action="store_true", help="also rewrite the results table of README.md")
     args = ap.parse_args()
-    found = check(load_plan(args.plan), args.results)
+    found = check([r for p in args.plan for r in load_plan(p)], args.results)
     Console(width=160).print(table(found))
     (args.out or args.results / "targets.json").write_text(json.dumps(found, indent=2) + "\n")
+    if args.readme:
+        update_readme(ROOT / "README.md", found)
 
 
 if __name__ == "__main__":

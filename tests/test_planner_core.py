@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lesc_core.planning.planner_core import SubgoalDecision, plan_subgoal
+from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
 
 TAU = 38.0
 
@@ -29,24 +29,17 @@ def corridor_pool(x_max: float, n: int = 400, seed: int = 0):
     return obs, xy, novelty
 
 
+QUERY_KEYS = ("want_candidates", "count_reach_cut")
+
+
 def plan(pool, *, goal=(100.0, 0.0), state=(0.5, 0.0), seed=0, value_fn=None, **kw):
+    """One decision from ``state`` toward ``goal``; ``kw``: :class:`PlanSettings` fields and the query's flags."""
     obs, phi, novelty = pool
-    s = np.array([*state, 1.0])
-    kw.setdefault("n_cov", 20)
-    return plan_subgoal(
-        np.random.default_rng(seed),
-        s,
-        np.array(goal),
-        obs,
-        phi,
-        novelty,
-        np.array(state),
-        value_fn or AnalyticV(),
-        TAU,
-        n_draw=200,
-        n_candidates=200,
-        **kw,
-    )
+    query = PlanQuery(obs=np.array([*state, 1.0]), phi=np.array(state), goal_phi=np.array(goal),
+                      **{k: kw.pop(k) for k in QUERY_KEYS if k in kw})
+    settings = PlanSettings(**{"tau": TAU, "n_cov": 20, "n_draw": 200, "n_candidates": 200, **kw})
+    return plan_subgoal(np.random.default_rng(seed), query, PlanPool(obs=obs, phi=phi, novelty=novelty), settings,
+                        value_fn or AnalyticV())
 
 
 def test_path_found_when_landmarks_chain_to_goal():

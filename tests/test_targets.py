@@ -83,9 +83,22 @@ def test_an_earlier_run_of_an_ablation_is_listed_beside_it_and_not_counted(tmp_p
 
 
 def test_each_target_names_a_group_of_the_committed_plan() -> None:
-    from lesc_lab.campaign import ARCHIVE, load_plan
+    from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
     from lesc_lab.targets import TARGETS
 
-    plan = load_plan(ARCHIVE)
+    plan = [*load_plan(ARCHIVE), *load_plan(DEFAULT_PLAN)]
     for name, spec in TARGETS.items():
-        assert any(r["group"] == spec["group"] and not r.get("parked") for r in plan), name
+        for group in spec.get("groups", [spec.get("group")]):
+            assert any(r["group"] == group and not r.get("parked") for r in plan), (name, group)
+
+
+def test_the_readme_results_table_is_the_generated_one(tmp_path: Path) -> None:
+    """README.md's results table is `lesc_lab.targets --readme` over the committed reports, so it cannot go stale."""
+    from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
+    from lesc_lab.targets import BEGIN, END, check, markdown
+
+    root = Path(__file__).resolve().parents[1]
+    found = check([*load_plan(ARCHIVE), *load_plan(DEFAULT_PLAN)], root / "bench" / "results")
+    text = (root / "README.md").read_text()
+    assert text.split(BEGIN, 1)[1].split(END, 1)[0].strip() == markdown(found)
+    assert json.loads((root / "bench" / "results" / "targets.json").read_text()) == json.loads(json.dumps(found))

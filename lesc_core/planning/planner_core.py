@@ -1,13 +1,16 @@
 """The planner's computation for one exploratory decision (paper Algorithms 1–2, SPEC §3.8–3.9).
 
-Given s_t, φ(g) and a pool of buffer states with cached φ and novelty, :func:`plan_subgoal`
+Given s_t and φ(g) (a :class:`PlanQuery`), a pool of buffer states with cached φ and novelty (a :class:`PlanPool`)
+and the tuning knobs (:class:`PlanSettings`, from the run configuration), :func:`plan_subgoal`
 
-1. draws n pool states and picks n_cov landmarks among them by FPS in φ-space,
+1. draws n pool states and picks n_cov landmarks among them by FPS in φ-space (:func:`draw_landmarks`),
 2. builds the V tables of the graph s_t → landmarks → g in two batched ``value_fn`` calls (under R22 an edge
-   also needs a pool episode that travelled it, :class:`~lesc_core.planning.reach.ReachIndex`),
+   also needs a pool episode that travelled it, :class:`~lesc_core.planning.reach.ReachIndex`;
+   :func:`value_graph`),
 3. selects l_sel on the shortest path (:func:`~lesc_core.planning.landmarks.select_landmark`),
-4. computes α = Eq. 7 from V(s_t, l_sel) (or takes a preset's constant),
-5. draws M pool states as candidates within r_g of φ(s_t) and scores them by Eq. 8.
+4. computes α = Eq. 7 from V(s_t, l_sel) (or takes a preset's constant; :func:`alpha_for`),
+5. draws M pool states as candidates within r_g of φ(s_t) (:func:`draw_candidates`), measures them by Eqs. 4
+   and 6 (:func:`candidate_measures`) and scores them by Eq. 8 (:func:`score_candidates`).
 
 Pure: numpy in, numpy out; the caller owns φ, V, the pool and the transport. Everything is in the
 planner's φ; the returned ``action = subgoal - φ(s_t)`` lets an actor with another φ version
@@ -19,7 +22,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -27,11 +30,170 @@ from lesc_core.planning.landmarks import LSelRule, farthest_point_sampling, sele
 from lesc_core.planning.measures import balance_coefficient, normalize_unit, prospect, select_subgoal
 from lesc_core.planning.reach import ReachIndex
 
-__all__ = ["CandidateSet", "ChosenCandidate", "PathNode", "SubgoalDecision", "plan_subgoal"]
+if TYPE_CHECKING:
+    from lesc_core.config import RunConfig
+
+__all__ = [
+    "CandidateSet",
+    "ChosenCandidate",
+    "PathNode",
+    "PlanPool",
+    "PlanQuery",
+    "PlanSettings",
+    "SubgoalDecision",
+    "plan_subgoal",
+]
 
 ValueFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """V(s, g): states (B, D), goals (B, 2) and φ(states) (B, 2), passed in because the planner has it cached
 (the V network's input is obs ⊕ φ(obs) ⊕ g) -> values (B,), clamped to [-1/(1-γ), 0]."""
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """The tuning knobs of an exploratory decision (one run's settings; :meth:`from_config`).
+
+    Attributes
+    ----------
+    tau : float
+        Edge cut on -V and scale of α (Algorithm 1, Eq. 7).
+    n_cov : int
+        Number of landmarks.
+    n_draw : int
+        n, pool states drawn for FPS.
+    n_candidates : int
+        M, candidate draws (independent of the FPS draw).
+    r_g : float
+        Candidate radius: keep r_min < ‖φ(s) - φ(s_t)‖₂ < r_g.
+    r_min : float
+        Inner radius (R23; the spec's is 0, which only excludes s_t itself).
+    alpha_mode : {"state", "fixed"}
+        Eq. 7, or ``fixed_alpha`` (presets fixed-alpha-0.5 / novelty-only / prospect-only).
+    fixed_alpha : float, optional
+        α in [0, 1]; required with ``alpha_mode="fixed"``.
+    l_sel_rule : {"nearest", "farthest_reachable"}
+        Which path node is l_sel (:data:`~lesc_core.planning.landmarks.LSelRule`; Algorithm 1's is "nearest").
+    reach_candidates : bool
+        R22 for the candidates too (with a pool that has a reach index): keep only those whose place the pool has
+        reached from s_t's.
+    """
+
+    tau: float
+    n_cov: int
+    n_draw: int = 1000
+    n_candidates: int = 1000
+    r_g: float = 20.0
+    r_min: float = 0.0
+    alpha_mode: Literal["state", "fixed"] = "state"
+    fixed_alpha: float | None = None
+    l_sel_rule: LSelRule = "nearest"
+    reach_candidates: bool = False
+
+    def __post_init__(self) -> None:
+        if self.alpha_mode == "fixed":
+            if self.fixed_alpha is None or not 0.0 <= self.fixed_alpha <= 1.0:
+                raise ValueError(f"alpha_mode='fixed' needs fixed_alpha in [0, 1], got {self.fixed_alpha}")
+        elif self.alpha_mode != "state":
+            raise ValueError(f"alpha_mode must be 'state' or 'fixed', got {self.alpha_mode!r}")
+
+    @classmethod
+    def from_config(cls, cfg: RunConfig) -> PlanSettings:
+        """The settings of ``cfg``: ``plan.*``, ``task.n_cov / r_g / r_min`` and ``explore.alpha_mode /
+        fixed_alpha`` (the latter only under ``alpha_mode = fixed``)."""
+        fixed = cfg.explore.alpha_mode == "fixed"
+        return cls(
+            tau=cfg.plan.tau,
+            n_cov=cfg.task.n_cov,
+            n_draw=cfg.plan.n_draw,
+            n_candidates=cfg.plan.n_candidates,
+            r_g=cfg.task.r_g,
+            r_min=cfg.task.r_min,
+            alpha_mode=cfg.explore.alpha_mode,
+            fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
+            l_sel_rule=cfg.plan.l_sel,
+            reach_candidates=cfg.plan.reach_candidates,
+        )
+
+
+@dataclass(frozen=True)
+class PlanQuery:
+    """What one decision is about: s_t and g, in the planner's φ.
+
+    Attributes
+    ----------
+    obs : np.ndarray, shape (D,)
+        s_t.
+    phi : np.ndarray, shape (2,), float64
+        φ(s_t).
+    goal_phi : np.ndarray, shape (2,), float64
+        φ(g), computed by the caller (SPEC §3.8 step 3).
+    xy, goal_xy : np.ndarray, shape (2,), optional
+        The places of s_t and g, metres; needed when the pool has a reach index (R22).
+    want_candidates : bool
+        Also return the whole candidate set.
+    count_reach_cut : bool
+        Also evaluate V on the untravelled pairs, to count the edges within τ that R22 cut (``reach_cut``);
+        otherwise V is evaluated only where the pool has travelled (the same decision, fewer V rows).
+    """
+
+    obs: np.ndarray
+    phi: np.ndarray
+    goal_phi: np.ndarray
+    xy: np.ndarray | None = None
+    goal_xy: np.ndarray | None = None
+    want_candidates: bool = False
+    count_reach_cut: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "obs", np.asarray(self.obs).reshape(-1))
+        object.__setattr__(self, "phi", np.asarray(self.phi, dtype=np.float64).reshape(2))
+        object.__setattr__(self, "goal_phi", np.asarray(self.goal_phi, dtype=np.float64).reshape(2))
+        if self.xy is not None:
+            object.__setattr__(self, "xy", np.asarray(self.xy).reshape(2))
+        if self.goal_xy is not None:
+            object.__setattr__(self, "goal_xy", np.asarray(self.goal_xy).reshape(2))
+
+
+@dataclass(frozen=True)
+class PlanPool:
+    """The pool the planner draws landmarks and candidates from, with its caches.
+
+    Attributes
+    ----------
+    obs : np.ndarray, shape (P, D)
+        Pool states.
+    phi : np.ndarray, shape (P, 2), float64
+        φ of every pool state (current φ version).
+    novelty : np.ndarray, shape (P,), float64
+        N of every pool state (Eq. 6, current RND version).
+    xy : np.ndarray, shape (P, 2), optional
+        Places of the pool states, metres; needed with ``reach``.
+    reach : ReachIndex, optional
+        R22: keep an edge only if the pool has travelled it too (s_t's place widened by one cell, as s_t is not
+        in the pool).
+    """
+
+    obs: np.ndarray
+    phi: np.ndarray
+    novelty: np.ndarray
+    xy: np.ndarray | None = None
+    reach: ReachIndex | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "obs", np.asarray(self.obs))
+        object.__setattr__(self, "phi", np.asarray(self.phi, dtype=np.float64))
+        object.__setattr__(self, "novelty", np.asarray(self.novelty, dtype=np.float64).reshape(-1))
+        if self.xy is not None:
+            object.__setattr__(self, "xy", np.asarray(self.xy))
+        if self.phi.shape != (self.size, 2) or self.novelty.shape != (self.size,):
+            raise ValueError(
+                f"pool shapes disagree: obs {self.obs.shape}, phi {self.phi.shape}, novelty {self.novelty.shape}"
+            )
+
+    @property
+    def size(self) -> int:
+        """P, the number of pool states."""
+        return int(self.obs.shape[0])
 
 
 @dataclass
@@ -151,6 +313,81 @@ class SubgoalDecision:
     reach_cut: int = 0
 
 
+@dataclass
+class _Graph:
+    """The V tables of the graph s_t → landmarks → g (node j < L: landmark j; node L: the goal)."""
+
+    node_phi: np.ndarray  # (L+1, 2)
+    v_from_state: np.ndarray  # (L+1,): V(s_t, n_j)
+    v_graph_state: np.ndarray  # (L+1,): the same, -inf where R22 cut the edge
+    v_graph_between: np.ndarray  # (L+1, L+1): V(x_i, n_j), -inf where R22 cut it; the goal row unused (sink)
+    reach_cut: int  # edges within τ that R22 cut (counted only when asked)
+
+
+def plan_subgoal(
+    rng: np.random.Generator,
+    query: PlanQuery,
+    pool: PlanPool,
+    settings: PlanSettings,
+    value_fn: ValueFn,
+) -> SubgoalDecision:
+    """One active subgoal choice: Algorithm 1, then Eqs. 4, 6, 7 and 8 (Algorithm 2, lines 8–14).
+
+    Parameters
+    ----------
+    rng : np.random.Generator
+        Source of the FPS draw, the first FPS pick and the candidate draw, in that order.
+    query : PlanQuery
+        s_t, φ(s_t), φ(g) (and their places under R22), and what to return besides the decision.
+    pool : PlanPool
+        Pool states with their φ and N (and places and reach index under R22).
+    settings : PlanSettings
+        τ, n, n_cov, M, r_g, r_min, the α mode and the l_sel rule.
+    value_fn : callable
+        V(states (B, D), goals (B, 2), φ(states) (B, 2)) -> (B,), clamped to [-100, 0]. Called twice, with φ
+        from ``query.phi`` and ``pool.phi``, so the planner never recomputes φ of its own landmarks.
+
+    Returns
+    -------
+    SubgoalDecision
+    """
+    t_start = time.perf_counter()
+    lm_index = draw_landmarks(rng, pool.phi, settings.n_draw, settings.n_cov)  # 1. Algorithm 1 to line 5
+    t_fps = time.perf_counter()
+    graph = value_graph(query, pool, lm_index, value_fn, settings.tau)  # 2. the V tables (lines 6–12)
+    t_graph = time.perf_counter()
+    choice = select_landmark(graph.v_graph_state, graph.v_graph_between, settings.tau, settings.l_sel_rule)
+    l_sel = graph.node_phi[choice.index].copy()  # 3. l_sel on the shortest path (lines 15 and 17)
+    v_sel = float(graph.v_from_state[choice.index])
+    path = path_nodes(choice.path, graph, lm_index)
+    alpha = alpha_for(v_sel, settings)  # 4. Eq. 7, or the preset's constant
+    t_path = time.perf_counter()
+    cand_index = draw_candidates(rng, query, pool, settings)  # 5. C, then Eqs. 4, 6 and 8
+    status, subgoal, chosen, candidates = "no_candidates", None, None, None
+    if cand_index.size:
+        cand_phi, p_raw, n_raw = candidate_measures(cand_index, pool, l_sel)
+        k, chosen, candidates = score_candidates(cand_index, cand_phi, p_raw, n_raw, alpha, query.want_candidates)
+        status, subgoal = "ok", cand_phi[k].copy()
+    t_end = time.perf_counter()
+    return SubgoalDecision(
+        status=status,
+        path_found=choice.reachable,
+        l_sel=l_sel,
+        alpha=alpha,
+        v_sel=v_sel,
+        path=path,
+        subgoal=subgoal,
+        action=None if subgoal is None else subgoal - query.phi,
+        chosen=chosen,
+        n_candidates=int(cand_index.size),
+        n_landmarks=int(lm_index.size),
+        landmark_index=lm_index,
+        timings_ms=_timings(t_start, t_fps, t_graph, t_path, t_end),
+        candidates=candidates,
+        reach_cut=graph.reach_cut,
+    )
+
+
 def _draw(rng: np.random.Generator, pool_size: int, n: int) -> np.ndarray:
     """n uniform pool indices without replacement; the whole pool (shuffled) when it is smaller."""
     if pool_size <= n:
@@ -158,200 +395,159 @@ def _draw(rng: np.random.Generator, pool_size: int, n: int) -> np.ndarray:
     return rng.choice(pool_size, size=n, replace=False).astype(np.int64)
 
 
-def plan_subgoal(
-    rng: np.random.Generator,
-    obs: np.ndarray,
-    goal_phi: np.ndarray,
-    pool_obs: np.ndarray,
-    pool_phi: np.ndarray,
-    pool_novelty: np.ndarray,
-    phi_state: np.ndarray,
-    value_fn: ValueFn,
-    tau: float,
-    *,
-    n_draw: int = 1000,
-    n_cov: int,
-    n_candidates: int = 1000,
-    r_g: float = 20.0,
-    r_min: float = 0.0,
-    alpha_mode: Literal["state", "fixed"] = "state",
-    fixed_alpha: float | None = None,
-    want_candidates: bool = False,
-    l_sel_rule: LSelRule = "nearest",
-    reach: ReachIndex | None = None,
-    pool_xy: np.ndarray | None = None,
-    state_xy: np.ndarray | None = None,
-    goal_xy: np.ndarray | None = None,
-    reach_candidates: bool = False,
-    count_reach_cut: bool = False,
-) -> SubgoalDecision:
-    """One active subgoal choice: Algorithm 1, then Eqs. 4, 6, 7 and 8 (Algorithm 2, lines 8–14).
+def draw_landmarks(rng: np.random.Generator, pool_phi: np.ndarray, n_draw: int, n_cov: int) -> np.ndarray:
+    """Algorithm 1's landmarks (to line 5, X ← FPS(S)): draw n pool states, then FPS in φ-space, first pick
+    uniform.
 
     Parameters
     ----------
     rng : np.random.Generator
-        Source of the FPS draw, the first FPS pick and the candidate draw.
-    obs : np.ndarray, shape (D,)
-        s_t.
-    goal_phi : np.ndarray, shape (2,)
-        φ(g), computed by the caller (SPEC §3.8 step 3).
-    pool_obs : np.ndarray, shape (P, D)
-        Pool states.
+        Draws the n states, then the first FPS pick.
     pool_phi : np.ndarray, shape (P, 2)
-        φ of every pool state (current φ version).
-    pool_novelty : np.ndarray, shape (P,)
-        N of every pool state (Eq. 6, current RND version).
-    phi_state : np.ndarray, shape (2,)
-        φ(s_t).
-    value_fn : callable
-        V(states (B, D), goals (B, 2), φ(states) (B, 2)) -> (B,), clamped to [-100, 0]. Called twice, with φ
-        from ``phi_state`` and ``pool_phi``, so the planner never recomputes φ of its own landmarks.
-    tau : float
-        Edge cut on -V and scale of α.
-    n_draw : int
-        n, pool states drawn for FPS.
-    n_cov : int
-        Number of landmarks.
-    n_candidates : int
-        M, candidate draws (independent of the FPS draw).
-    r_g : float
-        Candidate radius: keep r_min < ‖φ(s) - φ(s_t)‖₂ < r_g.
-    r_min : float
-        Inner radius (R23; the spec's is 0, which only excludes s_t itself).
-    alpha_mode : {"state", "fixed"}
-        Eq. 7, or ``fixed_alpha`` (presets fixed-alpha-0.5 / novelty-only / prospect-only).
-    fixed_alpha : float, optional
-        α in [0, 1]; required with ``alpha_mode="fixed"``.
-    want_candidates : bool
-        Also return the whole candidate set.
-    l_sel_rule : {"nearest", "farthest_reachable"}
-        Which path node is l_sel (:data:`~lesc_core.planning.landmarks.LSelRule`; Algorithm 1's is "nearest").
-    reach : ReachIndex, optional
-        R22: keep an edge only if the pool has travelled it too (s_t's place widened by one cell, as s_t is not
-        in the pool); needs ``pool_xy`` (P, 2), ``state_xy`` (2,) and ``goal_xy`` (2,), metres.
-    reach_candidates : bool
-        R22 for the candidates too: keep only those whose place the pool has reached from s_t's.
-    count_reach_cut : bool
-        Also evaluate V on the untravelled pairs, to count the edges within τ that R22 cut (``reach_cut``);
-        otherwise V is evaluated only where the pool has travelled (the same decision, fewer V rows).
+    n_draw, n_cov : int
+        n and the number of landmarks wanted.
 
     Returns
     -------
-    SubgoalDecision
+    np.ndarray, shape (L,), int64
+        Pool indices of the landmarks in pick order, L ≤ n_cov (none for an empty pool).
     """
-    t_start = time.perf_counter()
-    obs = np.asarray(obs).reshape(-1)
-    goal_phi = np.asarray(goal_phi, dtype=np.float64).reshape(2)
-    phi_state = np.asarray(phi_state, dtype=np.float64).reshape(2)
-    pool_phi = np.asarray(pool_phi, dtype=np.float64)
-    pool_novelty = np.asarray(pool_novelty, dtype=np.float64).reshape(-1)
-    pool_size = pool_obs.shape[0]
-    if pool_phi.shape != (pool_size, 2) or pool_novelty.shape != (pool_size,):
-        raise ValueError(
-            f"pool shapes disagree: obs {pool_obs.shape}, phi {pool_phi.shape}, novelty {pool_novelty.shape}"
-        )
-    if alpha_mode == "fixed":
-        if fixed_alpha is None or not 0.0 <= fixed_alpha <= 1.0:
-            raise ValueError(f"alpha_mode='fixed' needs fixed_alpha in [0, 1], got {fixed_alpha}")
-    elif alpha_mode != "state":
-        raise ValueError(f"alpha_mode must be 'state' or 'fixed', got {alpha_mode!r}")
+    draw = _draw(rng, pool_phi.shape[0], n_draw)
+    if not draw.size:
+        return np.zeros(0, dtype=np.int64)
+    first = int(rng.integers(draw.size))
+    return draw[farthest_point_sampling(pool_phi[draw], n_cov, first=first)]
 
-    # 1. Draw n states and pick landmarks by FPS in φ-space, first pick uniform.
-    draw = _draw(rng, pool_size, n_draw)
-    if draw.size:
-        first = int(rng.integers(draw.size))
-        lm_index = draw[farthest_point_sampling(pool_phi[draw], n_cov, first=first)]
-    else:
-        lm_index = np.zeros(0, dtype=np.int64)
+
+def value_graph(query: PlanQuery, pool: PlanPool, lm_index: np.ndarray, value_fn: ValueFn, tau: float) -> _Graph:
+    """The edge weights of Algorithm 1's graph s_t → landmarks → g (lines 6–12; w = -V, cut at τ by
+    :func:`~lesc_core.planning.landmarks.select_landmark`): V(s_t, ·) on every node and V(x_i, ·) from every
+    landmark x_i, in two batched ``value_fn`` calls; under R22 (``pool.reach``) an edge the pool never travelled is
+    cut (-inf), and V is evaluated only on the travelled pairs unless ``query.count_reach_cut``.
+
+    Returns
+    -------
+    _Graph
+    """
     n_lm = int(lm_index.size)
-    t_fps = time.perf_counter()
-
-    # 2. V tables. Node j < L: landmark lm_index[j]; node L: the goal.
-    node_phi = np.concatenate([pool_phi[lm_index], goal_phi[None, :]], axis=0)  # (L+1, 2)
-    state_rows = np.repeat(obs[None, :], n_lm + 1, axis=0)
-    state_phi_rows = np.repeat(phi_state[None, :], n_lm + 1, axis=0)
+    node_phi = np.concatenate([pool.phi[lm_index], query.goal_phi[None, :]], axis=0)  # (L+1, 2)
+    state_rows = np.repeat(query.obs[None, :], n_lm + 1, axis=0)
+    state_phi_rows = np.repeat(query.phi[None, :], n_lm + 1, axis=0)
     v_from_state = np.asarray(value_fn(state_rows, node_phi, state_phi_rows), dtype=np.float64).reshape(n_lm + 1)
     ok_state, ok_between = np.ones(n_lm + 1, bool), np.ones((n_lm, n_lm + 1), bool)
-    pool_xy_arr, state_xy_row = np.zeros((pool_size, 2)), np.zeros((1, 2))
-    if reach is not None:  # R22: an edge no episode has travelled is cut, whatever V says
-        if pool_xy is None or state_xy is None or goal_xy is None:
-            raise ValueError("reach needs pool_xy, state_xy and goal_xy")
-        pool_xy_arr, state_xy_row = np.asarray(pool_xy), np.asarray(state_xy).reshape(1, 2)
-        node_xy = np.concatenate([pool_xy_arr[lm_index], np.asarray(goal_xy).reshape(1, 2)], axis=0)
-        ok_state = reach.reached(state_xy_row, node_xy, src_radius=1)[0]
-        ok_between = reach.reached(node_xy[:n_lm], node_xy)
+    if pool.reach is not None:  # R22: an edge no episode has travelled is cut, whatever V says
+        ok_state, ok_between = _travelled(query, pool, lm_index)
     v_between = np.full((n_lm + 1, n_lm + 1), np.nan)  # the goal row stays unused (sink)
     if n_lm:
         # row i*(L+1)+j: x_i → φ(n_j); under R22 only the travelled pairs need V (the rest are cut anyway),
         # unless the cut is to be counted
-        rows = np.arange(n_lm * (n_lm + 1)) if reach is None or count_reach_cut else np.flatnonzero(ok_between)
+        every = pool.reach is None or query.count_reach_cut
+        rows = np.arange(n_lm * (n_lm + 1)) if every else np.flatnonzero(ok_between)
         src, dst = rows // (n_lm + 1), rows % (n_lm + 1)
         flat = np.full(n_lm * (n_lm + 1), np.nan)
         if rows.size:
-            flat[rows] = value_fn(np.asarray(pool_obs[lm_index])[src], node_phi[dst], pool_phi[lm_index][src])
+            flat[rows] = value_fn(np.asarray(pool.obs[lm_index])[src], node_phi[dst], pool.phi[lm_index][src])
         v_between[:n_lm] = flat.reshape(n_lm, n_lm + 1)
-    v_graph_state, v_graph_between, reach_cut = v_from_state, v_between, 0
-    if reach is not None:
-        v_graph_state = np.where(ok_state, v_from_state, -np.inf)
-        v_graph_between = v_between.copy()
-        v_graph_between[:n_lm] = np.where(ok_between, v_between[:n_lm], -np.inf)
-        if count_reach_cut:
-            within = -v_between[:n_lm] <= tau
-            within[np.arange(n_lm), np.arange(n_lm)] = False
-            reach_cut = int((within & ~ok_between).sum() + ((-v_from_state <= tau) & ~ok_state).sum())
-    t_graph = time.perf_counter()
+    if pool.reach is None:
+        return _Graph(node_phi, v_from_state, v_from_state, v_between, 0)
+    v_graph_between = v_between.copy()
+    v_graph_between[:n_lm] = np.where(ok_between, v_between[:n_lm], -np.inf)
+    reach_cut = 0
+    if query.count_reach_cut:
+        within = -v_between[:n_lm] <= tau
+        within[np.arange(n_lm), np.arange(n_lm)] = False
+        reach_cut = int((within & ~ok_between).sum() + ((-v_from_state <= tau) & ~ok_state).sum())
+    return _Graph(node_phi, v_from_state, np.where(ok_state, v_from_state, -np.inf), v_graph_between, reach_cut)
 
-    # 3. Shortest path and l_sel (Algorithm 1).
-    choice = select_landmark(v_graph_state, v_graph_between, tau, l_sel_rule)
-    l_sel = node_phi[choice.index].copy()
-    v_sel = float(v_from_state[choice.index])
-    path = [
+
+def _travelled(query: PlanQuery, pool: PlanPool, lm_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R22's edge masks: s_t → node (L+1,) and landmark → node (L, L+1), True where a pool episode went."""
+    if pool.reach is None or pool.xy is None or query.xy is None or query.goal_xy is None:
+        raise ValueError("reach needs pool_xy, state_xy and goal_xy")
+    node_xy = np.concatenate([pool.xy[lm_index], query.goal_xy.reshape(1, 2)], axis=0)
+    ok_state = pool.reach.reached(query.xy.reshape(1, 2), node_xy, src_radius=1)[0]
+    ok_between = pool.reach.reached(node_xy[: lm_index.size], node_xy)
+    return ok_state, ok_between
+
+
+def path_nodes(nodes: tuple[int, ...], graph: _Graph, lm_index: np.ndarray) -> list[PathNode]:
+    """The nodes of Algorithm 1's shortest path after s_t (graph node numbers, ending at the goal) as
+    :class:`PathNode`."""
+    n_lm = int(lm_index.size)
+    return [
         PathNode(
             kind="goal" if k == n_lm else "landmark",
-            phi=node_phi[k].copy(),
+            phi=graph.node_phi[k].copy(),
             index=-1 if k == n_lm else int(lm_index[k]),
-            v_from_s=float(v_from_state[k]),
+            v_from_s=float(graph.v_from_state[k]),
         )
-        for k in choice.path
+        for k in nodes
     ]
-    # 4. α (Eq. 7) or the preset's constant.
-    alpha = balance_coefficient(v_sel, tau) if alpha_mode == "state" else float(fixed_alpha)
-    t_path = time.perf_counter()
 
-    # 5. Candidates: M fresh pool draws with r_min < ‖φ(s) - φ(s_t)‖ < r_g (r_min = 0: the spec), scored by Eq. 8.
-    cand_draw = _draw(rng, pool_size, n_candidates)
-    dist = np.linalg.norm(pool_phi[cand_draw] - phi_state[None, :], axis=1)
-    cand_index = cand_draw[(dist > r_min) & (dist < r_g)]
-    if reach is not None and reach_candidates and cand_index.size:
-        cand_index = cand_index[reach.reached(state_xy_row, pool_xy_arr[cand_index], src_radius=1)[0]]
-    common = dict(
-        path_found=choice.reachable,
-        l_sel=l_sel,
-        alpha=alpha,
-        v_sel=v_sel,
-        path=path,
-        n_candidates=int(cand_index.size),
-        n_landmarks=n_lm,
-        landmark_index=lm_index,
-        reach_cut=reach_cut,
-    )
-    if cand_index.size == 0:
-        t_end = time.perf_counter()
-        return SubgoalDecision(
-            status="no_candidates",
-            subgoal=None,
-            action=None,
-            chosen=None,
-            timings_ms=_timings(t_start, t_fps, t_graph, t_path, t_end),
-            **common,
-        )
-    cand_phi = pool_phi[cand_index]
-    p_raw = prospect(cand_phi, l_sel)
-    n_raw = pool_novelty[cand_index]
+
+def alpha_for(v_sel: float, settings: PlanSettings) -> float:
+    """The balance coefficient α: Eq. 7 from V(s_t, l_sel) under ``alpha_mode="state"``, else the preset's
+    ``fixed_alpha``."""
+    if settings.alpha_mode == "state":
+        return balance_coefficient(v_sel, settings.tau)
+    return float(settings.fixed_alpha)  # type: ignore[arg-type]  # PlanSettings checked it is set
+
+
+def draw_candidates(rng: np.random.Generator, query: PlanQuery, pool: PlanPool, settings: PlanSettings) -> np.ndarray:
+    """The candidate set C of Eq. 8: M fresh pool draws with r_min < ‖φ(s) - φ(s_t)‖ < r_g (r_min = 0: the spec);
+    under R22 with ``reach_candidates`` only the places the pool reached from s_t's.
+
+    Returns
+    -------
+    np.ndarray, shape (C,), int64
+        Pool indices of the candidates, in draw order.
+    """
+    cand_draw = _draw(rng, pool.size, settings.n_candidates)
+    dist = np.linalg.norm(pool.phi[cand_draw] - query.phi[None, :], axis=1)
+    cand_index = cand_draw[(dist > settings.r_min) & (dist < settings.r_g)]
+    if pool.reach is not None and settings.reach_candidates and cand_index.size:
+        assert pool.xy is not None and query.xy is not None  # checked by the graph's reach masks
+        cand_index = cand_index[pool.reach.reached(query.xy.reshape(1, 2), pool.xy[cand_index], src_radius=1)[0]]
+    return cand_index
+
+
+def candidate_measures(
+    cand_index: np.ndarray, pool: PlanPool, l_sel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """φ of the candidates, their prospect P = -‖φ(s) - l_sel‖₂ (Eq. 4) and their novelty N (Eq. 6, the pool's
+    cached value).
+
+    Returns
+    -------
+    cand_phi : np.ndarray, shape (C, 2)
+    p_raw, n_raw : np.ndarray, shape (C,)
+    """
+    cand_phi = pool.phi[cand_index]
+    return cand_phi, prospect(cand_phi, l_sel), pool.novelty[cand_index]
+
+
+def score_candidates(
+    cand_index: np.ndarray,
+    cand_phi: np.ndarray,
+    p_raw: np.ndarray,
+    n_raw: np.ndarray,
+    alpha: float,
+    want_candidates: bool,
+) -> tuple[int, ChosenCandidate, CandidateSet | None]:
+    """Eq. 8: g_t = argmax over C of (1 - α)·P̃ + α·Ñ, with P̃ and Ñ min–max normalised over C.
+
+    Returns
+    -------
+    k : int
+        The chosen candidate's position in C.
+    chosen : ChosenCandidate
+        Its measures.
+    candidates : CandidateSet or None
+        The whole set with its scores, when ``want_candidates``.
+    """
     k = select_subgoal(p_raw, n_raw, alpha)
     p_norm, n_norm = normalize_unit(p_raw), normalize_unit(n_raw)
     score = (1.0 - alpha) * p_norm + alpha * n_norm
-    subgoal = cand_phi[k].copy()
     chosen = ChosenCandidate(
         P=float(p_raw[k]),
         N=float(n_raw[k]),
@@ -361,20 +557,9 @@ def plan_subgoal(
         index=int(cand_index[k]),
     )
     candidates = (
-        CandidateSet(phi=cand_phi, P=p_raw, N=n_raw, score=score, index=cand_index)
-        if want_candidates
-        else None
+        CandidateSet(phi=cand_phi, P=p_raw, N=n_raw, score=score, index=cand_index) if want_candidates else None
     )
-    t_end = time.perf_counter()
-    return SubgoalDecision(
-        status="ok",
-        subgoal=subgoal,
-        action=subgoal - phi_state,
-        chosen=chosen,
-        timings_ms=_timings(t_start, t_fps, t_graph, t_path, t_end),
-        candidates=candidates,
-        **common,
-    )
+    return k, chosen, candidates
 
 
 def _timings(t0: float, t_fps: float, t_graph: float, t_path: float, t_end: float) -> dict[str, float]:

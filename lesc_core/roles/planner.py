@@ -23,7 +23,7 @@ from lesc_core.agent.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from lesc_core.planning.measures import discounted_novelty
-from lesc_core.planning.planner_core import SubgoalDecision, plan_subgoal
+from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
 from lesc_core.planning.reach import ReachIndex, steps_for_tau
 from lesc_core.wire import bundles as B
 from lesc_core.wire import messages as wire
@@ -311,20 +311,16 @@ class Planner:
                count_reach_cut: bool = False) -> SubgoalDecision:
         """One active choice from ``obs`` toward ``goal_xy`` under ``self.cfg`` (its ``plan.l_sel`` rule too);
         ``count_reach_cut`` (tools) also counts the edges R22 cut, at the cost of V on every pair."""
-        cfg = self.cfg
-        fixed = cfg.explore.alpha_mode == "fixed"
         reach = self.reach_index()
-        return plan_subgoal(
-            self.rng, obs, self.goal_phi(obs, goal_xy), self._pool_obs, self._pool_phi, self._pool_nov,
-            self.phi.phi_numpy(obs[None])[0], self.value_fn, cfg.plan.tau, n_draw=cfg.plan.n_draw,
-            n_cov=cfg.task.n_cov, n_candidates=cfg.plan.n_candidates, r_g=cfg.task.r_g, r_min=cfg.task.r_min,
-            alpha_mode=cfg.explore.alpha_mode, fixed_alpha=cfg.explore.fixed_alpha if fixed else None,
-            want_candidates=want_candidates, l_sel_rule=cfg.plan.l_sel, reach=reach,
-            pool_xy=self._pool_xy if reach is not None else None,
-            state_xy=self.state_xy(obs) if reach is not None else None,
-            goal_xy=goal_xy if reach is not None else None, reach_candidates=cfg.plan.reach_candidates,
-            count_reach_cut=count_reach_cut,
+        query = PlanQuery(
+            obs=obs, goal_phi=self.goal_phi(obs, goal_xy), phi=self.phi.phi_numpy(obs[None])[0],
+            xy=self.state_xy(obs) if reach is not None else None, goal_xy=goal_xy if reach is not None else None,
+            want_candidates=want_candidates, count_reach_cut=count_reach_cut,
         )
+        pool = PlanPool(obs=self._pool_obs, phi=self._pool_phi, novelty=self._pool_nov,
+                        xy=self._pool_xy if reach is not None else None, reach=reach)
+        # from self.cfg at every decision: tools (lesc_lab/plan_probe.py) swap the planner's settings between calls
+        return plan_subgoal(self.rng, query, pool, PlanSettings.from_config(self.cfg), self.value_fn)
 
     def handle(self, payload: bytes) -> bytes:
         """SelectRequest bytes → SelectReply bytes; never raises."""

@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,9 +29,9 @@ from rich.table import Table
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from lesc_core.wire import messages as wire
-from services.run.checkpoints import guard_fresh_start
+from services.run.checkpoints import CheckpointError, guard_fresh_start
 from services.run.provenance import record_start
-from services.run.runio import atomic_write_text, load_config_file, write_config
+from services.run.runio import achieved_ratios, atomic_write_text, load_config_file, write_config
 from services.transport.zenoh_mtls import uses_tls
 from services.transport.zenoh_transport import CONFIG_ENV, ZenohTransport
 
@@ -190,21 +191,12 @@ class ProgressWatch:
                 f"received {lrn.get('env_steps_received', 0):,}, learner: {lrn.get('idle_reason') or 'working'})")
 
 
-def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
-                resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
-                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False,
-                save_buffer: bool = False, auth_dir: Path | None = None) -> dict[str, Any]:
-    """Launch and supervise the cluster; returns the learner's last status.
-
-    ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
-    and received steps have not changed for that long (None or 0: never)."""
-    run_dir = Path(run_dir)
-    if not resume:
-        guard_fresh_start(run_dir, fresh)
-    write_config(run_dir, cfg)
-    record_start(run_dir, cfg, resume)
-    endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
+def cluster_children(cfg: RunConfig, run_dir: Path, endpoint: str, n_actors: int, resume: str | None = None,
+                     force: bool = False, save_buffer: bool = False,
+                     auth_dir: Path | None = None) -> dict[str, Child]:
+    """The roles of one cluster, router first: each with its command line and log file, none started yet."""
     logs = run_dir / "logs"
+
     def argv(role: str, extra: list[str] | None = None) -> list[str]:
         return role_argv(role, endpoint, run_dir, extra, auth_dir)
 
@@ -220,6 +212,12 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     for k in range(n_actors):
         children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)]), logs / f"actor-{k}.out")
     children["evaluator"] = Child("evaluator", argv("actor", ["--actor-id", "0", "--eval"]), logs / "evaluator.out")
+    return children
+
+
+def start_children(children: dict[str, Child], endpoint: str, run_dir: Path, run: str) -> dict[str, Any]:
+    """Start the router, wait until it listens, then every other role; writes ``cluster.json`` and returns its
+    content (the supervisor updates its pids on each restart)."""
     children["router"].start()
     if not wait_for_listener(endpoint, 30.0):  # the roles would still connect later, by Zenoh's backoff
         print(f"[lesc] the router at {endpoint} does not listen after 30 s; see {children['router'].log}",
@@ -227,101 +225,209 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     for name, child in children.items():
         if name != "router":
             child.start()
-    cluster = {"router": endpoint, "run": cfg.run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
+    cluster = {"router": endpoint, "run": run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
     write_cluster_file(run_dir, cluster)
+    return cluster
 
+
+@dataclass
+class StatusBoard:
+    """The roles' newest ``status/**`` messages as the supervisor reads them, and two moments of the run's train
+    phase: when the supervisor first saw it (with the env steps then) and when an update count last moved (the
+    low learner's own count in a split run, not the copy the learner relays)."""
+
+    sub: Any
+    split: bool = False
+    clock: Callable[[], float] = time.monotonic
+    statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
+    train_seen: tuple[float, int] | None = None
+    updates_moved: float | None = None
+    _updates: tuple[Any, ...] | None = None
+
+    def poll(self) -> dict[str, Any]:
+        """Take the messages that arrived; returns the learner's newest status (empty before the first)."""
+        for msg in self.sub.poll():
+            try:
+                name = msg.key.split("/", 1)[1]
+                if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
+                    st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
+                else:
+                    st = wire.loads_bounded(msg.payload, "status")
+                if isinstance(st, dict):
+                    self.statuses[name] = st
+            except Exception:  # noqa: BLE001, S112 - no status message may stop the supervisor (issue 10)
+                continue
+        lrn = self.statuses.get("learner/0", {})
+        now = self.clock()
+        if self.train_seen is None and lrn.get("phase") == "train":
+            self.train_seen = (now, int(lrn.get("env_steps", 0)))
+        ups = lrn.get("updates", {})
+        mark = (sum(v for k, v in ups.items() if not (self.split and k == "low")),
+                self.statuses.get("lowlearner/0", {}).get("updates_low"))
+        if mark != self._updates:
+            self._updates, self.updates_moved = mark, now
+        return lrn
+
+    def train_rate(self) -> dict[str, float | None]:
+        """``train_wall_s``: from the train phase's first status to the last update count that moved (at the
+        budget, the last owed update); ``train_env_steps_per_s``: the env steps of that span over it (None, None
+        when the train phase was never seen)."""
+        if self.train_seen is None or self.updates_moved is None:
+            return {"train_wall_s": None, "train_env_steps_per_s": None}
+        t0, steps0 = self.train_seen
+        wall = max(self.updates_moved - t0, 1e-9)
+        steps = int(self.statuses.get("learner/0", {}).get("env_steps", 0)) - steps0
+        return {"train_wall_s": wall, "train_env_steps_per_s": steps / wall}
+
+
+class Supervisor:
+    """Watches one started cluster: the live status view, restarts within their budgets, the stop (budget,
+    timeout, stall, a learner given up), the drain at the budget and the summary."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path, children: dict[str, Child], cluster: dict[str, Any],
+                 board: StatusBoard, live: Live | None = None) -> None:
+        self.cfg, self.run_dir, self.children, self.cluster = cfg, run_dir, children, cluster
+        self.board, self.live = board, live
+        self.t_start = time.monotonic()
+
+    def tick(self) -> dict[str, Any]:
+        """Read the new status messages and redraw the view (``live``); returns the learner's newest status."""
+        lrn = self.board.poll()
+        if self.live is not None:
+            try:
+                self.live.update(_status_table(self.board.statuses, self.children, self.cfg, self.t_start))
+            except Exception:  # noqa: BLE001 - odd values in a status never stop the supervisor
+                self.board.statuses = {k: v for k, v in self.board.statuses.items() if k == "learner/0"}
+        return lrn
+
+    def supervise(self, timeout_s: float | None, stall_timeout_s: float | None) -> str:
+        """Every 0.25 s until the run stops; returns why: ``budget``, ``timeout``, ``stalled: …`` or a learner or
+        router given up."""
+        watch = ProgressWatch(stall_timeout_s)
+        while True:
+            lrn = self.tick()
+            if lrn.get("phase") == "done" or lrn.get("stop"):
+                return "budget"
+            reason = self.restart_dead()
+            if reason is not None:
+                return reason
+            if timeout_s is not None and time.monotonic() - self.t_start > timeout_s:
+                return "timeout"
+            if watch.stalled(lrn):
+                return watch.describe(lrn)
+            time.sleep(0.25)
+
+    def restart_dead(self) -> str | None:
+        """Restart the roles that died, within their budgets: the learner from its newest valid checkpoint (issue
+        10: the actors see its new boot id and restart their in-flight count), the router on the same endpoint
+        (clients reconnect by themselves), the planner, low learner, actors and evaluator. Returns the stop
+        reason when the learner or the router is given up, else None."""
+        learner = self.children["learner"]
+        if not learner.alive():
+            code = learner.proc.returncode if learner.proc else None
+            if not learner.may_restart(MAX_LEARNER_RESTARTS) or code == 2:  # 2: a checkpoint it cannot use
+                return f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
+            learner.exit_codes.append(code if code is not None else -1)
+            if any((self.run_dir / "checkpoints").glob("ckpt-*")) and "--resume" not in learner.argv:
+                learner.argv += ["--resume", "latest"]
+            self._restart(learner)
+        router = self.children["router"]
+        if not router.alive() and router.proc is not None:  # issue 10: supervise it too
+            router.exit_codes.append(router.proc.returncode)
+            if not router.may_restart(MAX_ACTOR_RESTARTS):
+                return f"router exited {MAX_ACTOR_RESTARTS + 1} times in {RESTART_WINDOW_S:.0f} s; see {router.log}"
+            self._restart(router)
+        for name, child in self.children.items():
+            if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
+                if not child.alive() and child.proc is not None:
+                    child.exit_codes.append(child.proc.returncode)
+                    if child.may_restart(MAX_ACTOR_RESTARTS):
+                        self._restart(child)
+        return None
+
+    def _restart(self, child: Child) -> None:
+        child.restart()
+        self.cluster["pids"][child.name] = child.proc.pid if child.proc else None
+        write_cluster_file(self.run_dir, self.cluster)
+
+    def drain(self, learner_grace_s: float = 60.0) -> None:
+        """At the budget: the low learner pays its owed updates and exits, then the learner, which waits for it,
+        publishes its final status and checkpoint and exits; statuses are read meanwhile. What is still up at
+        the deadlines is signalled by :func:`stop_children`."""
+        if "lowlearner" in self.children:
+            self._wait_exit(self.children["lowlearner"], time.monotonic() + LOW_DRAIN_S + 30.0)
+        self._wait_exit(self.children["learner"], time.monotonic() + learner_grace_s)
+        self.tick()
+
+    def _wait_exit(self, child: Child, deadline: float) -> None:
+        while child.alive() and time.monotonic() < deadline:
+            self.tick()
+            time.sleep(0.1)
+
+    def summary(self, reason: str, interrupted: bool) -> dict[str, Any]:
+        """The run's outcome: why it stopped, the learner's last status (at the budget its final one, sent once
+        every role had drained), the train phase's wall time until the last owed update and its env steps/s,
+        each component's achieved update ratio (:func:`~services.run.runio.achieved_ratios`, over its
+        configured one, from the final checkpoints; None without a checkpoint, and for flat-sac, which it does
+        not cover) and the restarts."""
+        ratios = None
+        if self.cfg.algo != "flat":
+            try:
+                ratios = achieved_ratios(self.run_dir, self.cfg)
+            except (OSError, CheckpointError, KeyError, ValueError):
+                ratios = None
+        return {"reason": reason, "interrupted": interrupted, "wall_s": time.monotonic() - self.t_start,
+                **self.board.train_rate(), "ratios": ratios, "learner": self.board.statuses.get("learner/0", {}),
+                "restarts": {n: c.restarts for n, c in self.children.items() if c.restarts}}
+
+
+def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
+                resume: str | None = None, progress: bool = True, timeout_s: float | None = None,
+                stall_timeout_s: float | None = 900.0, fresh: bool = False, force: bool = False,
+                save_buffer: bool = False, auth_dir: Path | None = None) -> dict[str, Any]:
+    """Launch and supervise the cluster; returns :meth:`Supervisor.summary` (the learner's last status, the
+    achieved update ratios, the train phase's rate).
+
+    ``stall_timeout_s``: stop with reason ``stalled: …`` when the learner's phase, env steps, updates
+    and received steps have not changed for that long (None or 0: never). At the budget the learner and a
+    split run's low learner finish their owed updates and exit on their own before the rest is stopped."""
+    run_dir = Path(run_dir)
+    if not resume:
+        guard_fresh_start(run_dir, fresh)
+    write_config(run_dir, cfg)
+    record_start(run_dir, cfg, resume)
+    endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
+    children = cluster_children(cfg, run_dir, endpoint, n_actors, resume, force, save_buffer, auth_dir)
+    cluster = start_children(children, endpoint, run_dir, cfg.run)
     if auth_dir is not None:
         os.environ[CONFIG_ENV] = str((Path(auth_dir) / "monitor.json5").resolve())  # the supervisor only reads
     tx = ZenohTransport(cfg.run, endpoint)
-    status_sub = tx.subscribe("status/**", maxsize=4096)
-    statuses: dict[str, dict[str, Any]] = {}
-    interrupted, reason = False, "budget"
+    board = StatusBoard(tx.subscribe("status/**", maxsize=4096), split="lowlearner" in children)
+    interrupted = False
 
     def on_sigterm(_s: int, _f: Any) -> None:
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
-    t_start = time.monotonic()
-    watch = ProgressWatch(stall_timeout_s)
     console = Console(stderr=True)
+    sup = Supervisor(cfg, run_dir, children, cluster, board)
     try:
         with Live(console=console, refresh_per_second=2, transient=False) as live:
-            while True:
-                for msg in status_sub.poll():
-                    try:
-                        name = msg.key.split("/", 1)[1]
-                        if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
-                            st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
-                        else:
-                            st = wire.loads_bounded(msg.payload, "status")
-                        if isinstance(st, dict):
-                            statuses[name] = st
-                    except Exception:  # noqa: BLE001, S112 - no status message may stop the supervisor (issue 10)
-                        continue
-                if progress:
-                    try:
-                        live.update(_status_table(statuses, children, cfg, t_start))
-                    except Exception:  # noqa: BLE001 - odd values in a status never stop the supervisor
-                        statuses = {k: v for k, v in statuses.items() if k == "learner/0"}
-                lrn = statuses.get("learner/0", {})
-                if lrn.get("phase") == "done" or lrn.get("stop"):
-                    reason = "budget"
-                    break
-                learner = children["learner"]
-                if not learner.alive():
-                    code = learner.proc.returncode if learner.proc else None
-                    if not learner.may_restart(MAX_LEARNER_RESTARTS) or code == 2:  # 2: a checkpoint it cannot use
-                        reason = f"learner exited with code {code}; see {learner.log} and logs/learner-0.log"
-                        break
-                    # issue 10: a dead learner comes back from its newest valid checkpoint; the actors see
-                    # its new boot id and restart their in-flight count
-                    learner.exit_codes.append(code if code is not None else -1)
-                    if any((run_dir / "checkpoints").glob("ckpt-*")) and "--resume" not in learner.argv:
-                        learner.argv += ["--resume", "latest"]
-                    learner.restart()
-                    cluster["pids"]["learner"] = learner.proc.pid if learner.proc else None
-                    write_cluster_file(run_dir, cluster)
-                router_child = children["router"]
-                if not router_child.alive() and router_child.proc is not None:  # issue 10: supervise it too
-                    router_child.exit_codes.append(router_child.proc.returncode)
-                    if not router_child.may_restart(MAX_ACTOR_RESTARTS):
-                        reason = (f"router exited {MAX_ACTOR_RESTARTS + 1} times in {RESTART_WINDOW_S:.0f} s; see "
-                                  f"{router_child.log}")
-                        break
-                    router_child.restart()  # same endpoint: clients reconnect by themselves
-                    cluster["pids"]["router"] = router_child.proc.pid if router_child.proc else None
-                    write_cluster_file(run_dir, cluster)
-                for name, child in children.items():
-                    if name.startswith("actor-") or name in ("evaluator", "planner", "lowlearner"):
-                        if not child.alive() and child.proc is not None:
-                            child.exit_codes.append(child.proc.returncode)
-                            if child.may_restart(MAX_ACTOR_RESTARTS):
-                                child.restart()
-                                cluster["pids"][name] = child.proc.pid
-                                write_cluster_file(run_dir, cluster)
-                if timeout_s is not None and time.monotonic() - t_start > timeout_s:
-                    reason = "timeout"
-                    break
-                if watch.stalled(lrn):
-                    reason = watch.describe(lrn)
-                    break
-                time.sleep(0.25)
+            sup.live = live if progress else None
+            reason = sup.supervise(timeout_s, stall_timeout_s)
+            if reason == "budget":
+                sup.drain()
     except KeyboardInterrupt:
         interrupted, reason = True, "interrupted"
     finally:
         signal.signal(signal.SIGTERM, previous)
-        if reason == "budget" and "lowlearner" in children:  # it pays its owed updates, then exits by itself
-            _wait_exit(children["lowlearner"], time.monotonic() + LOW_DRAIN_S + 30.0)
         stop_children(children)
         tx.close(timeout=3.0)
     if not reason.startswith(("learner exited", "stalled")):
         console.print(f"[green]cluster stopped ({reason})[/green]")
     else:
         console.print(f"[red]run stopped: {reason}[/red]")
-    out = {"reason": reason, "interrupted": interrupted, "wall_s": time.monotonic() - t_start,
-           "learner": statuses.get("learner/0", {}),
-           "restarts": {n: c.restarts for n, c in children.items() if c.restarts}}
-    return out
+    return sup.summary(reason, interrupted)
 
 
 def stop_children(children: dict[str, Child], grace_s: float = 10.0) -> None:
@@ -334,12 +440,6 @@ def stop_children(children: dict[str, Child], grace_s: float = 10.0) -> None:
         _wait(children[name], deadline)
     _signal(children["router"], signal.SIGTERM)
     _wait(children["router"], time.monotonic() + 3.0)
-
-
-def _wait_exit(child: Child, deadline: float) -> None:
-    """Wait until ``child`` has exited on its own or ``deadline`` passes (then `stop_children` signals it)."""
-    while child.alive() and time.monotonic() < deadline:
-        time.sleep(0.1)
 
 
 def _signal(child: Child, sig: int) -> None:
