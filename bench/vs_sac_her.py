@@ -5,35 +5,32 @@
     .venv/bin/python bench/vs_sac_her.py report --env PointMaze_UMaze-v3 --lesc DIR [DIR ...] \\
         --sac-her DIR [DIR ...] --out bench/results/vs_sac_her_PointMaze_UMaze-v3
 
-``train`` runs SB3's ``SAC("MultiInputPolicy")`` with ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``;
-every other setting SB3's default, except ``learning_starts``, which defaults to the id's T: HER cannot sample
-before one episode has ended, and SB3's 100 would stop with that error) on gymnasium-robotics' env itself,
-``gymnasium.make(<id>, continuing_task=False)``: its observation, its sparse 0/1 reward, episodes terminated on
-success, truncated at the id's registered T. ``report`` draws both systems on one figure.
+``train``: SB3 ``SAC("MultiInputPolicy")`` + ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``; all else
+SB3's defaults but ``learning_starts`` = the id's T, since HER cannot sample before an episode has ended) on
+gymnasium-robotics' env itself, ``gymnasium.make(<id>, continuing_task=False)``: its observation, its sparse 0/1
+reward, episodes terminated on success and truncated at the registered T. ``report``: both systems on one figure.
 
-Fairness rules (the same task, the same evaluation, compared by env steps):
+Fairness rules: the same task, the same evaluation, comparison by env steps.
 
-- the task is lesc's (``lesc_core/envs/robotics.py``): start cell (1, 1) with gymnasium-robotics' ±0.25·cell
-  start noise, the goal at the exact centre of the D4RL goal cell (its goal noise overridden), success distance
-  0.45 (gymnasium-robotics' own), T = the registered ``max_episode_steps``. A reset with seed s starts where
-  lesc's adapter starts with seed s (the same reset options drawn from the same streams). The Ant's contact
-  forces stay out of the observation (qpos ⊕ qvel, as lesc's Ant sees it) unless ``--contact-forces``;
-- the evaluation is lesc's (``Actor.evaluate``): every ``--eval-every`` env steps (10k Point, 25k Ant) and at
-  the budget, ``--eval-episodes`` deterministic episodes on a separate env that ends at success, episode j
-  reset with seed ``seed + eval.seed_offset + j`` (lesc's default offset), success = goal reached within T;
-- curves are compared by env steps; wall-clock and CPU-seconds per env step (process time, all threads,
-  evaluation included; ``--threads`` torch threads, lesc's default 1) are reported beside them.
+- Task = lesc's (``lesc_core/envs/robotics.py``): start cell (1, 1) with gymnasium-robotics' ±0.25·cell noise, the
+  goal at the exact D4RL goal-cell centre (its goal noise overridden), success within 0.45 (gymnasium-robotics'
+  own), T = the registered ``max_episode_steps``. A reset with seed s starts where lesc's adapter starts with seed s.
+  The Ant's contact forces stay out of its observation (qpos ⊕ qvel, as lesc's Ant) unless ``--contact-forces``.
+- Evaluation = lesc's (``Actor.evaluate``): every ``--eval-every`` env steps (10k Point, 25k Ant) and at the budget,
+  ``--eval-episodes`` deterministic episodes on a separate env that ends at success, episode j reset with seed
+  ``seed + eval.seed_offset + j`` (lesc's default offset); success = the goal reached within T.
+- Curves are compared by env steps; wall-clock and CPU-seconds per env step (process time of all threads,
+  evaluations included; ``--threads`` torch threads, 1 as lesc's default) are reported beside them.
 
-Each evaluation is a line of ``DIR/metrics.jsonl`` (``role: evaluator``, ``eval: report``, ``env_steps``,
-``eval_success_rate``, ``eval_steps_mean``, ``eval_final_dist``, ``time``, ``wall_s``, ``cpu_s``); the budget
-ends with ``{"event": "done"}``. ``--no-progress`` drops the progress bar; a line per evaluation is printed
-either way. Checkpoints (``DIR/checkpoints/ckpt-*``, every ``--checkpoint-every-s``, at SIGTERM/SIGINT after the
-current step, and at the end; ``latest.json`` names the newest) hold no pickle: tensors in safetensors,
-optimiser state flattened into named tensors plus JSON, the replay buffer's filled rows in ``numpy.savez``,
-counters and random-stream states in JSON. ``train`` on a DIR with a checkpoint resumes from it (a larger
-``--steps`` continues a finished run). A resume does not repeat the uninterrupted run exactly: weights,
-optimisers, buffer, counters and the torch / numpy / python / action-space / env streams continue, but the
-episode in progress is cut (marked a timeout, as SB3's ``truncate_last_trajectory``) and a new one starts.
+``DIR/metrics.jsonl`` gets one line per evaluation (``role: evaluator``, ``eval: report``, ``env_steps``,
+``eval_success_rate``, ``eval_steps_mean``, ``eval_final_dist``, ``time``, ``wall_s``, ``cpu_s``) and ``{"event":
+"done"}`` at the budget; a line per evaluation is printed, the progress bar unless ``--no-progress``. Checkpoints
+(``DIR/checkpoints/ckpt-*``, named by ``latest.json``; every ``--checkpoint-every-s``, at SIGTERM/SIGINT after the
+current step, at the end) hold no pickle: tensors in safetensors, optimiser state as named tensors plus JSON, the
+buffer's filled rows in ``numpy.savez``, counters and random-stream states in JSON. ``train`` on a DIR with a
+checkpoint resumes it (a larger ``--steps`` continues a finished run). Not exactly as the uninterrupted run: weights,
+optimisers, buffer, counters and the torch / numpy / python / action-space / env streams continue, but the episode
+in progress is cut (a timeout, as SB3's ``truncate_last_trajectory`` marks it) and a new one starts.
 """
 
 from __future__ import annotations
@@ -135,10 +132,8 @@ def build_model(a: argparse.Namespace) -> SAC:
 
 # ------------------------------------------------------------------------------------------- checkpoints
 def _optimizers(model: SAC) -> dict[str, torch.optim.Optimizer]:
-    out = {"actor": model.actor.optimizer, "critic": model.critic.optimizer}
-    if model.ent_coef_optimizer is not None:
-        out["ent_coef"] = model.ent_coef_optimizer
-    return out
+    opts = {"actor": model.actor.optimizer, "critic": model.critic.optimizer, "ent_coef": model.ent_coef_optimizer}
+    return {k: v for k, v in opts.items() if v is not None}  # no ent_coef optimiser with a fixed ent_coef
 
 
 def _flatten_optimizer(name: str, sd: dict[str, Any], tensors: dict[str, torch.Tensor]) -> dict[str, Any]:
@@ -397,21 +392,21 @@ def lesc_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
     curve, cfg = EvalCurve.from_run(run_dir), read_run_config(run_dir)
     if curve.env != env:
         raise SystemExit(f"{run_dir} is a run on {curve.env}, not {env}")
-    starts = read_starts(run_dir)
-    return curve, {"dir": str(run_dir), "seed": cfg.seed, "preset": cfg.preset,
-                   "machine": starts[-1]["machine"] if starts else None, **_clock_of(read_metrics(run_dir /
-                                                                                               "metrics.jsonl"))}
+    starts, rows = read_starts(run_dir), read_metrics(run_dir / "metrics.jsonl")
+    machine = starts[-1]["machine"] if starts else None
+    return curve, {"dir": str(run_dir), "seed": cfg.seed, "preset": cfg.preset, "machine": machine, **_clock_of(rows)}
 
 
 def report(a: argparse.Namespace) -> dict[str, Any]:
     out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     systems = {"lesc": [lesc_curve(Path(d), a.env) for d in a.lesc],
                SYSTEM: [sac_her_curve(Path(d), a.env) for d in a.sac_her]}
     curves = [c for runs in systems.values() for c, _ in runs]
     labels = [name for name, runs in systems.items() for _ in runs]
-    plot_curves(curves, out.with_suffix(".png"), labels=labels)
+    plot_curves(curves, Path(f"{out}.png"), labels=labels)
     rows, _info = curve_rows(curves, labels)
-    with out.with_suffix(".csv").open("w") as f:
+    with Path(f"{out}.csv").open("w") as f:
         f.write("env,system,env_steps,mean,ci_low,ci_high,n_runs\n")
         f.writelines(f"{r['env']},{r['preset']},{r['env_steps']},{r['mean']:.6g},{r['ci_low']:.6g},"
                      f"{r['ci_high']:.6g},{r['n_runs']}\n" for r in rows)
@@ -423,7 +418,7 @@ def report(a: argparse.Namespace) -> dict[str, Any]:
             "n_runs": len(runs), "first_step_mean_ge_0.8": hit[0] if hit else None,
             "runs": [{**rec, "evals": [[int(s), float(v)] for s, v in zip(c.steps, c.success, strict=True)]}
                      for c, rec in runs]}
-    out.with_suffix(".json").write_text(json.dumps(summary, indent=1))
+    Path(f"{out}.json").write_text(json.dumps(summary, indent=1))
     console.print(f"wrote {out}.png, .csv, .json")
     return summary
 

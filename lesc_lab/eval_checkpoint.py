@@ -22,42 +22,16 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
 import torch
 
-from lesc_core.config import RunConfig
-from lesc_core.roles.actor import Actor
-from lesc_core.roles.learner import Learner
-from lesc_core.wire.transport import InMemoryTransport
-from services.run.checkpoints import load_checkpoint, saved_config
+from services.run import restore
+from services.run.checkpoints import load_checkpoint
+from services.run.restore import PREFIX, learner_from_checkpoint  # noqa: F401 - the probes' entry point
 
-SWAP_PREFIXES = {"phi": "phi/phi_committed.", "high": "high/actor.", "low": "low/actor."}
+SWAP_PREFIXES = {"phi": PREFIX["phi_committed"], "high": PREFIX["high_actor"], "low": PREFIX["low_actor"]}
 """What each ``--swap`` part takes from the other checkpoint: the tensors the actor bundle packs."""
 PHI_COMMITTED = SWAP_PREFIXES["phi"]
-
-
-Decision = tuple[int, int, list[float], list[float]]  # (episode, t, xy, a_h)
-
-
-def learner_from_checkpoint(ckpt: Path, with_buffer: bool = False, swapped: dict[str, torch.Tensor] | None = None,
-                            tx: InMemoryTransport | None = None) -> tuple[RunConfig, Learner, dict[str, Any]]:
-    """The run's learner restored from ``ckpt`` in this process (serial, in-memory transport): its config,
-    the learner and the checkpoint's state; ``swapped`` tensors replace the checkpoint's before loading and
-    ``with_buffer`` also loads ``buffer.npz`` (the planner pool and the replay)."""
-    saved = saved_config(ckpt)
-    if saved is None:
-        raise SystemExit(f"{ckpt} has no config.json (written before configs were saved)")
-    if with_buffer and not (ckpt / "buffer.npz").exists():
-        raise SystemExit(f"{ckpt} has no buffer.npz (run with --save-buffer)")
-    cfg = RunConfig.model_validate(saved)
-    tensors, state = load_checkpoint(ckpt)
-    tensors.update(swapped or {})
-    learner = Learner(cfg, tx or InMemoryTransport(), serial=True)
-    if with_buffer:
-        learner.replay.load_npz(str(ckpt / "buffer.npz"))
-    learner.load_state_dict(tensors, state, with_buffer=with_buffer)
-    return cfg, learner, state
 
 
 def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
@@ -78,29 +52,12 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
             if not taken:
                 raise SystemExit(f"{phi_from} holds no {part} tensors ({SWAP_PREFIXES[part]}*)")
             swapped.update(taken)
-    tx = InMemoryTransport()
-    cfg, learner, state = learner_from_checkpoint(ckpt, swapped=swapped, tx=tx)
-    torch.set_num_threads(cfg.torch_threads)
-    blob = learner.pack_bundle("actor")
-    if blob is None:
-        raise SystemExit(f"{ckpt}: the learner has no actor bundle to evaluate (phase {learner.phase})")
-    tx.publish("weights/actor", blob)
-    evaluator = Actor(cfg, tx, "evaluator-0", 99)
-    decisions: list[Decision] = []
-
-    def record(j: int, t: int, xy: object, a_h: object) -> None:
-        if j < trace:
-            decisions.append((j, t, [round(float(v), 2) for v in xy], [round(float(v), 2) for v in a_h]))
-
-    try:
-        result = evaluator.evaluate(episodes, learner.env_steps, on_decision=record if trace else None,
-                                    sample=sample)
-    finally:
-        evaluator.close()
+    cfg, learner, result, decisions = restore.evaluate_checkpoint(ckpt, episodes, trace, sample, swapped)
     return {
         "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
         "swapped": [] if phi_from is None else list(swap), "sampled": list(sample),
-        "phi_version": (other_state if phi_from is not None and "phi" in swap else state)["versions"].get("phi"),
+        "phi_version": other_state["versions"].get("phi") if phi_from is not None and "phi" in swap
+        else learner.versions.get("phi"),
         "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
         "steps_mean": sum(result.steps) / len(result.steps),
         "final_dist_mean": sum(result.final_dist) / len(result.final_dist),

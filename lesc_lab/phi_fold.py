@@ -25,7 +25,8 @@ from safetensors.torch import load_file
 from lesc_core.agent.components import PhiLearner
 from lesc_core.agent.replay import KINDS, Episode, EpisodeReplay
 from lesc_core.config import RunConfig
-from lesc_lab.phi_scale import checkpoint_phi, fold_measures, stored_states
+from lesc_lab.phi_scale import fold_measures, stored_states
+from services.run.restore import phi_from_checkpoint
 from services.run.runio import find_checkpoint, load_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,7 +73,7 @@ def main() -> None:
     spread = cfg.phi.spread if args.spread is None else args.spread
     xy_floor = cfg.phi.xy_floor if args.xy_floor is None else args.xy_floor
 
-    own = checkpoint_phi(load_file(str(ckpt / "model.safetensors")), buf["obs"].shape[-1], cfg)
+    own = phi_from_checkpoint(load_file(str(ckpt / "model.safetensors")), buf["obs"].shape[-1], cfg)
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
                               "round0_steps": steps, "spread": spread, "xy_floor": xy_floor,
                               "checkpoint_phi": measure(own), "round0": {}}

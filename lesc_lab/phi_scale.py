@@ -32,9 +32,9 @@ import numpy as np
 import torch
 from safetensors.torch import load_file
 
-from lesc_core.agent.networks import mlp
 from lesc_core.config import RunConfig
 from lesc_core.envs import geometry_of
+from services.run.restore import phi_from_checkpoint
 from services.run.runio import find_checkpoint, load_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,16 +69,6 @@ def linear_fits(xy: np.ndarray, phi: np.ndarray, env: str, min_states: int = 500
         print(f"cell ({cx:5.1f}, {cy:5.1f}): n {row['n']:6d}, R² {row['r2']:.3f}, singular values "
               f"{row['singular_values']}, rotation {row['rotation_deg']:6.1f}°")
     return out
-
-
-def checkpoint_phi(tensors: dict[str, torch.Tensor], obs_dim: int, cfg: RunConfig) -> torch.nn.Module:
-    """The committed φ network (obs_dim → hidden → 2) of a checkpoint's tensors."""
-    sd = {k.removeprefix("phi/phi."): v for k, v in tensors.items()
-          if k.startswith("phi/phi.") and k.rsplit(".", 1)[-1] in ("weight", "bias")}
-    hidden = [sd[f"{i}.weight"].shape[0] for i in range(0, 2 * len(cfg.phi.hidden), 2)]
-    net = mlp([obs_dim, *hidden, 2])
-    net.load_state_dict(sd)
-    return net
 
 
 def stored_states(obs: np.ndarray, xy: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +119,7 @@ def main() -> None:
     tensors = load_file(str(ckpt / "model.safetensors"))
     buf = np.load(ckpt / "buffer.npz")
     obs, xy = buf["obs"], buf["xy"]  # (slots, T + 1, D), (slots, T + 1, 2)
-    net = checkpoint_phi(tensors, obs.shape[-1], cfg)
+    net = phi_from_checkpoint(tensors, obs.shape[-1], cfg)
     rng = np.random.default_rng(0)
     c = cfg.task.c
     out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,

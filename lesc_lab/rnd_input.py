@@ -47,9 +47,9 @@ from lesc_core.agent.components import RNDLearner
 from lesc_core.agent.replay import EpisodeReplay
 from lesc_core.envs import GeodesicField, geometry_of
 from lesc_core.planning.measures import discounted_novelty
-from lesc_lab.eval_checkpoint import learner_from_checkpoint
 from services.run.checkpoints import find_checkpoint
 from services.run.provenance import machine_info
+from services.run.restore import learner_from_checkpoint
 from services.run.runio import read_run_config
 
 BANDS_M = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 100.0))

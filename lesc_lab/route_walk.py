@@ -36,7 +36,7 @@ from lesc_core.envs import GeodesicField, geometry_of, make_env
 from lesc_core.roles.actor import Actor
 from lesc_core.roles.learner import Learner
 from lesc_core.wire.transport import InMemoryTransport
-from lesc_lab.eval_checkpoint import learner_from_checkpoint
+from services.run.restore import learner_from_checkpoint
 
 
 class PhiAtPoint:

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.console import Console
 
@@ -160,6 +161,47 @@ def measures(
 
     plot_measures(run_dir, output, checkpoint=checkpoint, seed=seed, state_xy=state_xy)
     console.print(f"wrote {output}")
+
+
+@app.command("eval")
+def eval_(
+    checkpoint: Annotated[Path, typer.Argument(help="A run directory (its newest valid checkpoint) or a checkpoint "
+                                                    "directory (RUN/checkpoints/ckpt-…).", exists=True)],
+    episodes: Annotated[int, typer.Option("--episodes", min=1, help="Evaluation episodes.")] = 50,
+    trace: Annotated[int, typer.Option("--trace", min=0, metavar="K",
+                                       help="Also print every high-level decision of the first K episodes.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object instead of the table.")] = False,
+) -> None:
+    """Evaluate a trained agent as the run's evaluator does: the same start, goal and episode seeds, deterministic
+    π_h and π_l, episodes that end at success. Prints the success rate, steps and final distance to the goal."""
+    from rich.table import Table
+
+    from services.run.checkpoints import CheckpointError, find_checkpoint
+    from services.run.restore import evaluate_checkpoint
+
+    try:
+        ckpt = checkpoint if (checkpoint / "state.json").is_file() else find_checkpoint(checkpoint, "latest")
+    except (CheckpointError, FileNotFoundError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    cfg, learner, result, decisions = evaluate_checkpoint(ckpt, episodes, trace=trace)
+    out = {"checkpoint": str(ckpt), "env": cfg.env, "preset": cfg.preset, "env_steps": learner.env_steps,
+           "episodes": episodes, "success_rate": result.success_rate,
+           "steps_mean": float(np.mean(result.steps)), "final_dist_mean": float(np.mean(result.final_dist)),
+           "steps": result.steps, "final_dist": [round(d, 3) for d in result.final_dist]}
+    if as_json:
+        console.print_json(json.dumps({**out, "decisions": decisions} if trace else out))
+        return
+    table = Table(title=f"{cfg.env} {cfg.preset} at {learner.env_steps:,} env steps ({ckpt.name})")
+    for col in ("episodes", "success rate", "steps (mean)", "final distance (mean, m)"):
+        table.add_column(col, justify="right")
+    table.add_row(str(episodes), f"{result.success_rate:.2f}", f"{out['steps_mean']:.1f}",
+                  f"{out['final_dist_mean']:.2f}")
+    console.print(table)
+    for j in range(trace):
+        steps = [d for d in decisions if d[0] == j]
+        console.print(f"episode {j}: " + " ".join(f"t{t} ({x:.1f},{y:.1f}) a_h({a:.1f},{b:.1f})"
+                                                  for _, t, (x, y), (a, b) in steps))
 
 
 ConnectOpt = Annotated[str, typer.Option("--connect", help="Router endpoint, e.g. tcp/127.0.0.1:7447.")]

@@ -74,3 +74,27 @@ def test_sample_draws_the_named_levels_from_their_policies(tmp_path: Path) -> No
     assert low["decisions"][0][3] == base["decisions"][0][3] and low["decisions"][1][2] != base["decisions"][1][2]
     with pytest.raises(ValueError, match="sample takes"):
         evaluate_checkpoint(ckpt, episodes=1, sample=("critic",))
+
+
+def test_lesc_eval_repeats_the_runs_final_evaluation(tmp_path: Path) -> None:
+    """`lesc eval RUN` (the command a user looks for after training) on the final checkpoint: the run's own last
+    reported evaluation, episode for episode; a missing checkpoint is a clear error, not a traceback."""
+    import json
+    import subprocess
+    import sys
+
+    train(tmp_path / "run", make_cfg(steps=400, extra=["eval.episodes=3"]))
+    last = [r for r in read_metrics(tmp_path / "run" / "metrics.jsonl") if r.get("eval") == "report"][-1]
+    out = subprocess.run([sys.executable, "-m", "services.cli", "eval", str(tmp_path / "run"), "--episodes", "3",
+                          "--json", "--trace", "1"], capture_output=True, text=True, timeout=300, check=True)
+    row = json.loads(out.stdout)
+    assert row["env_steps"] == 400 and row["episodes"] == 3 and row["decisions"]
+    assert row["success_rate"] == last["eval_success_rate"]
+    assert row["final_dist_mean"] == pytest.approx(last["eval_final_dist"], abs=1e-3)
+    table = subprocess.run([sys.executable, "-m", "services.cli", "eval", str(tmp_path / "run"), "--episodes", "3"],
+                           capture_output=True, text=True, timeout=300, check=True).stdout
+    assert "success rate" in table and f"{last['eval_success_rate']:.2f}" in table
+    (tmp_path / "empty").mkdir()
+    bad = subprocess.run([sys.executable, "-m", "services.cli", "eval", str(tmp_path / "empty")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr + bad.stdout

@@ -147,3 +147,61 @@ def test_fixed_mode_needs_alpha():
         plan(corridor_pool(10.0), alpha_mode="fixed")
     with pytest.raises(ValueError):
         plan(corridor_pool(10.0), alpha_mode="fixed", fixed_alpha=1.5)
+
+
+# Decisions of the planner as it was before plan_subgoal took (query, pool, settings): the same draws, the same
+# floats, bit for bit. ``cands``: sha256 (first 16 hex digits) of the candidates' indices (int64), Eq. 8 scores
+# and prospects (float64); ``next_draw``: the generator's next integer, so the draws a decision takes are pinned.
+REGRESSION = {
+    "state": dict(
+        seed=3, kw={},
+        landmarks=[356, 186, 61, 138, 342, 237, 231, 247, 207, 119, 387, 147, 364, 48, 81, 309, 259, 272, 79, 303],
+        path=[119, 147, -1], l_sel=[45.59289630437489, -0.0301809636031114], v_sel=-15.092926480480093,
+        alpha=0.39718227580210774, subgoal=[45.80795604861192, 0.7368896665157025],
+        chosen=(-0.7966480058232567, 0.8259834276770187, 0.976573709809307, 0.8436365505222283, 0.9237734263449979,
+                307),
+        n_candidates=81, cands=("fb6df1a0ccd33e69", "71a370f92fe075e1", "e5ec8e1ec155d913"), next_draw=1263563385,
+    ),
+    "fixed_farthest": dict(
+        seed=4, kw={"alpha_mode": "fixed", "fixed_alpha": 0.5, "l_sel_rule": "farthest_reachable"},
+        landmarks=[350, 186, 97, 323, 396, 119, 321, 183, 25, 125, 374, 83, 328, 221, 74, 139, 147, 50, 7, 102],
+        path=[119, 147, -1], l_sel=[45.59289630437489, -0.0301809636031114], v_sel=-15.092926480480093,
+        alpha=0.5, subgoal=[45.10388861713912, 0.05988122629336878],
+        chosen=(-0.4972320547034613, 0.856691807280719, 1.0, 0.8644853279082183, 0.9322426639541092, 232),
+        n_candidates=78, cands=("12dd072f2d1cea64", "aa00d02c66690bbc", "c1695d2cde40f0cb"), next_draw=3160700736,
+    ),
+    "ring": dict(
+        seed=5, kw={"r_g": 5.0, "r_min": 2.0},
+        landmarks=[146, 169, 40, 93, 396, 397, 222, 98, 99, 72, 311, 257, 158, 167, 223, 304, 147, 269, 41, 206],
+        path=[206, 147, -1], l_sel=[60.1823447758565, -0.3047916492888445], v_sel=-29.683909603391058,
+        alpha=0.781155515878712, subgoal=[32.97317164990922, 0.2275571178988356],
+        chosen=(-27.214380342159142, 0.9712340798009209, 0.7870643694162562, 1.0, 0.9534002117738595, 12),
+        n_candidates=11, cands=("8bd5bad3660a9a19", "551efeda559a01f4", "bd081b7112cb629f"), next_draw=814990120,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(REGRESSION))
+def test_decision_is_bit_identical_to_the_recorded_one(name):
+    import hashlib
+
+    def digest(a):
+        return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()[:16]
+
+    want = REGRESSION[name]
+    obs, phi, novelty = corridor_pool(100.0, seed=1)
+    state = np.array([30.5, 0.0])
+    query = PlanQuery(obs=np.array([*state, 1.0]), phi=state, goal_phi=np.array([100.0, 0.0]), want_candidates=True)
+    settings = PlanSettings(tau=TAU, n_cov=20, n_draw=200, n_candidates=200, **want["kw"])
+    rng = np.random.default_rng(want["seed"])
+    d = plan_subgoal(rng, query, PlanPool(obs=obs, phi=phi, novelty=novelty), settings, AnalyticV())
+    assert d.landmark_index.tolist() == want["landmarks"] and [n.index for n in d.path] == want["path"]
+    assert d.l_sel.tolist() == want["l_sel"] and d.v_sel == want["v_sel"] and d.alpha == want["alpha"]
+    assert d.subgoal.tolist() == want["subgoal"]
+    c = d.chosen
+    assert (c.P, c.N, c.P_norm, c.N_norm, c.score, c.index) == want["chosen"]
+    cs = d.candidates
+    assert d.n_candidates == want["n_candidates"]
+    assert (cs.index.dtype, cs.score.dtype, cs.P.dtype) == (np.int64, np.float64, np.float64)
+    assert (digest(cs.index), digest(cs.score), digest(cs.P)) == want["cands"]
+    assert int(rng.integers(2**32)) == want["next_draw"]

@@ -84,7 +84,13 @@ def test_curves_interval_and_union_grid(runs: dict[str, Path], tmp_path: Path,
     assert float(rows[0]["ci_low"]) == pytest.approx(0.3 - half)
     assert float(rows[0]["ci_high"]) == pytest.approx(0.3 + half)
     figures: list = []
-    monkeypatch.setattr(plots.plt, "close", figures.append)  # keep the figure to read its legend
+    savefig = plots.Figure.savefig
+
+    def keep(fig: plots.Figure, *args: object, **kwargs: object) -> None:  # keep the figure to read its legend
+        figures.append(fig)
+        savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(plots.Figure, "savefig", keep)
     plot_curves([a, b, c], tmp_path / "abc.png", csv=tmp_path / "abc.csv")
     legend = figures[0].axes[0].get_legend()
     assert [t.get_text() for t in legend.get_texts()] == ["lesc (n=2–3)"]  # n differs by step: its range

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lesc_core.envs import geometry_of
-from lesc_core.planning.planner_core import plan_subgoal
+from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
 from lesc_core.planning.reach import ReachIndex, cell_codes, episode_pairs, steps_for_tau
 from lesc_lab.plan_probe import inside_walls_m
 
@@ -86,6 +86,16 @@ def u_route_episodes(step: float = 0.0625, length: int = 96) -> list[np.ndarray]
     return [route[i:i + length] for i in range(0, len(route) - length // 2, length // 2)]
 
 
+def plan_on(pool_xy: np.ndarray, state: np.ndarray, goal: np.ndarray, value_fn: object, reach: ReachIndex | None,
+            *, want_candidates: bool = False, count_reach_cut: bool = False, **settings: object) -> SubgoalDecision:
+    """One decision on a pool whose φ is its xy (novelty 0), with the places R22 needs; ``settings``:
+    :class:`PlanSettings` fields besides τ."""
+    query = PlanQuery(obs=state, phi=state, goal_phi=goal, xy=state, goal_xy=goal, want_candidates=want_candidates,
+                      count_reach_cut=count_reach_cut)
+    pool = PlanPool(obs=pool_xy, phi=pool_xy, novelty=np.zeros(len(pool_xy)), xy=pool_xy, reach=reach)
+    return plan_subgoal(np.random.default_rng(0), query, pool, PlanSettings(tau=TAU, **settings), value_fn)
+
+
 def u_route_pool() -> tuple[np.ndarray, ReachIndex]:
     """The U-route episodes as one pool, (P, 2) xy (also used as φ), and R22's index of them (K = k(τ))."""
     episodes = u_route_episodes()
@@ -102,9 +112,8 @@ def test_a_wall_blind_value_plans_through_the_wall_unless_edges_were_travelled(w
     geometry = geometry_of("lesc/AntMaze-v0")
     pool_xy, index = u_route_pool()
     state, goal = np.array([2.0, 0.0]), np.array([0.0, 8.0])
-    d = plan_subgoal(np.random.default_rng(0), state, goal, pool_xy, pool_xy, np.zeros(len(pool_xy)), state,
-                     WallBlindV(), TAU, n_draw=len(pool_xy), n_cov=40, r_g=20.0, reach=index if with_reach else None,
-                     pool_xy=pool_xy, state_xy=state, goal_xy=goal, count_reach_cut=True)
+    d = plan_on(pool_xy, state, goal, WallBlindV(), index if with_reach else None, n_draw=len(pool_xy), n_cov=40,
+                r_g=20.0, count_reach_cut=True)
     assert d.path_found
     polyline = np.array([state] + [pool_xy[n.index] if n.index >= 0 else goal for n in d.path])
     worst = inside_walls_m(geometry, polyline).max()
@@ -117,8 +126,9 @@ def test_a_wall_blind_value_plans_through_the_wall_unless_edges_were_travelled(w
 def test_plan_subgoal_needs_the_places_with_reach() -> None:
     xy = np.zeros((4, 2))
     with pytest.raises(ValueError, match="reach needs"):
-        plan_subgoal(np.random.default_rng(0), xy[0], xy[0], xy, xy, np.zeros(4), xy[0], WallBlindV(), TAU,
-                     n_cov=2, reach=ReachIndex(1.0, 10))
+        plan_subgoal(np.random.default_rng(0), PlanQuery(obs=xy[0], phi=xy[0], goal_phi=xy[0]),
+                     PlanPool(obs=xy, phi=xy, novelty=np.zeros(4), reach=ReachIndex(1.0, 10)),
+                     PlanSettings(tau=TAU, n_cov=2), WallBlindV())
 
 
 def test_the_planner_keeps_its_index_with_its_pool() -> None:
@@ -158,9 +168,8 @@ def test_candidates_behind_the_wall_are_dropped_with_reach_candidates() -> None:
     state, goal = np.array([2.0, 1.5]), np.array([0.0, 8.0])
     walled = {}
     for flag in (False, True):
-        d = plan_subgoal(np.random.default_rng(0), state, goal, pool_xy, pool_xy, np.zeros(len(pool_xy)), state,
-                         WallBlindV(), TAU, n_draw=len(pool_xy), n_cov=40, r_g=7.0, reach=index, pool_xy=pool_xy,
-                         state_xy=state, goal_xy=goal, reach_candidates=flag, want_candidates=True)
+        d = plan_on(pool_xy, state, goal, WallBlindV(), index, n_draw=len(pool_xy), n_cov=40, r_g=7.0,
+                    reach_candidates=flag, want_candidates=True)
         assert d.candidates is not None
         walled[flag] = [inside_walls_m(geometry, np.array([state, pool_xy[i]]))[0] for i in d.candidates.index]
     assert max(walled[False]) > 1.0 and max(walled[True]) < 0.5
@@ -187,10 +196,8 @@ def test_v_only_on_travelled_pairs_makes_the_same_decision() -> None:
             return WallBlindV()(states, goals, states_phi)
 
         state = np.array([2.0, 0.0])
-        decisions[count] = plan_subgoal(np.random.default_rng(0), state, np.array([0.0, 8.0]), pool_xy, pool_xy,
-                                        np.zeros(len(pool_xy)), state, v, TAU, n_draw=len(pool_xy), n_cov=40,
-                                        reach=index, pool_xy=pool_xy, state_xy=state, goal_xy=np.array([0.0, 8.0]),
-                                        count_reach_cut=count)
+        decisions[count] = plan_on(pool_xy, state, np.array([0.0, 8.0]), v, index, n_draw=len(pool_xy), n_cov=40,
+                                   count_reach_cut=count)
         rows[count] = sum(seen)
     a, b = decisions[False], decisions[True]
     assert [n.index for n in a.path] == [n.index for n in b.path] and a.path_found

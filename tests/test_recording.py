@@ -226,3 +226,63 @@ def test_summarise(tmp_path: Path) -> None:
     assert s["per_actor"]["1"]["episodes_with_steps"] == 2
     assert sum(s["sources"].values()) == 5 * STEPS
     other.close()
+
+
+def _recorded(episode: str, actor: str, steps: int, kind: str = "train", final: bool = True):
+    """A RecordedEpisode as ``load_episodes`` returns it: D = 6, A = 2, a decision every 10 steps."""
+    from services.recording.replaytools import RecordedEpisode
+
+    ep = RecordedEpisode(episode, actor, source=f"{actor}/{episode.split('-')[-2]}")
+    for t in range(steps):
+        ep.steps[t] = {"t": t, "kind": kind, "obs": [t, 0.0, 0.0, 0.0, 0.0, 1.0], "xy": [0.1 * t, 0.0],
+                       "action": [0.5, -0.5], "reward": -1.0, "success": False, "hl_action": [t // 10, 1.0],
+                       "hl_source": "policy", "goal": [0.0, 8.0], "weights_version": 3}
+    ep.final = {"obs": [steps, 0.0, 0.0, 0.0, 0.0, 1.0], "xy": [0.1 * steps, 0.0]} if final else None
+    return ep
+
+
+def test_publish_recordings_streams_each_recorded_actor_as_its_own_replay_actor(monkeypatch, capsys) -> None:
+    """``lesc replay --publish`` with a stand-in transport: one ``replay<k>`` per recorded (actor, boot) stream, its
+    own episode count and batch seq, 100-step batches with s_T on the last; an incomplete episode is reported."""
+    import uuid
+
+    from lesc_core.wire import messages as wire
+    from services.recording import replaytools
+    from services.transport import zenoh_transport
+
+    episodes = [_recorded("actor-0-b1-0", "actor-0", 150), _recorded("actor-1-b2-0", "actor-1", 50, "pretrain"),
+                _recorded("actor-0-b1-1", "actor-0", 100), _recorded("actor-0-b1-2", "actor-0", 20, final=False)]
+    sent: list[tuple[str, wire.BatchHeader, dict]] = []
+
+    class Transport:
+        def __init__(self, run: str, connect: str) -> None:
+            assert (run, connect) == ("r1", "tcp/127.0.0.1:1")
+
+        def has_subscribers(self, key: str) -> bool:
+            return True
+
+        def publish(self, key: str, payload: bytes) -> None:
+            sent.append((key, *wire.decode_batch(payload, 6, 2)))
+
+        def close(self, timeout: float, linger: float) -> None:
+            sent.append(("closed", None, {}))
+
+    monkeypatch.setattr(replaytools, "load_episodes", lambda files: (episodes, {"run": "r1", "env_id": "lesc/X"}))
+    monkeypatch.setattr(zenoh_transport, "ZenohTransport", Transport)
+    monkeypatch.setattr(uuid, "uuid4", lambda: uuid.UUID(int=0xB007 << 112))
+    assert replaytools.publish_recordings([], "tcp/127.0.0.1:1", max_batches_per_s=0.0) == 4
+    err = capsys.readouterr().err
+    assert "skipped 1 incomplete episode(s): 1 × no final state s_T (/lesc/final) (actor-0-b1-2)" in err
+    assert sent[-1][0] == "closed"
+    got = [(key, h.actor, h.boot, h.seq, h.episode, h.kind, h.t0, h.n, h.final, h.weights_version, h.env_id)
+           for key, h, _a in sent[:-1]]
+    assert got == [
+        ("transitions/replay0", "replay0", "b0070000", 0, "replay0-b0070000-0", "train", 0, 100, False, 3, "lesc/X"),
+        ("transitions/replay0", "replay0", "b0070000", 1, "replay0-b0070000-0", "train", 100, 50, True, 3, "lesc/X"),
+        ("transitions/replay1", "replay1", "b0070000", 0, "replay1-b0070000-0", "pretrain", 0, 50, True, 3, "lesc/X"),
+        ("transitions/replay0", "replay0", "b0070000", 2, "replay0-b0070000-1", "train", 0, 100, True, 3, "lesc/X"),
+    ]
+    first, last = sent[0][2], sent[1][2]
+    assert "final_obs" not in first and first["obs"][:, 0].tolist() == list(range(100))
+    assert first["hl_t0"].tolist()[:11] == [0] * 10 + [10]
+    assert last["final_obs"].tolist() == [[150.0, 0.0, 0.0, 0.0, 0.0, 1.0]] and last["obs"][0, 0] == 100.0

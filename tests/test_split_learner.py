@@ -8,11 +8,13 @@ rate limit and ships its π_l in the actor bundle. Across processes: ``lesc trai
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from lesc_core.roles.actor import Actor
@@ -22,6 +24,7 @@ from lesc_core.wire import messages as wire
 from lesc_core.wire.bundles import unpack
 from lesc_core.wire.transport import InMemoryTransport
 from services.run.cluster import free_port
+from services.run.runio import find_checkpoint, read_metrics
 from tests.test_roles import make_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,3 +145,33 @@ def test_lesc_train_places_the_learner_by_task(tmp_path: Path) -> None:
     named = tmp_path / "c.yaml"
     named.write_text("system:\n  learner_split: false\n")
     assert not split("lesc/AntMaze-v0", file=named)
+
+
+def test_the_summary_counts_the_low_updates_paid_after_the_budget(tmp_path: Path) -> None:
+    """issue 36: at the budget the low learner still owes up to ``utd.rate_slack`` updates and pays them before
+    it exits; the summary, the ``done`` event and the learner's final status carry its final count (they held the
+    count from before its drain), and the summary adds the achieved ratios and the train phase's honoured rate."""
+    sets = ["utd.profile=paper", "pretrain.episodes=4", "phi.round0_steps=500", "phi.steps_per_round=500",
+            "value.pretrain_steps=200", "value.catchup_steps=50", "plan.min_pool_episodes=2", "eval.every=100000"]
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/AntMaze-v0", "--preset", "lesc",
+            "--actors", "1", "--max-env-steps", "4000", "--seed", "0", "--router", f"tcp/127.0.0.1:{free_port()}",
+            "--run-dir", str(run_dir), "--no-progress", "--stall-timeout", "120", "--learner-split",
+            *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=500)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = json.loads(proc.stdout[proc.stdout.index("{"):])
+    lrn = out["learner"]
+    assert out["reason"] == "budget" and lrn["phase"] == "done" and lrn["idle_reason"] == "done"
+    stopped = re.findall(r"low learner stopping at (\d+) updates", (run_dir / "logs" / "lowlearner-0.log").read_text())
+    assert stopped, "the low learner logged no stop"
+    final = int(stopped[-1])
+    low_state = json.loads((find_checkpoint(run_dir / "low") / "state.json").read_text())
+    assert final == low_state["updates_low"] == int(lrn["updates"]["low"])
+    assert final == lrn["env_steps"] - lrn["train_start"] > 0  # utd.low = 1: every owed update paid
+    done = [r for r in read_metrics(run_dir / "metrics.jsonl") if r.get("event") == "done"]
+    assert len(done) == 1 and done[0]["updates_low"] == final
+    assert done[0]["updates"] == sum(lrn["updates"].values())
+    assert set(out["ratios"]) == {"low", "v", "rnd", "high"} and out["ratios"]["low"] == pytest.approx(1.0)
+    assert out["train_wall_s"] > 0
+    assert out["train_env_steps_per_s"] == pytest.approx((lrn["env_steps"] - lrn["train_start"]) / out["train_wall_s"])

@@ -122,13 +122,13 @@ def test_report(sac_run: Path, tmp_path: Path) -> None:
     shutil.copytree(sac_run, sac_b)  # a second SAC+HER run directory (the same curve: a zero-width interval)
     out = tmp_path / "results" / f"vs_sac_her_{ENV}"
     main(["report", "--env", ENV, "--lesc", str(lesc_dir), "--sac-her", str(sac_run), str(sac_b), "--out", str(out)])
-    assert out.with_suffix(".png").stat().st_size > 10_000
-    lines = out.with_suffix(".csv").read_text().splitlines()
+    assert Path(f"{out}.png").stat().st_size > 10_000
+    lines = Path(f"{out}.csv").read_text().splitlines()
     assert lines[0] == "env,system,env_steps,mean,ci_low,ci_high,n_runs"
     body = [ln.split(",") for ln in lines[1:]]
     assert [(r[1], int(r[2]), int(r[6])) for r in body] == [("lesc", 200, 1), ("lesc", 300, 1),
                                                            ("sac-her", 200, 2), ("sac-her", 350, 2)]
-    summary = json.loads(out.with_suffix(".json").read_text())
+    summary = json.loads(Path(f"{out}.json").read_text())
     assert summary["env"] == ENV and summary["machine"]["cpu"]
     sac = summary["systems"]["sac-her"]
     assert sac["n_runs"] == 2 and [s for s, _ in sac["runs"][0]["evals"]] == [200, 350]

@@ -23,6 +23,7 @@ import time
 import uuid
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -47,6 +48,35 @@ class ActorObserver(Protocol):
 
 ExploreRecord = tuple[float, bool, float | None]
 """One exploratory decision: (α, path found, outward step in m or None)."""
+
+
+@dataclass
+class _Episode:
+    """A training or pre-training episode in progress (:meth:`Actor.run_episode`): its outgoing buffer, the current
+    state, the high level's current segment, and what its summary will report."""
+
+    id: str
+    kind: str
+    goal: np.ndarray
+    low_frozen: bool
+    buf: dict[str, np.ndarray]
+    obs: np.ndarray
+    xy: np.ndarray
+    xy0: np.ndarray  # where the episode started (max_travel)
+    subgoal: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
+    hl_action: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
+    source: str = "none"
+    hl_t0: int = 0  # the current segment's decision step
+    ret: float = 0.0
+    first_success: int | None = None
+    sent_upto: int = 0
+    max_travel: float = 0.0
+    sources: Counter[str] = field(default_factory=Counter)
+    fallbacks: Counter[str] = field(default_factory=Counter)
+    explore_log: list[ExploreRecord] = field(default_factory=list)
+    hl_norms: list[float] = field(default_factory=list)  # ‖a‖ of π_h's own decisions: does it saturate at the box?
+    seg_start: list[float] = field(default_factory=list)  # ‖g − φ(s_t0)‖ at each decision
+    seg_end: list[float] = field(default_factory=list)  # ‖g − φ(s_t0+c)‖ at its end: does the low level get there?
 
 
 def actor_seed(seed: int, actor_index: int) -> int:
@@ -268,108 +298,126 @@ class Actor:
         phase = self.phase
         if phase in ("fit", "done") or (phase == "train" and self.weights_version < 0):
             return None
-        kind = "pretrain" if phase == "collect" and not self.flat else "train"
+        ep = self._begin_episode("pretrain" if phase == "collect" and not self.flat else "train")
+        t_start = time.perf_counter()
+        for t in range(self.T):
+            self._env_step(ep, t, self._action(ep, t))
+        return self._end_episode(ep, time.perf_counter() - t_start)
+
+    def _begin_episode(self, kind: str) -> _Episode:
+        """Reset the environment (random start for a pre-training episode) and open the episode's buffer."""
         low_frozen = bool(self.status and self.status.low_frozen)
         obs_d, info = self._reset(random_start=kind == "pretrain")
         episode = f"{self.id}-{self.boot}-{self.episodes_run}"
         goal = obs_d["desired_goal"].astype(np.float32)
-        T, c, D, A = self.T, self.c, self.obs_dim, self.act_dim
+        T, D, A = self.T, self.obs_dim, self.act_dim
         buf = {
             "obs": np.zeros((T, D), np.float32), "xy": np.zeros((T, 2), np.float32),
             "action": np.zeros((T, A), np.float32), "reward": np.zeros(T, np.float32),
             "success": np.zeros(T, np.uint8), "hl_action": np.zeros((T, 2), np.float32),
             "hl_t0": np.zeros(T, np.int32), "hl_source": np.full(T, wire.SOURCE_CODES["none"], np.uint8),
         }
-        sources: Counter[str] = Counter()
-        fallbacks: Counter[str] = Counter()
-        explore_log: list[ExploreRecord] = []
-        hl_norms: list[float] = []  # ‖a‖ of π_h's own decisions: does it saturate at the box?
         self._planner_ms = []
         obs = obs_d["observation"].astype(np.float32)
         xy = np.asarray(info["xy"], np.float32)
         self._xy0 = xy.copy()
-        subgoal = np.zeros(2, np.float32)
-        hl_action = np.zeros(2, np.float32)
-        source = "none"
-        ret, first_success, sent_upto = 0.0, None, 0
-        seg_start: list[float] = []  # ‖g − φ(s_t0)‖ at each decision
-        seg_end: list[float] = []  # ‖g − φ(s_t0+c)‖ when the segment ends: is the low level getting there?
-        xy0, max_travel = xy.copy(), 0.0
-        t_start = time.perf_counter()
-        for t in range(T):
-            if kind == "pretrain":
-                action = self.rng.uniform(self.act_low, self.act_high).astype(np.float32)
-            elif self.flat:
-                action = self.flat_pi.act(np.concatenate([obs, goal]), False, self.noise_rng)
-            else:
-                phi_s = self.phi_of(obs)
-                if t % c == 0 and t > 0:
-                    seg_end.append(float(np.linalg.norm(phi_s - subgoal)))
-                if t % c == 0:
-                    raw, source = self._decide(obs, xy, goal, episode, t, sources, fallbacks, explore_log)
-                    hl_action = np.clip(raw, -self.hl_scale, self.hl_scale).astype(np.float32)
-                    subgoal = phi_s + raw
-                    if source == "policy":
-                        hl_norms.append(float(np.linalg.norm(raw)))
-                    seg_start.append(float(np.linalg.norm(raw)))
-                    sources[source] += 1
-                    buf_t0 = t
-                x = low_level_input(obs, phi_s, subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
-                action = self.lo_pi.act(x, low_frozen, self.noise_rng)  # frozen: HESS's early stop
-            next_d, reward, _term, _trunc, info = self.env.step(action)
-            buf["obs"][t], buf["xy"][t], buf["action"][t] = obs, xy, action
-            buf["reward"][t], buf["success"][t] = reward, bool(info["is_success"])
-            if kind == "train" and not self.flat:
-                buf["hl_action"][t], buf["hl_t0"][t] = hl_action, buf_t0
-                buf["hl_source"][t] = wire.SOURCE_CODES[source]
-            else:
-                buf["hl_t0"][t] = t - t % c
-            ret += float(reward)
-            if info["is_success"] and first_success is None:
-                first_success = t
-            if self.observer:
-                self.observer.on_step(self._step_record(episode, t, kind, obs, xy, action, float(reward),
-                                                        bool(info["is_success"]), subgoal, hl_action,
-                                                        source, goal))
-            obs = next_d["observation"].astype(np.float32)
-            xy = np.asarray(info["xy"], np.float32)
-            max_travel = max(max_travel, float(np.linalg.norm(xy - xy0)))
-            self.env_steps += 1
-            if t + 1 - sent_upto == self.cfg.system.batch_steps or t == T - 1:
-                self._send(buf, sent_upto, t + 1, episode, kind, goal, obs, xy, final=t == T - 1)
-                sent_upto = t + 1
-        field = self.geodesic_to(goal)
-        along = field.many(np.concatenate([buf["xy"], xy[None]])) if field is not None else None
-        if seg_start and len(seg_end) < len(seg_start):
-            seg_end.append(float(np.linalg.norm(self.phi_of(obs) - subgoal)))
+        return _Episode(id=episode, kind=kind, goal=goal, low_frozen=low_frozen, buf=buf, obs=obs, xy=xy,
+                        xy0=xy.copy())
+
+    def _action(self, ep: _Episode, t: int) -> np.ndarray:
+        """The action at step t: uniform in pre-training, π_flat, or π_l toward the current subgoal (after the high
+        level's decision at every ``t % c == 0``)."""
+        if ep.kind == "pretrain":
+            return self.rng.uniform(self.act_low, self.act_high).astype(np.float32)
+        if self.flat:
+            return self.flat_pi.act(np.concatenate([ep.obs, ep.goal]), False, self.noise_rng)
+        phi_s = self.phi_of(ep.obs)
+        if t % self.c == 0:
+            self._high_level(ep, t, phi_s)
+        x = low_level_input(ep.obs, phi_s, ep.subgoal, self.cfg.low.relative_goal, self.cfg.low.egocentric)
+        return self.lo_pi.act(x, ep.low_frozen, self.noise_rng)  # frozen: HESS's early stop
+
+    def _high_level(self, ep: _Episode, t: int, phi_s: np.ndarray) -> None:
+        """The decision at ``t % c == 0`` (Algorithm 2): ends the previous segment's measure and sets the new
+        subgoal φ(s_t) + a."""
+        if t > 0:
+            ep.seg_end.append(float(np.linalg.norm(phi_s - ep.subgoal)))
+        raw, ep.source = self._decide(ep.obs, ep.xy, ep.goal, ep.id, t, ep.sources, ep.fallbacks, ep.explore_log)
+        ep.hl_action = np.clip(raw, -self.hl_scale, self.hl_scale).astype(np.float32)
+        ep.subgoal = phi_s + raw
+        if ep.source == "policy":
+            ep.hl_norms.append(float(np.linalg.norm(raw)))
+        ep.seg_start.append(float(np.linalg.norm(raw)))
+        ep.sources[ep.source] += 1
+        ep.hl_t0 = t
+
+    def _env_step(self, ep: _Episode, t: int, action: np.ndarray) -> None:
+        """Step the environment, store the transition (and show it to the observer), and send a batch when
+        ``system.batch_steps`` steps or the episode are complete."""
+        next_d, reward, _term, _trunc, info = self.env.step(action)
+        buf, T = ep.buf, self.T
+        buf["obs"][t], buf["xy"][t], buf["action"][t] = ep.obs, ep.xy, action
+        buf["reward"][t], buf["success"][t] = reward, bool(info["is_success"])
+        if ep.kind == "train" and not self.flat:
+            buf["hl_action"][t], buf["hl_t0"][t] = ep.hl_action, ep.hl_t0
+            buf["hl_source"][t] = wire.SOURCE_CODES[ep.source]
+        else:
+            buf["hl_t0"][t] = t - t % self.c
+        ep.ret += float(reward)
+        if info["is_success"] and ep.first_success is None:
+            ep.first_success = t
+        if self.observer:
+            self.observer.on_step(self._step_record(ep.id, t, ep.kind, ep.obs, ep.xy, action, float(reward),
+                                                    bool(info["is_success"]), ep.subgoal, ep.hl_action,
+                                                    ep.source, ep.goal))
+        ep.obs = next_d["observation"].astype(np.float32)
+        ep.xy = np.asarray(info["xy"], np.float32)
+        ep.max_travel = max(ep.max_travel, float(np.linalg.norm(ep.xy - ep.xy0)))
+        self.env_steps += 1
+        if t + 1 - ep.sent_upto == self.cfg.system.batch_steps or t == T - 1:
+            self._send(buf, ep.sent_upto, t + 1, ep.id, ep.kind, ep.goal, ep.obs, ep.xy, final=t == T - 1)
+            ep.sent_upto = t + 1
+
+    def _end_episode(self, ep: _Episode, elapsed: float) -> wire.EpisodeSummary:
+        """Close the last segment's measure, publish the episode's summary and hand s_T and the summary to the
+        observer."""
+        geo = self.geodesic_to(ep.goal)
+        along = geo.many(np.concatenate([ep.buf["xy"], ep.xy[None]])) if geo is not None else None
+        if ep.seg_start and len(ep.seg_end) < len(ep.seg_start):
+            ep.seg_end.append(float(np.linalg.norm(self.phi_of(ep.obs) - ep.subgoal)))
         self.episodes_run += 1
-        self.fallbacks_total.update(fallbacks)
-        elapsed = time.perf_counter() - t_start
+        self.fallbacks_total.update(ep.fallbacks)
+        summary = self._summary(ep, elapsed, along)
+        self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
+        if self.observer:
+            on_final = getattr(self.observer, "on_final_state", None)  # optional: s_T for replay
+            if on_final is not None:
+                on_final(ep.id, self.T, ep.obs, ep.xy)
+            self.observer.on_episode(summary)
+        return summary
+
+    def _summary(self, ep: _Episode, elapsed: float, along: np.ndarray | None) -> wire.EpisodeSummary:
+        """The episode's summary with its diagnostics: planner latency, α, landmark reachability, outward steps,
+        ‖a‖ of π_h, subgoal distances at a segment's start and end, travel and progress along the maze."""
+        T, explore_log, seg_end = self.T, ep.explore_log, ep.seg_end
         pm = np.array(self._planner_ms) if self._planner_ms else None
-        summary = wire.EpisodeSummary(
-            run=self.cfg.run, actor=self.id, episode=episode, kind=kind, length=T, ret=ret,
-            success=first_success is not None, first_success_t=first_success,
-            final_dist=float(np.linalg.norm(xy - goal)), sources=dict(sources), fallbacks=dict(fallbacks),
+        return wire.EpisodeSummary(
+            run=self.cfg.run, actor=self.id, episode=ep.id, kind=ep.kind, length=T, ret=ep.ret,
+            success=ep.first_success is not None, first_success_t=ep.first_success,
+            final_dist=float(np.linalg.norm(ep.xy - ep.goal)), sources=dict(ep.sources), fallbacks=dict(ep.fallbacks),
             planner_ms_p50=float(np.percentile(pm, 50)) if pm is not None else None,
             planner_ms_p99=float(np.percentile(pm, 99)) if pm is not None else None,
             env_steps_per_s=T / max(elapsed, 1e-9), weights_version=self.weights_version,
             alpha_mean=float(np.mean([e[0] for e in explore_log])) if explore_log else None,
             landmark_reachable=float(np.mean([e[1] for e in explore_log])) if explore_log else None,
             outward_step=float(np.mean(outs)) if (outs := [e[2] for e in explore_log if e[2] is not None]) else None,
-            hl_action_norm=float(np.mean(hl_norms)) if hl_norms else None,
-            subgoal_dist_start=float(np.mean(seg_start)) if seg_start else None,
+            hl_action_norm=float(np.mean(ep.hl_norms)) if ep.hl_norms else None,
+            subgoal_dist_start=float(np.mean(ep.seg_start)) if ep.seg_start else None,
             subgoal_dist_end=float(np.mean(seg_end)) if seg_end else None,
             subgoal_reached=float(np.mean(np.array(seg_end) < self.cfg.value.delta)) if seg_end else None,
-            max_travel=max_travel,
+            max_travel=ep.max_travel,
             maze_progress=float(along[0] - along.min()) if along is not None else None,
         )
-        self.tx.publish(f"episode/{self.id}", wire.encode_json(summary))
-        if self.observer:
-            on_final = getattr(self.observer, "on_final_state", None)  # optional: s_T for replay
-            if on_final is not None:
-                on_final(episode, T, obs, xy)
-            self.observer.on_episode(summary)
-        return summary
 
     def geodesic_to(self, goal: np.ndarray) -> GeodesicField | None:
         """The env's distance-along-the-maze field to ``goal`` (None for an env without a maze geometry),

@@ -24,15 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
-
-from services.run.runio import read_metrics  # noqa: E402
+from services.run.runio import read_metrics
 
 __all__ = ["FIELDS", "RunDiagnostics", "commit_diagnostics", "plot_training_diagnostics", "summarize_diagnostics",
            "training_diagnostics"]
@@ -153,7 +149,8 @@ def plot_training_diagnostics(run_dirs: Sequence[Path | RunDiagnostics], output:
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} runs")
     runs = [r if isinstance(r, RunDiagnostics) else RunDiagnostics.from_run(Path(r), None, window) for r in run_dirs]
-    fig, grid = plt.subplots(3, 3, figsize=(18, 12))
+    fig = Figure(figsize=(18, 12))
+    grid = fig.subplots(3, 3)
     axes = dict(zip([key for key, _ in PANELS], grid.ravel(), strict=True))
     for k, run in enumerate(runs):
         diag, commits, label = run.train, run.commits, labels[k] if labels else run.label
@@ -186,4 +183,3 @@ def plot_training_diagnostics(run_dirs: Sequence[Path | RunDiagnostics], output:
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=90)
-    plt.close(fig)

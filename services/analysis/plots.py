@@ -15,29 +15,23 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from scipy import stats
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from scipy import stats  # noqa: E402
-
-from lesc_core.agent.replay import EpisodeReplay  # noqa: E402
-from lesc_core.config import RunConfig  # noqa: E402
-from lesc_core.envs import env_spec, make_env  # noqa: E402
-from lesc_core.planning.planner_core import SubgoalDecision  # noqa: E402
-from lesc_core.roles.planner import Planner  # noqa: E402
-from lesc_core.wire.transport import InMemoryTransport  # noqa: E402
-from services.envtools import draw_maze  # noqa: E402
-from services.run.runio import find_checkpoint, load_checkpoint, read_metrics, read_run_config  # noqa: E402
+from lesc_core.config import RunConfig
+from lesc_core.envs import env_spec, make_env
+from lesc_core.planning.planner_core import SubgoalDecision
+from lesc_core.roles.planner import Planner
+from services.envtools import draw_maze
+from services.run.restore import planner_from_run
+from services.run.runio import read_metrics, read_run_config
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 __all__ = [
-    "CurveRow", "EvalCurve", "curve_rows", "load_eval_curve", "plot_curves", "plot_measures", "planner_from_checkpoint",
+    "CurveRow", "EvalCurve", "curve_rows", "load_eval_curve", "plot_curves", "plot_measures",
 ]
 
 CurveRow = dict[str, Any]
@@ -166,7 +160,8 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
     """
     rows, env_info = curve_rows(run_dirs, labels)
     envs = list(env_info)
-    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(envs), 4))
+    axes = fig.subplots(1, len(envs), squeeze=False)
     for ax, env in zip(axes[0], envs, strict=True):
         env_rows = [r for r in rows if r["env"] == env]
         for preset in dict.fromkeys(r["preset"] for r in env_rows):
@@ -198,7 +193,6 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=110)
-    plt.close(fig)
     if csv is not None:
         csv = Path(csv)
         csv.parent.mkdir(parents=True, exist_ok=True)
@@ -209,77 +203,6 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
 
 
 # -------------------------------------------------------------------------------------- measures
-_NETS = {"phi": "phi/phi.", "value": "value/v.", "rnd_predictor": "rnd/rnd_predictor.", "rnd_target": "rnd/rnd_target."}
-
-
-def _sub(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
-    out = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
-    if not out:
-        raise KeyError(f"checkpoint has no tensors {prefix}* (a flat-sac run has no planner networks)")
-    return out
-
-
-def _random_pool(cfg: RunConfig, n_episodes: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(obs, xy) of ``n_episodes`` random-start, uniform-random-action episodes."""
-    env = make_env(cfg.env, **cfg.env_kwargs)
-    rng = np.random.default_rng(seed)
-    env.action_space.seed(seed)
-    out = []
-    for j in range(n_episodes):
-        o, _ = env.reset(seed=seed + 1000 + j, options={"random_start": True})
-        obs, xy = [o["observation"]], [o["achieved_goal"]]
-        done = False
-        while not done:
-            a = rng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
-            o, _r, term, trunc, _i = env.step(a)
-            obs.append(o["observation"])
-            xy.append(o["achieved_goal"])
-            done = term or trunc
-        out.append((np.asarray(obs, np.float32), np.asarray(xy, np.float32)))
-    env.close()
-    return out
-
-
-def planner_from_checkpoint(
-    run_dir: Path, checkpoint: str = "latest", seed: int = 0, random_episodes: int = 20
-) -> tuple[Planner, dict[str, Any], str]:
-    """A planner with φ/V/RND from a checkpoint and its pool filled; returns (planner, state, pool source).
-
-    The pool is the most recent ``plan.pool_episodes`` episodes of ``buffer.npz`` when the checkpoint
-    has one, else ``random_episodes`` fresh random-start episodes with uniform random actions.
-    """
-    cfg = read_run_config(run_dir)
-    ckpt = find_checkpoint(run_dir, checkpoint)
-    tensors, state = load_checkpoint(ckpt)
-    planner = Planner(cfg, InMemoryTransport())
-    planner.rng = np.random.default_rng(seed)
-    with torch.no_grad():
-        for mod, prefix in ((planner.phi.net, _NETS["phi"]), (planner.value.net, _NETS["value"]),
-                            (planner.rnd.predictor, _NETS["rnd_predictor"]),
-                            (planner.rnd.target, _NETS["rnd_target"])):
-            mod.load_state_dict(_sub(tensors, prefix), strict=True)
-            mod.eval()
-    planner.versions["bundle"] = 0
-    buf = ckpt / "buffer.npz"
-    if buf.exists():
-        with np.load(buf, allow_pickle=False) as f:
-            cap, T, D, A, _ = (int(x) for x in f["meta"])
-        replay = EpisodeReplay(cap, T, D, A)
-        replay.load_npz(str(buf))
-        slots = replay.pool_slots(cfg.plan.pool_episodes)
-        if slots.size == 0:
-            raise ValueError(f"{buf} holds no episodes")
-        episodes = [(replay.obs[s], replay.xy[s]) for s in slots]
-        source = f"buffer.npz ({len(episodes)} episodes)"
-    else:
-        episodes = _random_pool(cfg, random_episodes, seed)
-        source = f"{len(episodes)} random-start random-action episodes"
-    for k, (obs, xy) in enumerate(episodes):
-        planner.pool[str(k)] = {"obs": np.asarray(obs, np.float32), "xy": np.asarray(xy, np.float32), "ver": -1}
-    planner.rebuild_caches()
-    return planner, state, source
-
-
 def _overlay(ax: Axes, planner: Planner, d: SubgoalDecision, s_xy: np.ndarray, goal: np.ndarray) -> None:
     """Landmarks, planned path, s_t, goal, l_sel (nearest pool state in φ) and the chosen subgoal."""
     pxy = planner.pool_xy
@@ -315,7 +238,7 @@ def plot_measures(
         random_episodes: pool size (episodes) when the checkpoint has no ``buffer.npz``.
     """
     run_dir = Path(run_dir)
-    planner, state, source = planner_from_checkpoint(run_dir, checkpoint, seed, random_episodes)
+    planner, state, source = planner_from_run(run_dir, checkpoint, seed, random_episodes)
     cfg = planner.cfg
     env = make_env(cfg.env, **cfg.env_kwargs)
     o, _ = env.reset(seed=seed, options=None if state_xy is None else {"xy": state_xy})
@@ -324,7 +247,8 @@ def plot_measures(
     s_xy, goal = o["achieved_goal"].astype(np.float32), o["desired_goal"].astype(np.float32)
     d = planner.decide(obs, goal, want_candidates=True)
     cs = d.candidates
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5.6))
+    fig = Figure(figsize=(16, 5.6))
+    axes = fig.subplots(1, 3)
     panels = (("prospect P (Eq. 4)", "viridis", None if cs is None else cs.P),
               ("novelty N (Eq. 6)", "magma", None if cs is None else cs.N),
               (f"score (1−α)P̃+αÑ, α={d.alpha:.2f} (Eq. 8)", "coolwarm", None if cs is None else cs.score))
@@ -347,4 +271,3 @@ def plot_measures(
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=100)
-    plt.close(fig)

@@ -252,7 +252,6 @@ def publish_recordings(
     at ``max_batches_per_s`` so the learner's bounded queue (1024 batches) does not overflow while
     it runs a long slice.
     """
-    from lesc_core.wire import messages as wire
     from services.transport.zenoh_transport import ZenohTransport
 
     episodes, meta = load_episodes(files)
@@ -260,6 +259,28 @@ def publish_recordings(
     if not run:
         raise ValueError("no run id: pass --run R (the recording has no lesc metadata)")
     env_id = env_id_of(episodes, meta) or ""
+    good = _complete_episodes(episodes)
+    streams: dict[str, int] = {}
+    for ep in good:
+        streams.setdefault(ep.source, len(streams))
+    replay = _ReplayStreams(run, env_id, uuid.uuid4().hex[:8], streams)
+    tx = ZenohTransport(run, connect)
+    sent = 0
+    try:
+        deadline = time.monotonic() + wait_subscriber_s
+        while good and not tx.has_subscribers("transitions/replay0") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pacer = _Pacer(1.0 / max_batches_per_s if max_batches_per_s > 0 else 0.0, time.monotonic())
+        for ep in good:
+            sent += replay.publish(tx, ep, pacer)
+    finally:
+        tx.close(timeout=3.0, linger=0.5)
+    log.info("replay: published %d batches of %d episodes from %d streams", sent, len(good), len(streams))
+    return sent
+
+
+def _complete_episodes(episodes: list[RecordedEpisode]) -> list[RecordedEpisode]:
+    """The episodes that can be rebuilt; the others are reported on stderr (how many, why, the first five ids)."""
     good = [ep for ep in episodes if not ep.missing()]
     bad = [ep for ep in episodes if ep.missing()]
     if bad:
@@ -272,57 +293,72 @@ def publish_recordings(
             + f" ({', '.join(ep.episode for ep in bad[:5])}{' …' if len(bad) > 5 else ''})",
             file=sys.stderr,
         )
-    streams: dict[str, int] = {}
-    for ep in good:
-        streams.setdefault(ep.source, len(streams))
-    boot = uuid.uuid4().hex[:8]
-    seqs = {k: 0 for k in streams.values()}
-    counts = {k: 0 for k in streams.values()}
-    tx = ZenohTransport(run, connect)
-    sent = 0
-    try:
-        deadline = time.monotonic() + wait_subscriber_s
-        while good and not tx.has_subscribers("transitions/replay0") and time.monotonic() < deadline:
-            time.sleep(0.05)
-        period = 1.0 / max_batches_per_s if max_batches_per_s > 0 else 0.0
-        t_next = time.monotonic()
-        for ep in good:
-            k = streams[ep.source]
-            actor = f"replay{k}"
-            episode_id = f"{actor}-{boot}-{counts[k]}"
-            counts[k] += 1
-            step0 = ep.steps[0]
-            kind = str(step0.get("kind", "train"))
-            batches = episode_batches(ep)
-            t0 = 0
-            for j, arrays in enumerate(batches):
-                n = len(arrays["obs"])
-                header = wire.BatchHeader(
-                    run=run,
-                    actor=actor,
-                    boot=boot,
-                    seq=seqs[k],
-                    episode=episode_id,
-                    kind=kind if kind in ("pretrain", "train") else "train",
-                    t0=t0,
-                    n=n,
-                    final=j == len(batches) - 1,
-                    weights_version=int(step0.get("weights_version", 0)),
-                    phi_version=-1,
-                    env_id=env_id,
-                    sent_ns=time.time_ns(),
-                )
-                payload = wire.encode_batch(header, arrays)
-                if period:
-                    delay = t_next - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                    t_next = max(t_next, time.monotonic() - 1.0) + period
-                tx.publish(f"transitions/{actor}", payload)
-                seqs[k] += 1
-                t0 += n
-                sent += 1
-    finally:
-        tx.close(timeout=3.0, linger=0.5)
-    log.info("replay: published %d batches of %d episodes from %d streams", sent, len(good), len(streams))
-    return sent
+    return good
+
+
+@dataclass
+class _Pacer:
+    """Spaces publishes ``period`` seconds apart (0: no pacing); after a stall it catches up by at most 1 s."""
+
+    period: float
+    t_next: float  # time.monotonic() of the next publish
+
+    def wait(self) -> None:
+        if self.period:
+            delay = self.t_next - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self.t_next = max(self.t_next, time.monotonic() - 1.0) + self.period
+
+
+@dataclass
+class _ReplayStreams:
+    """The actors a publish sends as: ``replay<k>`` for the k-th recorded (actor, boot) stream (``streams``:
+    ``"<actor>/<boot>"`` → k), all with one boot nonce, each with its own episode count and batch ``seq``."""
+
+    run: str
+    env_id: str
+    boot: str
+    streams: dict[str, int]
+    seqs: dict[int, int] = field(init=False)
+    counts: dict[int, int] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.seqs = {k: 0 for k in self.streams.values()}
+        self.counts = {k: 0 for k in self.streams.values()}
+
+    def publish(self, tx: Any, ep: RecordedEpisode, pacer: _Pacer) -> int:
+        """Send ``ep``'s batches (:func:`episode_batches`) as the next episode of its stream; the number sent."""
+        from lesc_core.wire import messages as wire
+
+        k = self.streams[ep.source]
+        actor = f"replay{k}"
+        episode_id = f"{actor}-{self.boot}-{self.counts[k]}"
+        self.counts[k] += 1
+        step0 = ep.steps[0]
+        kind = str(step0.get("kind", "train"))
+        batches = episode_batches(ep)
+        t0 = 0
+        for j, arrays in enumerate(batches):
+            n = len(arrays["obs"])
+            header = wire.BatchHeader(
+                run=self.run,
+                actor=actor,
+                boot=self.boot,
+                seq=self.seqs[k],
+                episode=episode_id,
+                kind=kind if kind in ("pretrain", "train") else "train",
+                t0=t0,
+                n=n,
+                final=j == len(batches) - 1,
+                weights_version=int(step0.get("weights_version", 0)),
+                phi_version=-1,
+                env_id=self.env_id,
+                sent_ns=time.time_ns(),
+            )
+            payload = wire.encode_batch(header, arrays)
+            pacer.wait()
+            tx.publish(f"transitions/{actor}", payload)
+            self.seqs[k] += 1
+            t0 += n
+        return len(batches)

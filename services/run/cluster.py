@@ -233,14 +233,16 @@ def start_children(children: dict[str, Child], endpoint: str, run_dir: Path, run
 @dataclass
 class StatusBoard:
     """The roles' newest ``status/**`` messages as the supervisor reads them, and two moments of the run's train
-    phase: when the supervisor first saw it (with the env steps then) and when an update count last moved (the
-    low learner's own count in a split run, not the copy the learner relays)."""
+    phase: when the supervisor first saw it, with the env steps it starts from (``train_start``, or where a
+    resumed learner first reported), and when an update count last moved (the low learner's own count in a
+    split run, not the copy the learner relays)."""
 
     sub: Any
     split: bool = False
     clock: Callable[[], float] = time.monotonic
     statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
     train_seen: tuple[float, int] | None = None
+    first_steps: int | None = None  # the env steps of the first learner status seen
     updates_moved: float | None = None
     _updates: tuple[Any, ...] | None = None
 
@@ -259,8 +261,10 @@ class StatusBoard:
                 continue
         lrn = self.statuses.get("learner/0", {})
         now = self.clock()
+        if self.first_steps is None and lrn:
+            self.first_steps = int(lrn.get("env_steps", 0))
         if self.train_seen is None and lrn.get("phase") == "train":
-            self.train_seen = (now, int(lrn.get("env_steps", 0)))
+            self.train_seen = (now, max(int(lrn.get("train_start", 0)), self.first_steps or 0))
         ups = lrn.get("updates", {})
         mark = (sum(v for k, v in ups.items() if not (self.split and k == "low")),
                 self.statuses.get("lowlearner/0", {}).get("updates_low"))

@@ -53,6 +53,121 @@ class StopRequest:
         raise Terminated
 
 
+class SerialRun:
+    """The roles of a serial run, wired through one in-memory transport, and the steps of its run: resume, the
+    train loop (one actor episode, then one learner pump; the evaluations at their milestones) and checkpoints.
+    Built in a fixed order after seeding torch and NumPy, since the networks draw from their generators."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path, console: Console, save_buffer: bool = False) -> None:
+        self.cfg, self.run_dir, self.console, self.save_buffer = cfg, run_dir, console, save_buffer
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed)
+        self.metrics = MetricsWriter(run_dir / "metrics.jsonl")
+        self.tx = InMemoryTransport()
+        self.learner = Learner(cfg, self.tx, metrics=self.metrics, serial=True)
+        self.planner = Planner(cfg, self.tx)
+        self.planner.serve()
+        self.actor = Actor(cfg, self.tx, "actor-0", 0)
+        self.evaluator = Actor(cfg, self.tx, "evaluator-0", 99)
+        self.next_eval = self.eval_after(self.learner.env_steps)
+        self.last_eval = float("nan")
+        self.t_start = time.monotonic()  # the train loop's start (``train`` sets it)
+
+    def eval_after(self, env_steps: int) -> int:
+        """The first evaluation milestone past ``env_steps`` (every ``eval.every`` steps)."""
+        return (env_steps // self.cfg.eval.every + 1) * self.cfg.eval.every
+
+    def resume(self, which: str, force: bool = False) -> None:
+        """Restore the learner (and its buffer, if checkpointed) and, with :func:`_load_roles`, the actor's and
+        planner's state and the next evaluation's step. After building the roles, whose networks draw from the
+        torch RNG the learner's state restores."""
+        learner = self.learner
+
+        def note(m: str) -> None:
+            self.console.print(f"[yellow]checkpoint:[/yellow] {m}")
+
+        ckpt = resume_checkpoint(self.run_dir, which, self.cfg.model_dump(mode="json"), force, note=note)
+        tensors, state = load_checkpoint(ckpt, verify=False)  # resume_checkpoint verified it
+        buffer_file = ckpt / "buffer.npz"
+        if buffer_file.exists():
+            learner.replay.load_npz(str(buffer_file))
+        learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
+        self.metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
+                      "updates": sum(learner.updates.values())})
+        self.next_eval = _load_roles(tensors, state, learner, self.planner, self.actor,
+                                     self.eval_after(learner.env_steps), note)
+
+    def checkpoint(self) -> Path | None:
+        """A checkpoint of every role (None, and an alarm, when a weight is not finite: the last good one stays)."""
+        learner = self.learner
+        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+            self.metrics({"event": "alarm", "counter": "nonfinite_checkpoint", "env_steps": learner.env_steps,
+                          "message": "non-finite weights; checkpoint skipped"})
+            return None
+        tensors, state = learner.state_dict()
+        _save_roles(tensors, state, learner, self.planner, self.actor, self.next_eval)
+        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if self.save_buffer else None
+        return save_checkpoint(self.run_dir, tensors, state, extra=extra, config=self.cfg.model_dump(mode="json"))
+
+    def evaluate(self) -> None:
+        """The evaluation of a milestone (or of the budget): the freeze's validation episodes first while they
+        could still freeze the run, then the reported ones, which decide nothing; then one learner pump."""
+        learner, cfg = self.learner, self.cfg
+        if learner.wants_validation:
+            self.evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
+        result = self.evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
+        self.last_eval = result.success_rate
+        self.next_eval = self.eval_after(learner.env_steps)
+        learner.pump()
+
+    def train(self, stop: StopRequest, progress: bool, every_s: float) -> None:
+        """Episodes and pumps until the budget, with the evaluations and a checkpoint every ``every_s`` seconds
+        (never when negative). Raises :class:`Terminated` at an episode boundary once ``stop`` was requested."""
+        learner = self.learner
+        last_ckpt = time.monotonic()
+        self.t_start, steps_start = time.monotonic(), learner.env_steps
+        bar = Progress(
+            TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
+            TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+            TextColumn("{task.fields[sps]:.0f} steps/s · {task.fields[ups]:.0f} upd/s · eval {task.fields[eval]}"),
+            TimeElapsedColumn(), console=self.console, disable=not progress, transient=False,
+        )
+        with bar:
+            task = bar.add_task("train", total=self.cfg.max_env_steps, completed=learner.env_steps,
+                                phase=learner.phase, sps=0.0, ups=0.0, eval="-")
+            while not learner.done:
+                stop.defer = learner.phase == "train"
+                summary = self.actor.run_episode()
+                learner.pump()
+                stop.defer = False
+                if stop.requested and not learner.done:  # at the budget, the final evaluation still runs
+                    raise Terminated
+                if summary is None and learner.phase == "fit":
+                    continue
+                if learner.env_steps >= self.next_eval or learner.done:
+                    self.evaluate()
+                if every_s >= 0 and time.monotonic() - last_ckpt >= every_s:
+                    self.checkpoint()
+                    last_ckpt = time.monotonic()
+                dt = max(time.monotonic() - self.t_start, 1e-9)
+                bar.update(task, completed=learner.env_steps, phase=learner.phase,
+                           sps=(learner.env_steps - steps_start) / dt, ups=sum(learner.updates.values()) / dt,
+                           eval="-" if np.isnan(self.last_eval) else f"{self.last_eval:.2f}")
+
+    def finish(self, handlers: dict[int, Any]) -> None:
+        """The final checkpoint with SIGTERM and SIGINT ignored (a second signal must not cut it), then
+        ``handlers`` (those from before the run) back in place and the roles closed."""
+        for sig in handlers:
+            signal.signal(sig, signal.SIG_IGN)
+        self.checkpoint()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+        self.metrics.close()
+        self.actor.close()
+        self.evaluator.close()
+
+
 def run_serial(
     cfg: RunConfig,
     run_dir: Path,
@@ -74,100 +189,23 @@ def run_serial(
         guard_fresh_start(run_dir, fresh)
     write_config(run_dir, cfg)
     record_start(run_dir, cfg, resume)
-    torch.set_num_threads(cfg.torch_threads)
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    metrics = MetricsWriter(run_dir / "metrics.jsonl")
-    tx = InMemoryTransport()
-    learner = Learner(cfg, tx, metrics=metrics, serial=True)
-    planner = Planner(cfg, tx)
-    planner.serve()
-    actor = Actor(cfg, tx, "actor-0", 0)
-    evaluator = Actor(cfg, tx, "evaluator-0", 99)
-
-    def eval_after(env_steps: int) -> int:
-        """The first evaluation milestone past ``env_steps`` (every ``eval.every`` steps)."""
-        return (env_steps // cfg.eval.every + 1) * cfg.eval.every
-
-    next_eval = eval_after(learner.env_steps)
-    if resume:  # after building the roles, whose networks draw from the torch RNG the learner's state restores
-        def note(m: str) -> None:
-            console.print(f"[yellow]checkpoint:[/yellow] {m}")
-
-        ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=note)
-        tensors, state = load_checkpoint(ckpt, verify=False)  # resume_checkpoint verified it
-        buffer_file = ckpt / "buffer.npz"
-        if buffer_file.exists():
-            learner.replay.load_npz(str(buffer_file))
-        learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
-        metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
-                 "updates": sum(learner.updates.values())})
-        next_eval = _load_roles(tensors, state, learner, planner, actor, eval_after(learner.env_steps), note)
-    learner.publish_status()
+    run = SerialRun(cfg, run_dir, console, save_buffer)
+    if resume:
+        run.resume(resume, force)
+    run.learner.publish_status()
     every_s = cfg.system.checkpoint_every_s if checkpoint_every_s is None else checkpoint_every_s
-    last_ckpt = time.monotonic()
-    t_start, steps_start = time.monotonic(), learner.env_steps
-    last_eval = float("nan")
-
-    def checkpoint() -> Path | None:
-        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
-            metrics({"event": "alarm", "counter": "nonfinite_checkpoint", "env_steps": learner.env_steps,
-                     "message": "non-finite weights; checkpoint skipped"})
-            return None
-        tensors, state = learner.state_dict()
-        _save_roles(tensors, state, learner, planner, actor, next_eval)
-        extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
-        return save_checkpoint(run_dir, tensors, state, extra=extra, config=cfg.model_dump(mode="json"))
-
-    bar = Progress(
-        TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
-        TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
-        TextColumn("{task.fields[sps]:.0f} steps/s · {task.fields[ups]:.0f} upd/s · eval {task.fields[eval]}"),
-        TimeElapsedColumn(), console=console, disable=not progress, transient=False,
-    )
     interrupted = False
     stop = StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        with bar:
-            task = bar.add_task("train", total=cfg.max_env_steps, completed=learner.env_steps, phase=learner.phase,
-                                sps=0.0, ups=0.0, eval="-")
-            while not learner.done:
-                stop.defer = learner.phase == "train"
-                summary = actor.run_episode()
-                learner.pump()
-                stop.defer = False
-                if stop.requested and not learner.done:  # at the budget, the final evaluation still runs
-                    raise Terminated
-                if summary is None and learner.phase == "fit":
-                    continue
-                if learner.env_steps >= next_eval or learner.done:
-                    if learner.wants_validation:  # the freeze's own episodes first; the report decides nothing
-                        evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
-                    result = evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
-                    last_eval = result.success_rate
-                    next_eval = eval_after(learner.env_steps)
-                    learner.pump()
-                if every_s >= 0 and time.monotonic() - last_ckpt >= every_s:
-                    checkpoint()
-                    last_ckpt = time.monotonic()
-                dt = max(time.monotonic() - t_start, 1e-9)
-                bar.update(task, completed=learner.env_steps, phase=learner.phase,
-                           sps=(learner.env_steps - steps_start) / dt, ups=sum(learner.updates.values()) / dt,
-                           eval="-" if np.isnan(last_eval) else f"{last_eval:.2f}")
+        run.train(stop, progress, every_s)
     except (Terminated, KeyboardInterrupt):
         interrupted = True
     finally:
-        for sig in previous:  # a second signal must not cut the final checkpoint
-            signal.signal(sig, signal.SIG_IGN)
-        checkpoint()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        metrics.close()
-        actor.close()
-        evaluator.close()
+        run.finish(previous)
+    learner = run.learner
     return {"env_steps": learner.env_steps, "updates": dict(learner.updates), "phase": learner.phase,
-            "eval_success_rate": last_eval, "wall_s": time.monotonic() - t_start, "interrupted": interrupted}
+            "eval_success_rate": run.last_eval, "wall_s": time.monotonic() - run.t_start, "interrupted": interrupted}
 
 
 # --------------------------------------------------------------------------- exact resume
