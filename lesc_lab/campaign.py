@@ -48,7 +48,7 @@ from services.analysis.diagnostics import (
     value_at,
 )
 from services.analysis.plots import EvalCurve, plot_curves
-from services.run.provenance import machine_info
+from services.run.provenance import machine_info, read_starts
 from services.run.runio import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -183,14 +183,18 @@ CARRIED = "from the committed report: no run under the root as far"
 def run_record(entry: dict[str, Any], run_dir: Path, curve: EvalCurve) -> dict[str, Any]:
     """One run's part of its group report, as :func:`committed_records` reads it back: the summary (``run``),
     its φ commits, the diagnostics summary and the thinned diagnostic series."""
-    s, host = summarise(run_dir, 0.8), machine_info()
+    s, starts = summarise(run_dir, 0.8), read_starts(run_dir)
+    host = starts[-1]["machine"] if starts else machine_info()  # a run from before run.json: the reporting host
     s["at_250k"] = {f: value_at(run_dir, f, 250_000) for f in ("max_travel", "path_found", "alpha", "outward_step",
                                                                "subgoal_reached", "hl_action_norm")}
     s["state"] = progress_of(run_dir, int(entry["steps"]))[1]
     commits = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")}
                for e in read_metrics(run_dir / "metrics.jsonl") if e.get("event") == "phi_commit"]
+    record = {"config_hash": starts[-1]["config_hash"], "setting_hash": starts[-1]["setting_hash"],
+              "starts": [{k: st.get(k) for k in ("time", "resume", "config_hash", "git", "machine", "argv")}
+                         for st in starts]} if starts else {}
     return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T,
-                                    **{k: host[k] for k in ("cpu", "cpu_capability")}},
+                                    **{k: host[k] for k in ("cpu", "cpu_capability")}, **record},
             "phi_commits": commits, "diagnostics": summarize_diagnostics(run_dir),
             "series": RunDiagnostics.from_run(run_dir, label=entry["dir"]).to_json()}
 
@@ -220,8 +224,29 @@ def redraw_curves(report_json: Path) -> None:
                 report_json.with_suffix(""))
 
 
+def check_pooled_settings(rows: list[dict[str, Any]], records: dict[str, dict[str, Any]], keep: set[str],
+                          root: Path) -> None:
+    """Runs drawn as one mean (the same preset and arguments) must share their setting hash (the resolved
+    configuration less seed, run id and budget, from ``run.json`` or the committed record); a run whose hash is
+    not recorded is not checked. Raises ``SystemExit`` naming the runs that differ."""
+    lines: dict[tuple[str, tuple[str, ...]], dict[str, str]] = {}
+    for r in rows:
+        if r["dir"] in keep:
+            h = records[r["dir"]]["run"].get("setting_hash")
+        else:
+            starts = read_starts(root / r["dir"])
+            h = starts[-1]["setting_hash"] if starts else None
+        if h is not None:
+            lines.setdefault((r["preset"], tuple(r.get("args", []))), {})[r["dir"]] = h
+    for (preset, _args), hashes in lines.items():
+        if len(set(hashes.values())) > 1:
+            raise SystemExit(f"{preset}: runs drawn as one mean have different settings "
+                             f"({', '.join(f'{d} {h}' for d, h in hashes.items())}); pass allow_mixed (--allow-mixed) "
+                             "to pool them anyway")
+
+
 def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
-           full_plan: list[dict[str, Any]] | None = None) -> None:
+           full_plan: list[dict[str, Any]] | None = None, allow_mixed: bool = False) -> None:
     """Rewrite each group's report. An entry's ``compare: [dir, …]`` draws those runs of ``full_plan`` (the
     whole campaign) in its group's report too: the control an ablation is measured against. A run the committed
     report holds evaluations of but ``root`` does not (its directory gone, or started again and not yet as far)
@@ -249,6 +274,8 @@ def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path =
             continue
         if keep:
             console.print(f"{group}: carried from the committed report: {', '.join(sorted(keep))}")
+        if not allow_mixed:
+            check_pooled_settings(rows, records, keep, root)
         dirs = {r["dir"]: root / r["dir"] for r in rows if r["dir"] not in keep}
         curves = [_carried_curve(records[r["dir"]]) if r["dir"] in keep else EvalCurve.from_run(dirs[r["dir"]])
                   for r in rows]
@@ -309,7 +336,7 @@ def run_plan(plan_path: Path, root: Path, jobs: int = 2, only: list[str] | None 
 
 
 def report_plan(plan_path: Path, root: Path, only: list[str] | None = None, earlier_from: str | None = None,
-                console: Console | None = None) -> None:
+                console: Console | None = None, allow_mixed: bool = False) -> None:
     """Write ``bench/results/<group>.*`` for the plan's groups (``earlier_from``: first adopt earlier runs)."""
     console = console or Console()
     full_plan = load_plan(plan_path)
@@ -324,7 +351,7 @@ def report_plan(plan_path: Path, root: Path, only: list[str] | None = None, earl
             if report_json.exists() and (dirs := add_earlier_runs(report_json, older)):
                 redraw_curves(report_json)
                 console.print(f"{group}: earlier runs adopted from {earlier_from}: {', '.join(dirs)}")
-    report(plan, root, console, full_plan=full_plan)
+    report(plan, root, console, full_plan=full_plan, allow_mixed=allow_mixed)
 
 
 def show_status(plan_path: Path, root: Path, only: list[str] | None = None, show_all: bool = False,

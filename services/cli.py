@@ -399,11 +399,14 @@ def campaign_status(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt =
 
 
 @campaign_app.command("report")
-def campaign_report(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt = None) -> None:
-    """Write bench/results/<group>.{png,csv,json} (+ diagnostics) for the plan's groups from the runs under --root."""
+def campaign_report(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt = None,
+                    allow_mixed: Annotated[bool, typer.Option("--allow-mixed", help="Pool runs whose settings "
+                                                                                    "differ.")] = False) -> None:
+    """Write bench/results/<group>.{png,csv,json} (+ diagnostics) for the plan's groups from the runs under --root.
+    Runs drawn as one mean must share their setting hash (run.json), unless --allow-mixed."""
     from lesc_lab.campaign import report_plan
 
-    report_plan(plan, root, only)
+    report_plan(plan, root, only, allow_mixed=allow_mixed)
 
 
 auth_app = typer.Typer(help="Credentials and the access-control list of an authenticated cluster.")

@@ -417,3 +417,28 @@ def test_an_entry_resolves_to_the_configuration_lesc_train_writes(tmp_path: Path
         proc.terminate()
         proc.wait(60)
     assert read_run_config(run_dir).config_hash() == entry.run_config().config_hash()
+
+
+def test_a_report_refuses_to_pool_seeds_of_different_settings(tmp_path: Path) -> None:
+    """Two seeds of one entry line whose run.json setting hashes differ (a settings file edited between them) are
+    not averaged unless asked; each run's record carries its hashes, revision, machine and command line."""
+    from services.run.provenance import record_start
+
+    root, out = tmp_path / "runs", tmp_path / "results"
+    plan = [{"group": "g", "dir": f"ab/s{s}", "env": "lesc/PointMaze-v0", "preset": "lesc", "seed": s,
+             "steps": 10, "args": ["--config", "configs/point-maze.yaml"]} for s in (0, 1)]
+    for r, window in zip(plan, (5, 2), strict=True):
+        cfg = resolve_config({}, [f"freeze.window={window}"], env=r["env"], preset="lesc", seed=r["seed"])
+        rd = root / r["dir"]
+        write_config(rd, cfg)
+        record_start(rd, cfg, None, argv=["lesc", "train", "--seed", str(r["seed"])])
+        (rd / "metrics.jsonl").write_text(json.dumps({"time": 1.0, "role": "evaluator", "env_steps": 500,
+                                                      "eval_success_rate": 0.5}) + "\n")
+    with pytest.raises(SystemExit, match="different settings"):
+        report(plan, root, Console(quiet=True), out=out)
+    report(plan, root, Console(quiet=True), out=out, allow_mixed=True)
+    runs = json.loads((out / "g.json").read_text())["runs"]
+    assert runs[0]["setting_hash"] != runs[1]["setting_hash"]
+    assert runs[1]["starts"][0]["argv"] == ["lesc", "train", "--seed", "1"]
+    assert {"cpu", "cpu_capability", "cores_visible"} <= runs[0]["starts"][0]["machine"].keys()
+    assert runs[0]["starts"][0]["git"] is None or len(runs[0]["starts"][0]["git"]["commit"]) == 40
