@@ -118,11 +118,25 @@ def _run_id(name: str | None) -> str | None:
 @app.command()
 def envs(
     plot: Annotated[Path | None, typer.Option("--plot", help="Write one PNG per layout into DIR.")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="table, csv or json (the last two for scripts).")] = "table",
 ) -> None:
     """List the registered maze environments and their key numbers, ours and the adapted gymnasium-robotics ones."""
-    from services.envtools import env_table, plot_layouts
+    import csv
+    import sys
 
-    console.print(env_table(robotics=True))
+    from services.envtools import ENV_COLUMNS, env_rows, env_table, plot_layouts
+
+    if fmt == "table":
+        console.print(env_table(robotics=True))
+    elif fmt == "csv":
+        writer = csv.DictWriter(sys.stdout, fieldnames=ENV_COLUMNS)
+        writer.writeheader()
+        writer.writerows(env_rows(robotics=True))
+    elif fmt == "json":
+        print(json.dumps(env_rows(robotics=True), ensure_ascii=False, indent=1))
+    else:
+        console.print(f"[red]error:[/red] --format {fmt!r}: choose table, csv or json")
+        raise typer.Exit(2)
     if plot is not None:
         for path in plot_layouts(plot, robotics=True):
             console.print(f"wrote {path}")

@@ -22,28 +22,39 @@ def _specs(robotics: bool) -> list[MazeEnvSpec]:
     return [*ENV_SPECS.values(), *(ROBOTICS_SPECS.values() if robotics else ())]
 
 
+ENV_COLUMNS = ("id", "robot", "grid", "cell", "T", "start", "goal", "r_succ", "obs", "act")
+
+
+def env_rows(robotics: bool = False) -> list[dict[str, str]]:
+    """One row per registered id (docs/algorithm.md §2.1): ours, then, with ``robotics``, the adapted
+    gymnasium-robotics mazes in their own frame (``lesc_core/envs/robotics.py``)."""
+    out = []
+    for spec in _specs(robotics):
+        rows, cols = spec.grid_shape
+        out.append({
+            "id": spec.id, "robot": spec.robot + (" + view" if spec.top_down_view else ""),
+            "grid": f"{spec.layout if spec.layout != 'Images' else 'U'} {rows}×{cols}", "cell": f"{spec.cell_size:g}",
+            "T": str(spec.max_episode_steps), "start": f"({spec.start[0]:g}, {spec.start[1]:g})",
+            "goal": f"({spec.goal[0]:g}, {spec.goal[1]:g})", "r_succ": f"{spec.success_radius:g}",
+            "obs": str(spec.obs_dim), "act": str(spec.act_dim),
+        })
+    return out
+
+
 def env_table(robotics: bool = False) -> Table:
-    """A rich table of the registered ids and their key numbers (docs/algorithm.md §2.1); ``robotics`` adds the adapted
-    gymnasium-robotics mazes below ours, in their own frame (``lesc_core/envs/robotics.py``)."""
+    """:func:`env_rows` as a rich table whose id column is never cut: in a narrow terminal or a pipe the other
+    columns fold instead."""
+    rows = env_rows(robotics)
     t = Table(title="lesc maze environments")
-    for col in ("id", "robot", "grid", "cell", "T", "start", "goal", "r_succ", "obs", "act"):
-        t.add_column(col, justify="left" if col in ("id", "robot") else "right")
-    for k, spec in enumerate(_specs(robotics)):
+    for col in ENV_COLUMNS:
+        if col == "id":
+            t.add_column(col, no_wrap=True, min_width=max(len(r["id"]) for r in rows))
+        else:
+            t.add_column(col, justify="left" if col == "robot" else "right", overflow="fold")
+    for k, row in enumerate(rows):
         if k == len(ENV_SPECS):
             t.add_section()
-        rows, cols = spec.grid_shape
-        t.add_row(
-            spec.id,
-            spec.robot + (" + view" if spec.top_down_view else ""),
-            f"{spec.layout if spec.layout != 'Images' else 'U'} {rows}×{cols}",
-            f"{spec.cell_size:g}",
-            str(spec.max_episode_steps),
-            f"({spec.start[0]:g}, {spec.start[1]:g})",
-            f"({spec.goal[0]:g}, {spec.goal[1]:g})",
-            f"{spec.success_radius:g}",
-            str(spec.obs_dim),
-            str(spec.act_dim),
-        )
+        t.add_row(*(row[c] for c in ENV_COLUMNS))
     return t
 
 

@@ -359,3 +359,26 @@ def test_geodesic_route_ahead_follows_the_corridor_and_keeps_clearance() -> None
     clear = GeodesicField(geo, (0.0, 7.0), clearance=1.0)  # the goal is 1 m off the wall there
     assert all(not geo.is_wall(q + d) for q in clear.points for d in ((1.0, 0), (-1.0, 0), (0, 1.0), (0, -1.0)))
     assert clear((0.0, 0.0)) > field((0.0, 0.0)) - 1.0  # the route around the inner corner is no shorter
+
+
+def test_lesc_envs_never_cuts_an_id_and_speaks_csv_and_json() -> None:
+    """In a pipe (rich's 80 columns) every id is printed whole; --format csv|json give the same rows to scripts."""
+    import csv
+    import io
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from services.envtools import env_rows
+
+    ids = [r["id"] for r in env_rows(robotics=True)]
+    run = {"capture_output": True, "text": True, "timeout": 120, "check": True,
+           "env": {**os.environ, "COLUMNS": "80"}}
+    table = subprocess.run([sys.executable, "-m", "services.cli", "envs"], **run).stdout
+    assert all(i in table for i in ids), [i for i in ids if i not in table]
+    rows = list(csv.DictReader(io.StringIO(subprocess.run(
+        [sys.executable, "-m", "services.cli", "envs", "--format", "csv"], **run).stdout)))
+    assert [r["id"] for r in rows] == ids
+    assert json.loads(subprocess.run([sys.executable, "-m", "services.cli", "envs", "--format", "json"],
+                                     **run).stdout) == rows
