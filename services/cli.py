@@ -337,6 +337,10 @@ def replay(
     zenoh_config: ZenohOpt = None,
 ) -> None:
     """Summarise MCAP recordings, plot them, or publish them into a learner's buffer."""
+    missing = [str(f) for f in files if not f.exists()]
+    if missing:
+        console.print(f"[red]error:[/red] no such file or directory: {', '.join(missing)}")
+        raise typer.Exit(2)
     _use_zenoh(zenoh_config)
     from services.recording.recorder import summarise
 

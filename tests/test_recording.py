@@ -286,3 +286,13 @@ def test_publish_recordings_streams_each_recorded_actor_as_its_own_replay_actor(
     assert "final_obs" not in first and first["obs"][:, 0].tolist() == list(range(100))
     assert first["hl_t0"].tolist()[:11] == [0] * 10 + [10]
     assert last["final_obs"].tolist() == [[150.0, 0.0, 0.0, 0.0, 0.0, 1.0]] and last["obs"][0, 0] == 100.0
+
+
+def test_lesc_replay_of_a_missing_file_is_a_clear_error(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "services.cli", "replay", str(tmp_path / "missing.mcap")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "no such file" in out.stdout + out.stderr
+    assert "Traceback" not in out.stdout + out.stderr
