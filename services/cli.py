@@ -486,6 +486,8 @@ def status(
     run: Annotated[str, typer.Option("--run", help="Run id.")] = "run",
     seconds: Annotated[float, typer.Option("--seconds", help="How long to listen.")] = 2.0,
     zenoh_config: ZenohOpt = None,
+    connect_timeout: Annotated[float, typer.Option("--connect-timeout", min=0.1,
+                                                   help="Give up on the router after this many seconds.")] = 5.0,
 ) -> None:
     """Print the live processes (liveliness tokens) and their latest status messages."""
     _use_zenoh(zenoh_config)
@@ -495,7 +497,16 @@ def status(
 
     from services.transport.zenoh_transport import ZenohTransport
 
-    tx = ZenohTransport(run, connect)
+    try:
+        tx = ZenohTransport(run, connect, connect_timeout_s=connect_timeout)
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own ZError for every way a connection fails
+        hint = ("this client has credentials (--zenoh-config): check that they are this router's"
+                if zenoh_config or os.environ.get("LESC_ZENOH_CONFIG") else
+                "an authenticated router (lesc auth init) refuses a client without credentials: pass "
+                "--zenoh-config DIR/monitor.json5")
+        console.print(f"[red]error:[/red] no router answered at {connect} within {connect_timeout:g} s. Is it "
+                      f"running and reachable there? If so, {hint}. ({exc})")
+        raise typer.Exit(2) from None
     alive: dict[str, str] = {}
     tx.watch_alive("alive/**", lambda kind, key: alive.__setitem__(key.split("/", 1)[-1], kind))
     sub = tx.subscribe("status/**", maxsize=4096)

@@ -3,7 +3,8 @@
 In memory: the two cores see the same stream, the low learner follows φ commits (its φ cache equals the
 main learner's), the main learner runs no low update itself, counts the low learner's updates in its
 rate limit and ships its π_l in the actor bundle. Across processes: ``lesc train`` with
-``system.learner_split`` trains to its budget with the low-level ratio kept."""
+``system.learner_split`` trains to its budget with the low-level ratio kept, and its summary counts the low
+updates paid after the budget (issue 36)."""
 
 from __future__ import annotations
 
@@ -152,7 +153,8 @@ def test_the_summary_counts_the_low_updates_paid_after_the_budget(tmp_path: Path
     it exits; the summary, the ``done`` event and the learner's final status carry its final count (they held the
     count from before its drain), and the summary adds the achieved ratios and the train phase's honoured rate."""
     sets = ["utd.profile=paper", "pretrain.episodes=4", "phi.round0_steps=500", "phi.steps_per_round=500",
-            "value.pretrain_steps=200", "value.catchup_steps=50", "plan.min_pool_episodes=2", "eval.every=100000"]
+            "value.pretrain_steps=200", "value.catchup_steps=50", "plan.min_pool_episodes=2", "eval.every=100000",
+            "utd.rate_slack=1000"]  # up to 1,000 updates owed at the budget: a shorter drain, the issue's shape
     run_dir = tmp_path / "run"
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/AntMaze-v0", "--preset", "lesc",
             "--actors", "1", "--max-env-steps", "4000", "--seed", "0", "--router", f"tcp/127.0.0.1:{free_port()}",

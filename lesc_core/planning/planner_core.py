@@ -463,7 +463,7 @@ def value_graph(query: PlanQuery, pool: PlanPool, lm_index: np.ndarray, value_fn
 def _travelled(query: PlanQuery, pool: PlanPool, lm_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R22's edge masks: s_t → node (L+1,) and landmark → node (L, L+1), True where a pool episode went."""
     if pool.reach is None or pool.xy is None or query.xy is None or query.goal_xy is None:
-        raise ValueError("reach needs pool_xy, state_xy and goal_xy")
+        raise ValueError("reach needs the places: pool.xy, query.xy and query.goal_xy")
     node_xy = np.concatenate([pool.xy[lm_index], query.goal_xy.reshape(1, 2)], axis=0)
     ok_state = pool.reach.reached(query.xy.reshape(1, 2), node_xy, src_radius=1)[0]
     ok_between = pool.reach.reached(node_xy[: lm_index.size], node_xy)

@@ -61,11 +61,13 @@ def zenoh_config(
     listen: list[str] | None = None,
     shared_memory: bool = False,
     config_file: str | os.PathLike[str] | None = None,
+    connect_timeout_s: float | None = None,
 ) -> zenoh.Config:
     """Build a session configuration per docs/algorithm.md §5.2, merged under a user's JSON5 file (issue 10).
 
     Multicast scouting is off, endpoints are explicit, shared memory is off unless asked for, and a
-    client waits for its router forever (``connect/timeout_ms`` −1) instead of failing after 2 ms.
+    client waits for its router forever (``connect/timeout_ms`` −1) instead of failing after 2 ms, unless
+    ``connect_timeout_s`` bounds the wait (a one-shot client such as ``lesc status``).
     ``config_file`` (default: ``$LESC_ZENOH_CONFIG``) is loaded first and wins over those defaults,
     e.g. ``transport/auth/usrpwd`` credentials, ``transport/link/tls`` certificates or, for the router,
     ``access_control``; the mode and the endpoints given on the command line always apply.
@@ -94,7 +96,9 @@ def zenoh_config(
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if mode == "client":
+    if mode == "client" and connect_timeout_s is not None:
+        conf.insert_json5("connect/timeout_ms", json.dumps(int(connect_timeout_s * 1000)))
+    elif mode == "client":
         default("connect/timeout_ms", -1)
     return conf
 
@@ -135,11 +139,13 @@ class ZenohTransport(Transport):
         shared_memory: bool = False,
         drop_keys: Callable[[str], bool] | None = None,
         config_file: str | os.PathLike[str] | None = None,
+        connect_timeout_s: float | None = None,
     ) -> None:
         self.run = run
         self.prefix = f"lesc/{run}/"
         self._drop_keys = drop_keys or (lambda key: key.startswith(DROP_PREFIXES))
-        conf = zenoh_config(mode, [connect] if connect else None, listen, shared_memory, config_file)
+        conf = zenoh_config(mode, [connect] if connect else None, listen, shared_memory, config_file,
+                            connect_timeout_s)
         self.session = zenoh.open(conf)
         self._lock = threading.Lock()
         self._closed = False
