@@ -157,11 +157,11 @@ class PhiConfig(_Section):
     batch_size: int = 100
     spread: float = Field(0.0, ge=0, description=(
         "weight of Eq. 9's push on pairs of any two stored states (PhiLearner): keeps arms of the maze that no "
-        "episode joins from landing on one another in φ (session 17, R30; 0 = the paper's loss)"))
+        "episode joins from landing on one another in φ (R30; 0 = the paper's loss)"))
     xy_floor: float = Field(0.0, ge=0, description=(
         "weight of the xy floor on pairs of any two stored states (PhiLearner): a pair closer in φ than "
         "xy_floor_ratio times the typical φ-units per metre of xy distance pays, so no arm of the maze is laid "
-        "on another (session 18, R31; 0 = the paper's loss)"))
+        "on another (R31; 0 = the paper's loss)"))
     xy_floor_ratio: float = Field(0.5, gt=0, le=1, description=(
         "ρ of the xy floor: a pair pays when its φ-distance per metre of xy distance is below ρ times the median"))
 
@@ -233,7 +233,7 @@ class PretrainConfig(_Section):
         True, description="R20: the pretraining episodes stay in the replay and the planner pool for the whole "
                           "run (a full buffer replaces its oldest training episode); false: plain FIFO, which "
                           "evicts them once the buffer turns over (1M steps), and with them every landmark near "
-                          "the goal: path_found fell from 0.92 to 0.0 over 1.0–1.1M on the Ant (session 11)")
+                          "the goal: path_found fell from 0.92 to 0.0 over 1.0–1.1M on the Ant (R20)")
 
 
 UTD_PROFILES: dict[str, float] = {"paper": 1.0, "default": 0.4}

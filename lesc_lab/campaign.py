@@ -89,7 +89,7 @@ def missing_runs(report_json: Path, root: Path) -> list[str]:
 
 def committed_records(report_json: Path) -> dict[str, dict[str, Any]]:
     """``{dir: {"entry", "run", "phi_commits", "diagnostics", "series"}}`` of a committed report, for every run it
-    holds evaluations of (older reports hold none: their runs cannot be carried; reports before session 21 hold no
+    holds evaluations of (older reports hold none: their runs cannot be carried; the oldest reports hold no
     diagnostic ``series``: those runs' curves are carried, their diagnostics figure lines are not)."""
     if not report_json.exists():
         return {}

@@ -1,8 +1,8 @@
-"""Does φ's first round fold the maze? Retrain round 0 on one checkpoint's pretraining episodes (session 17).
+"""Does φ's first round fold the maze? Retrain round 0 on one checkpoint's pretraining episodes (the probe behind R30).
 
     .venv/bin/python lesc_lab/phi_fold.py --run-dir ~/lesc-runs/ab/r29/PointMaze-v0-s0 --seeds 0 1 2 3
 
-Session 17 found that the runs which never learn keep a φ that folds one arm of the U onto another: the
+Before R30, the runs which never learn keep a φ that folds one arm of the U onto another: the
 stored states φ puts nearest the goal lie a whole arm away along the corridors (``lesc_lab/phi_scale.py --fold``).
 This script asks where that comes from. It takes the ``kind=pretrain`` episodes of a checkpoint's buffer (the
 200 random-start episodes round 0 trains on), runs round 0 (``PhiLearner``, the run's settings, no

@@ -12,7 +12,7 @@ they mean in metres. Writes bench/results/phi_scale_<env>.json.
 (cells holding ≥ 500 states): R² of each fit, and per cell J's singular values and its rotation (the polar
 factor's angle, degrees). If the rotation hardly changes between cells, the offset g − φ(s) names the same xy
 direction everywhere, which is what a low level on relative goals without its position (R21) needs.
-``--fold`` asks whether φ keeps the maze's order (session 17): the maze's distance to the goal along the
+``--fold`` asks whether φ keeps the maze's order (the probe behind R30): the maze's distance to the goal along the
 corridors (``GeodesicField``, to the centre of the goal cell) against φ's distance to φ̄_g, the mean φ of the
 stored states within 1 m of the goal. It prints their Spearman correlation, the median along-maze distance to
 the goal of the 50 states φ puts nearest φ̄_g (goal states left out: a few metres if φ keeps the order, a

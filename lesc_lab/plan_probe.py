@@ -2,7 +2,7 @@
 
 The checkpoint's learner re-offers its pool to a :class:`~lesc_core.roles.planner.Planner` with the checkpoint's
 planner bundle (φ, V, RND), exactly as a resumed run does; then, from ``--decisions`` states (the starts of
-high-level segments of the pool's most recent training episodes), one active choice each (SPEC §3.7–3.9).
+high-level segments of the pool's most recent training episodes), one active choice each (algorithm.md §3.7–3.9).
 Each decision is made under every ``--variant`` (planner settings as ``--set`` items; by default both l_sel
 rules, ``plan.l_sel``: Algorithm 1's node nearest s_t, and the last path node within τ) on the same draws.
 Per decision: whether a path was found, its nodes, whether l_sel is the goal itself, V(s_t, g), α, and the

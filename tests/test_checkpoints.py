@@ -188,6 +188,6 @@ def test_sigterm_on_a_serial_run_writes_a_final_checkpoint(tmp_path: Path) -> No
     _t, state = load_checkpoint(ckpt)
     assert state["phase"] == "train" and state["env_steps"] >= 200 and (ckpt / "buffer.npz").is_file()
     # the run directory now refuses a fresh start, and resumes
-    # a refusal at start-up; generous timeout: once (1 in 4 CI runs, session 5) it took > 60 s on a loaded machine
+    # a refusal at start-up; generous timeout: once (1 in 4 CI runs) it took > 60 s on a loaded machine
     again = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert again.returncode == 2 and "--resume latest" in again.stdout

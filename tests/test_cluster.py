@@ -1,5 +1,5 @@
 """The distributed system end to end: real processes, real Zenoh sessions on loopback, free ports
-(SPEC §5, issue 4). (Past 400 lines: the scenarios share one cluster, started once, to stay fast.)
+(algorithm.md §5, issue 4). (Past 400 lines: the scenarios share one cluster, started once, to stay fast.)
 
 One ``lesc train`` cluster (router, learner, planner, 2 actors, evaluator) on Point Maze with a
 tiny schedule is shared by the module's first tests, which run in file order:
@@ -713,7 +713,7 @@ def test_restart_budget_counts_a_window_not_a_lifetime(tmp_path: Path) -> None:
 
 def test_cluster_file_is_never_seen_half_written(tmp_path: Path) -> None:
     """A reader polling ``cluster.json`` while the launcher rewrites it (a role restarted) reads the old or the
-    new pids, never an empty or truncated file (CI of session 22: ``JSONDecodeError`` in the SIGKILL test)."""
+    new pids, never an empty or truncated file (once seen in CI: ``JSONDecodeError`` in the SIGKILL test)."""
     import threading
 
     from services.run.cluster import write_cluster_file

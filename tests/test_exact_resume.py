@@ -1,4 +1,4 @@
-"""A resumed serial run repeats the uninterrupted one (session 14): the same episodes, decisions and final
+"""A resumed serial run repeats the uninterrupted one: the same episodes, decisions and final
 weights, whether it stopped at its budget or at a SIGTERM in the middle of an episode.
 
 The learner's own state was always checkpointed; these tests hold the rest to it: the actor's and the
@@ -82,7 +82,7 @@ def test_a_sigterm_mid_episode_stops_at_its_end_and_the_resume_is_exact(tmp_path
 
 
 def test_an_older_checkpoint_still_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A checkpoint without the roles' state (written before session 14) resumes as before, with a note."""
+    """A checkpoint without the roles' state (written before checkpoints held them) resumes as before, with a note."""
     train(tmp_path, make_cfg(steps=300), save_buffer=True)
     ckpt = find_checkpoint(tmp_path, "latest")
     state_file = ckpt / "state.json"

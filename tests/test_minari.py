@@ -8,19 +8,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import minari
 import numpy as np
 import pytest
 
-minari = pytest.importorskip("minari")
-
-from lesc_core.config import RunConfig  # noqa: E402
-from lesc_core.envs import env_spec, make_env  # noqa: E402
-from lesc_core.roles.actor import Actor  # noqa: E402
-from lesc_core.wire.transport import InMemoryTransport  # noqa: E402
-from services.recording.minari_export import export_minari  # noqa: E402
-from services.recording.replaytools import RecordedEpisode, load_episodes  # noqa: E402
-from services.run.processes import McapObserver  # noqa: E402
-from tests.test_roles import make_cfg  # noqa: E402
+from lesc_core.config import RunConfig
+from lesc_core.envs import env_spec, make_env
+from lesc_core.roles.actor import Actor
+from lesc_core.wire.transport import InMemoryTransport
+from services.recording.minari_export import export_minari
+from services.recording.replaytools import RecordedEpisode, load_episodes
+from services.run.processes import McapObserver
+from tests.test_roles import make_cfg
 
 
 def _record(run_dir: Path, cfg: RunConfig, episodes: int = 3) -> list[Path]:

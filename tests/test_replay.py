@@ -334,7 +334,7 @@ def test_learners_pass_low_relabel_to_the_replay() -> None:
 
 def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(tmp_path) -> None:
     """R20 (pretrain.keep_episodes): a full buffer replaces its oldest *training* episode, the pool keeps every
-    pretraining episode, and after a save / load (with or without the ``slot`` key buffers of session 11 hold)
+    pretraining episode, and after a save / load (with or without the ``slot`` key older buffers hold)
     eviction goes on the same;
     plain FIFO (the default of the class) evicts the pretraining episodes like any other."""
     rng = np.random.default_rng(9)
@@ -356,7 +356,7 @@ def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(
     assert [int(again.obs[s, 0, 0]) for s in again.all_slots()] == [0, 1, 5, 6]
     again.add(make_episode(7, T, c, rng))
     assert [int(again.obs[s, 0, 0]) for s in again.all_slots()] == [0, 1, 6, 7]
-    with np.load(path, allow_pickle=False) as f:  # a buffer written in session 11 also holds each episode's slot
+    with np.load(path, allow_pickle=False) as f:  # an older buffer also holds each episode's slot
         saved = {k: f[k] for k in f.files} | {"slot": np.array([2, 3, 0, 1])}
     packed = EpisodeReplay(4 * T, T, D, A, keep_pretrain=True)
     packed.load_state_dict(saved)  # insert_seq 0, 1, 5, 6: they would collide mod 4

@@ -1,4 +1,4 @@
-"""The roles through the in-memory transport (SPEC §5.4, §5.5, §5.7, §5.8): the learner survives
+"""The roles through the in-memory transport (algorithm.md §5.4, §5.5, §5.7, §5.8): the learner survives
 malformed payloads and sequence gaps, the planner's warming / error / ok answers, and the actor's
 fallbacks when the planner cannot help."""
 
@@ -229,7 +229,7 @@ def test_planner_warming_then_ok() -> None:
     assert sum(s.sources.values()) == 3 and s.fallbacks == {}
     assert s.alpha_mean is not None
 
-    # a planner process that starts late is warming until it catches up (SPEC §5.8) ...
+    # a planner process that starts late is warming until it catches up (algorithm.md §5.8) ...
     late = Planner(cfg, tx)
     late.refresh_on_query = False
     assert reply_of(late, request(start)).status == "warming"

@@ -1,4 +1,4 @@
-"""The serial trainer end to end (SPEC §3.1, §3.13, §5.15): every preset on every env, the run
+"""The serial trainer end to end (algorithm.md §3.1, §3.13, §5.15): every preset on every env, the run
 directory it writes, same seed → same run, and resume from a checkpoint.
 
 Runs are tiny (T = 50 through ``env_kwargs``, two pre-train episodes, a few φ/V steps, small
@@ -286,7 +286,7 @@ def test_phi_align_on_commit(tmp_path: Path) -> None:
 
 def test_a_forced_resume_takes_the_new_high_level_box(tmp_path: Path) -> None:
     """π_h's box is configuration: resumed with ``--force`` and another ``high.action_scale``, the learner's π_h,
-    the bundles it ships and so the actor's decisions use the new box, not the checkpoint's (session 14: R26's
+    the bundles it ships and so the actor's decisions use the new box, not the checkpoint's (R26's
     first fork kept ±20 that way)."""
     train(tmp_path, make_cfg(steps=300), save_buffer=True)
     out = train(tmp_path, make_cfg(steps=600, extra=["high.action_scale=2"]), save_buffer=True, resume="latest",

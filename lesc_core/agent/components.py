@@ -85,12 +85,12 @@ class PhiLearner(PhiNet):
     the whole buffer (HESS form; ζ − ‖Δ‖ in the paper form): Eq. 9's push for pairs that no trajectory
     relates. Eq. 9 only pushes apart states of one episode, so nothing keeps two arms of a maze that no
     stored episode joins (the random-start pretraining patches of round 0) from landing on one another; this
-    term does, and is zero for every pair already a margin apart. Not in the paper (session 17, R30).
+    term does, and is zero for every pair already a margin apart. Not in the paper (R30).
 
     ``xy_floor`` > 0 adds w·:func:`~lesc_core.agent.representation.xy_floor_loss` on the same pairs (φ(s_t), φ(s'_b)):
     a pair closer in φ than ``xy_floor_ratio`` times the batch's typical φ-units per metre of xy distance pays.
     It keeps a maze's arms apart at φ's own scale, where ``spread`` only does so up to the margin. Not in the
-    paper (session 18, R31).
+    paper (R31).
     """
 
     def __init__(

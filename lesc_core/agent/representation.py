@@ -156,7 +156,7 @@ def _floor_parts(
 def xy_floor_loss(
     phi_a: torch.Tensor, phi_b: torch.Tensor, xy_a: torch.Tensor, xy_b: torch.Tensor, ratio: float = 0.5
 ) -> torch.Tensor:
-    """The xy floor (not in the paper; session 18, R31): φ may not bring together states the goal space holds
+    """The xy floor (not in the paper; R31): φ may not bring together states the goal space holds
     apart.
 
     Along the maze, two states are at least their straight-line distance d_xy apart, so a φ that orders states

@@ -1,4 +1,4 @@
-"""The planner's computation for one exploratory decision (paper Algorithms 1–2, SPEC §3.8–3.9).
+"""The planner's computation for one exploratory decision (paper Algorithms 1–2, algorithm.md §3.8–3.9).
 
 Given s_t and φ(g) (a :class:`PlanQuery`), a pool of buffer states with cached φ and novelty (a :class:`PlanPool`)
 and the tuning knobs (:class:`PlanSettings`, from the run configuration), :func:`plan_subgoal`
@@ -14,7 +14,7 @@ and the tuning knobs (:class:`PlanSettings`, from the run configuration), :func:
 
 Pure: numpy in, numpy out; the caller owns φ, V, the pool and the transport. Everything is in the
 planner's φ; the returned ``action = subgoal - φ(s_t)`` lets an actor with another φ version
-apply it relative to its own φ(s_t) (SPEC §3.9).
+apply it relative to its own φ(s_t) (algorithm.md §3.9).
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ class PlanQuery:
     phi : np.ndarray, shape (2,), float64
         φ(s_t).
     goal_phi : np.ndarray, shape (2,), float64
-        φ(g), computed by the caller (SPEC §3.8 step 3).
+        φ(g), computed by the caller (algorithm.md §3.8 step 3).
     xy, goal_xy : np.ndarray, shape (2,), optional
         The places of s_t and g, metres; needed when the pool has a reach index (R22).
     want_candidates : bool
@@ -265,7 +265,7 @@ class CandidateSet:
 
 @dataclass
 class SubgoalDecision:
-    """Everything one exploratory decision produced (the body of SPEC §5.7's SelectReply).
+    """Everything one exploratory decision produced (the body of algorithm.md §5.7's SelectReply).
 
     Attributes
     ----------

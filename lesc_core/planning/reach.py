@@ -4,7 +4,7 @@ Algorithm 1 keeps a landmark edge when V says it is short, −V(x_i, φ(x_j)) �
 episode's states (algorithm.md §3.7), so for two places no episode has gone between it can only extrapolate, and on the
 Ant Maze U it does so across the inner wall: 97–100 % of the planner's paths ran from the bottom arm straight
 into the top arm, an edge V scored at −44 to −50 although the maze makes it ≈ 20 m (``plan_probe``,
-session 12). R22 keeps an edge only if, in addition, some stored episode has gone from the first place to the
+before R22). R22 keeps an edge only if, in addition, some stored episode has gone from the first place to the
 second within the steps τ stands for: no episode walks through a wall.
 
 A place is a square cell of the maze's xy plane (``plan.reach_cell`` metres; xy is the planner's own record of

@@ -1,7 +1,7 @@
 """The actor role: one environment, the high-level decisions of Algorithm 2, and transition batches.
 (Past 400 lines: the training episode, its diagnostics and the evaluation loop share one env and policy.)
 
-Per training episode (SPEC §3.10)::
+Per training episode (algorithm.md §3.10)::
 
     read latest p, actor weights, phase
     for t in 0 .. T-1:
@@ -80,7 +80,7 @@ class _Episode:
 
 
 def actor_seed(seed: int, actor_index: int) -> int:
-    """Actor k's env seed: seed + 1000·(k+1) (SPEC §4 pitfall 28)."""
+    """Actor k's env seed: seed + 1000·(k+1) (algorithm.md §4 pitfall 28)."""
     return seed + 1000 * (actor_index + 1)
 
 
@@ -458,7 +458,7 @@ class Actor:
         return max(0, self.steps_sent - self._sent_before_boot - received)
 
     def _wait_for_allowance(self) -> None:
-        """Rate limit (SPEC §5.5): wait while the learner's stored env steps plus this actor's
+        """Rate limit (algorithm.md §5.5): wait while the learner's stored env steps plus this actor's
         steps in flight ≥ ``env_steps_allowed``. Steps of episodes still being assembled are not
         counted (each actor holds at most one), so an episode in progress can always finish."""
         waited = 0.0
@@ -489,7 +489,7 @@ class Actor:
     def evaluate(self, episodes: int, env_steps: int,
                  on_decision: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
                  sample: tuple[str, ...] = (), purpose: str = "report") -> wire.EvalResult:
-        """Deterministic π_h and π_l, fixed start and goal, stop at success (SPEC §3.12).
+        """Deterministic π_h and π_l, fixed start and goal, stop at success (algorithm.md §3.12).
         ``purpose`` ``"report"`` resets episode j with seed ``seed + eval.seed_offset + j``; ``"validation"``
         (the episodes that decide the freeze) with ``seed + freeze.seed_offset + j``, disjoint from them.
         ``on_decision(episode, t, xy (2,), a_h (2,))`` is called at every high-level decision (tools that

@@ -4,14 +4,14 @@ limit, φ commits and the checkpoint state all read and move the same counters; 
 invariant in one place.) :class:`lesc_core.roles.learner.Learner` is the node around
 it (subscriptions, served keys, publish cadence); serial and distributed runs use the same core.
 
-Phases (SPEC §3.1)::
+Phases (algorithm.md §3.1)::
 
     collect  (random-start pretrain episodes)  ->  fit (φ round 0, V pre-train, RND catch-up)
              ->  train (Algorithm 2)  ->  done (max_env_steps reached)
 
 Every trainable part but φ sits behind one interface, ``step(replay, rng, stats) -> metrics``, and is owed
-``utd × env steps since its base − updates done`` steps (SPEC §3.11); the ratios live in one table,
-:meth:`LearnerCore.ratios`. φ trains in rounds every I training episodes (SPEC §3.5). Long jobs (φ rounds,
+``utd × env steps since its base − updates done`` steps (algorithm.md §3.11); the ratios live in one table,
+:meth:`LearnerCore.ratios`. φ trains in rounds every I training episodes (algorithm.md §3.5). Long jobs (φ rounds,
 pre-training) run as generators in slices, so a distributed learner stays live.
 
 What the node must publish the core reports: ``outbox`` (pool episodes), ``stale`` (bundles whose
@@ -47,7 +47,7 @@ BUNDLES = (B.ACTOR, B.PLANNER)
 
 
 def exploration_probability(successes: list[bool] | deque[bool], window: int) -> float:
-    """p = σ(1 − 20·f), f = success fraction of the last ``window`` training episodes (SPEC §3.10)."""
+    """p = σ(1 − 20·f), f = success fraction of the last ``window`` training episodes (algorithm.md §3.10)."""
     recent = list(successes)[-window:]
     f = float(np.mean(recent)) if recent else 0.0
     return 1.0 / (1.0 + math.exp(-(1.0 - 20.0 * f)))
@@ -172,7 +172,7 @@ class LearnerCore:
         self.replay.set_phi(self.phi.committed_numpy)
 
     def ratios(self) -> dict[str, Ratio]:
-        """The one table of update ratios (SPEC §3.11): low / flat utd.low, π_h one per high-level
+        """The one table of update ratios (algorithm.md §3.11): low / flat utd.low, π_h one per high-level
         transition (1/c), RND rnd.utd over all steps, V value.utd."""
         cfg = self.cfg
         if self.flat:
@@ -344,7 +344,7 @@ class LearnerCore:
         return exploration_probability(self.successes, self.cfg.explore.p_window)
 
     def env_steps_allowed(self) -> int:
-        """Rate limit (SPEC §5.5): an actor waits while ``env_steps`` + its own steps in flight ≥ this.
+        """Rate limit (algorithm.md §5.5): an actor waits while ``env_steps`` + its own steps in flight ≥ this.
 
         ``env_steps`` counts complete, stored episodes only, so steps of an episode that was dropped
         (stale, seq gap) never hold the limit shut. Liveness: whenever the learner owes no update it
@@ -484,7 +484,7 @@ class LearnerCore:
         self._mark_all_urgent()
 
     def _phi_round(self, steps: int, lam: float, catchup: int) -> Iterator[None]:
-        """One φ round in slices (SPEC §3.5), then V catch-up on the new φ and the commit."""
+        """One φ round in slices (algorithm.md §3.5), then V catch-up on the new φ and the commit."""
         cfg = self.cfg
         self.phi.begin_round(self.replay, lam)
         left, info = steps, {}

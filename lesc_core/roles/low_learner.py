@@ -14,7 +14,7 @@ learner folds π_l into the actor bundle and the count into its rate limit, so a
 
     main learner ── weights/planner (φ) ──▶ low learner ── weights/low, status/lowlearner/0 ──▶ main learner
 
-Low updates are owed as in the single learner (SPEC §3.11): ``utd.low`` per env step of complete
+Low updates are owed as in the single learner (algorithm.md §3.11): ``utd.low`` per env step of complete
 episodes since the main learner's ``train_start``, once φ round 0 is committed.
 """
 

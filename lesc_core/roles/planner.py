@@ -110,7 +110,7 @@ class Planner:
 
     def resume_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """The networks queries use (a bundle's tensors) and the versions and random stream, for a serial run's
-        checkpoint; the pool is not in it (a resumed planner fetches it from the learner, SPEC §5.8)."""
+        checkpoint; the pool is not in it (a resumed planner fetches it from the learner, algorithm.md §5.8)."""
         versions = {k: int(v) for k, v in self.versions.items() if k != "pool_episodes"}
         tensors = B.pack({B.PHI: self.phi.net, B.VALUE: self.value.net, B.RND_PREDICTOR: self.rnd.predictor,
                           B.RND_TARGET: self.rnd.target})
@@ -150,7 +150,7 @@ class Planner:
         return True
 
     def catch_up(self) -> None:
-        """A (re)started planner: fetch the newest bundle and every pool episode (SPEC §5.8)."""
+        """A (re)started planner: fetch the newest bundle and every pool episode (algorithm.md §5.8)."""
         if self.versions["bundle"] < 0:
             blob = self.tx.query("weights/planner/latest", b"", timeout=1.0)
             if blob:
@@ -299,7 +299,7 @@ class Planner:
 
     # ------------------------------------------------------------------ the query
     def goal_phi(self, obs: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
-        """φ(g) (SPEC §3.8 step 3): s_t with obs[0:2] = g, or (Images) the pool state nearest g."""
+        """φ(g) (algorithm.md §3.8 step 3): s_t with obs[0:2] = g, or (Images) the pool state nearest g."""
         if self.xy_goal_space:
             x = obs.copy()
             x[0:2] = goal_xy

@@ -1,4 +1,4 @@
-"""``lesc replay --plot`` and ``lesc replay --publish`` (SPEC §5.12).
+"""``lesc replay --plot`` and ``lesc replay --publish`` (algorithm.md §5.12).
 
 * :func:`plot_recordings` draws every recorded episode's xy trajectory over the maze, with the
   exploratory subgoals' ``l_sel`` from ``/lesc/planner`` decisions when the recording has them.

@@ -66,7 +66,7 @@ def install_stop_handlers() -> threading.Event:
 
 
 def setup_logging(run_dir: Path, role: str, ident: str) -> logging.Logger:
-    """``logs/<role>-<id>.log`` with the pid and role id on every line (SPEC §5.15)."""
+    """``logs/<role>-<id>.log`` with the pid and role id on every line (algorithm.md §5.15)."""
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     logging.basicConfig(
         filename=run_dir / "logs" / f"{role}-{ident}.log", level=logging.INFO,
@@ -282,7 +282,7 @@ FINAL_STATE_SCHEMA = {
 
 
 class McapObserver:
-    """Records an actor's steps, planner decisions and episodes to MCAP (SPEC §5.12), and for actors the
+    """Records an actor's steps, planner decisions and episodes to MCAP (algorithm.md §5.12), and for actors the
     Foxglove scene channels (``services/recording/foxglove_scene.py``). ``candidates`` (default: the environment
     variable ``LESC_RECORD_CANDIDATES=1``) makes the actor ask the planner for its scored candidate set at
     exploratory decisions, recorded on ``/lesc/planner`` and drawn on ``/foxglove/planner`` (larger replies)."""
