@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file
 
-from lesc_core.agent.components import PhiLearner
+from lesc_core.agent.factory import phi_learner
 from lesc_core.agent.replay import KINDS, Episode, EpisodeReplay
 from lesc_core.config import RunConfig
 from lesc_lab.phi_scale import fold_measures, stored_states
@@ -81,9 +81,9 @@ def main() -> None:
     for seed in args.seeds:
         t0 = time.perf_counter()
         replay = pretrain_replay(buf, seed)
-        phi = PhiLearner(buf["obs"].shape[-1], c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden),
-                         form=cfg.phi.form, batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=seed,
-                         spread=spread, xy_floor=xy_floor, xy_floor_ratio=cfg.phi.xy_floor_ratio)
+        probe_cfg = cfg.model_copy(update={"seed": seed, "device": "cpu", "phi": cfg.phi.model_copy(
+            update={"spread": spread, "xy_floor": xy_floor})})
+        phi = phi_learner(probe_cfg, buf["obs"].shape[-1])
         phi.begin_round(replay, lam=0.0)
         rng = np.random.default_rng(seed + 1)
         for _ in range(0, steps, 1000):

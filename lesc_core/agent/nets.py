@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from lesc_core.agent.networks import mlp
+from lesc_core.agent.networks import PHI_DIM, mlp, subgoal_input_dim
 
 __all__ = ["PhiNet", "RNDInput", "RNDNets", "Standardize", "ValueNet", "batched_numpy", "seeded_mlp", "to_tensor"]
 
@@ -43,7 +43,7 @@ class PhiNet:
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (100, 100), seed: int = 0,
                  device: str | torch.device = "cpu") -> None:
         self.device = torch.device(device)
-        self.net = seeded_mlp([obs_dim, *hidden, 2], seed).to(self.device)
+        self.net = seeded_mlp([obs_dim, *hidden, PHI_DIM], seed).to(self.device)
 
     def phi_numpy(self, obs: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """φ(obs): (N, D) → (N, 2) float32."""
@@ -136,7 +136,7 @@ class ValueNet:
         self.device = torch.device(device)
         self.delta, self.gamma = delta, gamma
         self.v_min = -1.0 / (1.0 - gamma)
-        self.net = seeded_mlp([obs_dim + 4, *hidden, 1], seed).to(self.device)
+        self.net = seeded_mlp([subgoal_input_dim(obs_dim), *hidden, 1], seed).to(self.device)
 
     @torch.no_grad()
     def value(self, obs: np.ndarray, phi: np.ndarray, goal: np.ndarray, chunk: int = 8192) -> np.ndarray:

@@ -7,6 +7,19 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+PHI_DIM = 2
+"""φ maps an observation to the 2-dim latent subgoal space (docs/algorithm.md §3.5)."""
+
+
+def goal_input_dim(obs_dim: int) -> int:
+    """obs ⊕ g (D + 2): π_h and the flat SAC (docs/algorithm.md §3.3, §3.13)."""
+    return obs_dim + 2
+
+
+def subgoal_input_dim(obs_dim: int) -> int:
+    """obs ⊕ φ(obs) ⊕ g in φ-space (D + 2 + 2): π_l and V(s, g) (docs/algorithm.md §3.4, §3.7)."""
+    return obs_dim + PHI_DIM + 2
+
 
 def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
     """A fully connected network ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between

@@ -28,8 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from lesc_core.agent.inference import NumpyGaussianPolicy, NumpyMLP
-from lesc_core.agent.networks import mlp
+from lesc_core.agent.factory import actor_nets
 from lesc_core.agent.replay import low_level_input
 from lesc_core.config import RunConfig
 from lesc_core.envs import GeodesicField, env_spec, make_env
@@ -141,14 +140,11 @@ class Actor:
 
     # ------------------------------------------------------------------ weights and status
     def _build_networks(self) -> None:
-        D = self.obs_dim
-        box = np.full(2, self.hl_scale, np.float32)
+        nets = actor_nets(self.cfg, self.obs_dim, self.act_low, self.act_high)
         if self.flat:
-            self.flat_pi = NumpyGaussianPolicy(D + 2, self.act_low, self.act_high, self.cfg.flat.hidden)
+            self.flat_pi = nets.flat_pi
         else:
-            self.hi_pi = NumpyGaussianPolicy(D + 2, -box, box, self.cfg.high.hidden)
-            self.lo_pi = NumpyGaussianPolicy(D + 4, self.act_low, self.act_high, self.cfg.low.hidden)
-            self.phi = NumpyMLP(mlp([D, *self.cfg.phi.hidden, 2]).eval())
+            self.hi_pi, self.lo_pi, self.phi = nets.hi_pi, nets.lo_pi, nets.phi
 
     def load_weights(self, payload: bytes) -> bool:
         """Install an actor bundle; returns False (and counts it) when it is malformed or old."""

@@ -25,19 +25,18 @@ import time
 import uuid
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from lesc_core.agent.components import PhiLearner, RNDLearner, ValueLearner
-from lesc_core.agent.factory import flat_sac, high_sac, low_sac
+from lesc_core.agent.factory import flat_sac, high_sac, low_sac, phi_learner, rnd_learner, value_learner
 from lesc_core.agent.replay import Episode, EpisodeReplay
 from lesc_core.agent.sac import SAC
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec, make_env
 from lesc_core.roles.assembly import EpisodeAssembler
+from lesc_core.roles.ratios import Ratio, update_ratios
 from lesc_core.wire import bundles as B
 from lesc_core.wire import messages as wire
 from lesc_core.wire.bundles import load_into, pack
@@ -79,15 +78,6 @@ class SACStep:
 
     def step(self, replay: EpisodeReplay, rng: np.random.Generator, stats: bool = True) -> dict[str, float]:
         return self.sac.update(self.sample(replay, rng), stats=stats)
-
-
-@dataclass(frozen=True)
-class Ratio:
-    """``utd`` updates per env step, counted from ``since``: the start of ``train`` or of the run."""
-
-    utd: float
-    since: Literal["train", "start"]
-    bundle: Literal["actor", "planner"]  # the bundle its networks are shipped in
 
 
 class LearnerCore:
@@ -151,15 +141,9 @@ class LearnerCore:
             return
         self.high = high_sac(cfg, D)
         self.low = low_sac(cfg, D, self.act_low, self.act_high)
-        self.phi = PhiLearner(D, c=cfg.task.c, lr=cfg.phi.lr, hidden=tuple(cfg.phi.hidden), form=cfg.phi.form,
-                              batch_size=cfg.phi.batch_size, reg_pool=cfg.phi.reg_pool, seed=cfg.seed,
-                              device=cfg.device, spread=cfg.phi.spread,
-                              xy_floor=cfg.phi.xy_floor, xy_floor_ratio=cfg.phi.xy_floor_ratio)
-        self.rnd = RNDLearner(D, hidden=tuple(cfg.rnd.hidden), lr=cfg.rnd.lr, batch_size=cfg.rnd.batch_size,
-                              seed=cfg.seed + 1, device=cfg.device, input=cfg.rnd.input)
-        self.value = ValueLearner(D, hidden=tuple(cfg.value.hidden), lr=cfg.value.lr,
-                                  batch_size=cfg.value.batch_size, polyak=cfg.value.polyak,
-                                  delta=cfg.value.delta, gamma=cfg.gamma, device=cfg.device)
+        self.phi = phi_learner(cfg, D)
+        self.rnd = rnd_learner(cfg, D)
+        self.value = value_learner(cfg, D)
         self.components = {
             "low": SACStep(self.low, lambda r, g: r.sample_low(cfg.low.batch_size, g, cfg.low.relative_goal,
                                                                  cfg.low.relabel, cfg.task.c, cfg.low.pretrain_share,
@@ -172,20 +156,16 @@ class LearnerCore:
         self.replay.set_phi(self.phi.committed_numpy)
 
     def ratios(self) -> dict[str, Ratio]:
-        """The one table of update ratios (algorithm.md §3.11): low / flat utd.low, π_h one per high-level
-        transition (1/c), RND rnd.utd over all steps, V value.utd."""
-        cfg = self.cfg
-        if self.flat:
-            return {"flat": Ratio(cfg.utd.low, "train", "actor")}
-        table = {"low": Ratio(cfg.utd.low, "train", "actor"), "high": Ratio(1.0 / self.c, "train", "actor"),
-                 "rnd": Ratio(cfg.rnd.utd, "start", "planner"), "v": Ratio(cfg.value.utd, "train", "planner")}
+        """The ratios this learner pays (:func:`~lesc_core.roles.ratios.update_ratios`): all of them, less π_l's
+        when the low learner pays it (split) or it is frozen."""
+        table = update_ratios(self.cfg)
         if self.split or self.low_frozen:
-            del table["low"]  # paid by the low learner, or frozen
+            table.pop("low", None)
         return table
 
     def _ratio(self, key: str) -> Ratio:
         """``ratios()[key]``; a low SAC paid elsewhere (split) or frozen keeps its configured ratio."""
-        return self.ratios().get(key) or Ratio(self.cfg.utd.low, "train", "actor")
+        return self.ratios().get(key) or update_ratios(self.cfg)[key]
 
     def _ready(self, key: str) -> bool:
         return key != "high" or self.replay.n_high_transitions(self.c) >= self.cfg.high.min_transitions

@@ -29,13 +29,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from lesc_core.agent.factory import low_sac
-from lesc_core.agent.inference import NumpyMLP
-from lesc_core.agent.networks import mlp
+from lesc_core.agent.factory import low_sac, numpy_phi
 from lesc_core.agent.replay import EpisodeReplay
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec, make_env
 from lesc_core.roles.assembly import EpisodeAssembler
+from lesc_core.roles.ratios import update_ratios
 from lesc_core.wire import bundles as B
 from lesc_core.wire import messages as wire
 from lesc_core.wire.bundles import load_into, pack
@@ -63,7 +62,8 @@ class LowLearner:
         self.replay = EpisodeReplay(config.buffer_transitions, self.T, self.D, self.A, seed=config.seed,
                                     keep_pretrain=config.pretrain.keep_episodes)
         self.low = low_sac(config, self.D, act_low, act_high)
-        self.phi = NumpyMLP(mlp([self.D, *config.phi.hidden, 2]).eval())
+        self.utd = update_ratios(config)["low"].utd  # π_l's row of the one ratio table
+        self.phi = numpy_phi(config, self.D)
         self.phi_version = -1  # none yet: updates wait for φ round 0
         self._main_boot: str | None = None
         self.counters: Counter[str] = Counter()
@@ -144,13 +144,13 @@ class LowLearner:
         if self._rebase:  # resumed: the ratio starts again from where the main learner is now
             self.base_steps, self.base_updates, self._rebase = m.env_steps, self.updates_low, False
         steps = m.env_steps - max(m.train_start, self.base_steps)
-        owed = int(self.cfg.utd.low * steps) - (self.updates_low - self.base_updates)
+        owed = int(self.utd * steps) - (self.updates_low - self.base_updates)
         return max(0, min(owed, self.max_updates_per_pump))
 
     def env_steps_covered(self) -> int:
         """The env steps the updates so far pay for: the main learner's rate limit adds its slack to this."""
         start = max(self.main.train_start if self.main else 0, self.base_steps)
-        return start + int((self.updates_low - self.base_updates) / max(self.cfg.utd.low, 1e-9))
+        return start + int((self.updates_low - self.base_updates) / max(self.utd, 1e-9))
 
     def pump(self) -> int:
         """One round: ingest, follow φ, run owed updates, publish π_l and the status. Returns updates run."""

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lesc_core.agent.factory import planner_nets
 from lesc_core.agent.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
@@ -69,10 +70,7 @@ class Planner:
 
     def _new_models(self) -> Models:
         """The planner holds networks, not learners: no optimiser, no target, no training state."""
-        cfg = self.cfg
-        return (PhiNet(self.D, hidden=tuple(cfg.phi.hidden)),
-                RNDNets(self.D, hidden=tuple(cfg.rnd.hidden), input=cfg.rnd.input),
-                ValueNet(self.D, hidden=tuple(cfg.value.hidden), delta=cfg.value.delta, gamma=cfg.gamma))
+        return planner_nets(self.cfg, self.D)
 
     # ------------------------------------------------------------------ inputs
     def _decode_into(self, payload: bytes, models: Models

@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 from lesc_core.config import ConfigError, RunConfig, resolve_config
+from lesc_core.roles.ratios import update_ratios
 from services.run.checkpoints import (  # noqa: F401 - re-exported: the run directory's checkpoint API
     CheckpointError,
     find_checkpoint,
@@ -190,6 +191,5 @@ def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
         state["updates"]["low"] = low["updates_low"]
     trained = max(state["env_steps"] - state["train_start"], 1)
     u = state["updates"]
-    return {"low": u.get("low", 0) / trained / cfg.utd.low, "v": u.get("v", 0) / trained / cfg.value.utd,
-            "rnd": u.get("rnd", 0) / state["env_steps"] / cfg.rnd.utd,
-            "high": u.get("high", 0) / trained * cfg.task.c}
+    steps = {"train": trained, "start": max(state["env_steps"], 1)}
+    return {key: u.get(key, 0) / steps[r.since] / r.utd for key, r in update_ratios(cfg).items()}
