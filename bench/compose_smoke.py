@@ -2,14 +2,16 @@
 ``docker kill``, down; every figure measured.
 
     deploy/build-image.sh                         # once: the image lesc:latest
-    python bench/compose_smoke.py --out bench/results/compose_smoke.json
+    python bench/compose_smoke.py                 # figures to $TMPDIR/lesc-compose-smoke.json
+    python bench/compose_smoke.py --out bench/results/faults/compose_smoke.json   # the committed record
 
-Runs ``docker-compose.yml`` as it is, but for what keeps every byte on loopback (a derived file, see
-``loopback_compose``): each service gets ``network_mode: host`` and the router listens on
-``tcp/127.0.0.1:PORT`` (a free port), so with the engine started as ``dockerd --bridge=none
---iptables=false`` no private-range address is ever used. The derived file also mounts a fresh
-``lesc auth init`` secrets directory, a run directory on the host (read back here with the real ``mcap``
-reader) and a short schedule of deploy/configs/pointmaze.yaml.
+Runs the shipped ``docker-compose.host.yml`` unedited (issue 35), the file for an engine started as ``dockerd
+--bridge=none --iptables=false``: every service on the host's network, the router on ``tcp/127.0.0.1:PORT``, so
+no private-range address is ever used. Only its documented variables change: ``LESC_PORT`` (a free port),
+``LESC_SECRETS`` (a fresh ``lesc auth init --mount /secrets``), ``LESC_CONFIGS`` (deploy/configs/pointmaze.yaml
+with a short schedule) and, for ``--tls``, ``LESC_SCHEME``. The run directory is the project's named volume,
+read back here through its mount point with the real ``mcap`` reader, and removed with the project at the end.
+The JSON is rewritten after every stage, so a failure still reports what it measured.
 
 Steps, each timed: ``up -d`` (2 actors + evaluator) → learner in phase ``train`` → ``--scale actor=3``, until
 the learner logs episodes from a third actor → a checkpoint → learner crash (SIGKILL of its process from
@@ -69,54 +71,43 @@ def image_exists(image: str) -> bool:
     return subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode == 0
 
 
-def loopback_compose(compose: dict[str, Any], port: int, work: Path, image: str,
-                     scheme: str = "tcp") -> dict[str, Any]:
-    """docker-compose.yml with, per service: host network (and so no published port), the router on
-    127.0.0.1:PORT, the smoke config and host directories. A whole derived file rather than an override
-    file: compose v1 merges ``ports`` lists, so an override cannot drop the router's, which the engine
-    refuses beside ``network_mode: host``. ``scheme="tls"``: the same over mTLS (``lesc auth init --tls``)."""
-    endpoint = f"{scheme}/127.0.0.1:{port}"
-    out = {k: v for k, v in compose.items() if not k.startswith("x-")}
-    out["services"] = {}
-    for name, base in compose["services"].items():
-        svc = {k: v for k, v in base.items() if k != "ports"}
-        command = [re.sub(r"tcp/(router|0\.0\.0\.0):7447", endpoint, str(a)) for a in svc["command"]]
-        command = [a.replace("/app/deploy/configs/pointmaze.yaml", "/smoke/smoke.yaml") for a in command]
-        # on the host network every container's hostname is the host's: the actor id comes from the
-        # container's cgroup path instead (it holds the container id on the cgroup v1 engine of Debian 12)
-        command = [a.replace("$$(hostname | cksum", "$$(cat /proc/self/cgroup | cksum") for a in command]
-        volumes = [f"{work / 'secrets'}:/secrets:ro"]
-        if name != "router":
-            volumes += [f"{work / 'runs'}:/runs", f"{work / 'config'}:/smoke:ro"]
-        out["services"][name] = {**svc, "image": image, "network_mode": "host", "command": command,
-                                  "volumes": volumes}
-    return out
-
-
 class Cluster:
-    """One compose project on loopback; ``run_dir`` is the learner's run directory on the host."""
+    """One compose project of the shipped host-network file on loopback; ``run_dir`` is the learner's run
+    directory, inside the project's ``runs`` volume (known once the project is up)."""
+
+    FILE = ROOT / "docker-compose.host.yml"
 
     def __init__(self, work: Path, port: int, image: str, steps: int, tls: bool = False) -> None:
         self.work, self.port, self.project = work, port, f"lescsmoke{port}"
-        self.run_dir = work / "runs" / RUN
-        for d in ("secrets", "runs", "config"):
+        for d in ("secrets", "configs"):
             (work / d).mkdir(parents=True, exist_ok=True)
         subprocess.run([sys.executable, "-m", "services.cli", "auth", "init", str(work / "secrets"), "--mount",
                         "/secrets", *(["--tls"] if tls else [])], check=True, capture_output=True, cwd=ROOT)
-        os.chown(work / "runs", 1000, 1000) if os.geteuid() == 0 else os.chmod(work / "runs", 0o777)
         cfg = yaml.safe_load((ROOT / "deploy" / "configs" / "pointmaze.yaml").read_text())
         for k, v in SMOKE_SCHEDULE.items():
             cfg.setdefault(k, {}).update(v)
         cfg["max_env_steps"] = steps
         cfg.setdefault("system", {})["checkpoint_every_s"] = 10
-        (work / "config" / "smoke.yaml").write_text(yaml.safe_dump(cfg))
-        compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
-        derived = loopback_compose(compose, port, work, image, "tls" if tls else "tcp")
-        (work / "compose.loopback.yml").write_text(yaml.safe_dump(derived))
-        self.cmd = [*compose_command(), "-p", self.project, "-f", str(work / "compose.loopback.yml")]
+        (work / "configs" / "pointmaze.yaml").write_text(yaml.safe_dump(cfg))
+        self.env = {**os.environ, "LESC_IMAGE": image, "LESC_PORT": str(port), "LESC_SECRETS": str(work / "secrets"),
+                    "LESC_CONFIGS": str(work / "configs"), "LESC_SCHEME": "tls" if tls else "tcp"}
+        self.cmd = [*compose_command(), "-p", self.project, "-f", str(self.FILE)]
+        self._run_dir: Path | None = None
+
+    @property
+    def run_dir(self) -> Path:
+        """``/runs/<RUN>`` of the containers, on the host: the ``runs`` volume's mount point."""
+        if self._run_dir is None:
+            out = subprocess.run(["docker", "volume", "inspect", "-f", "{{.Mountpoint}}", f"{self.project}_runs"],
+                                 capture_output=True, text=True)
+            if out.returncode != 0:
+                return self.work / "no-volume-yet"
+            self._run_dir = Path(out.stdout.strip()) / RUN
+        return self._run_dir
 
     def compose(self, *args: str, timeout: float = 180) -> str:
-        out = subprocess.run([*self.cmd, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+        out = subprocess.run([*self.cmd, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                             env=self.env)
         if out.returncode != 0:
             raise SmokeError(f"compose {' '.join(args)}: {out.stderr.strip()[-800:]}")
         return out.stdout
@@ -211,7 +202,9 @@ def finished_mcap(run_dir: Path) -> dict[str, int]:
 
 
 def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, window: float = 40,
-          tls: bool = False) -> dict[str, Any]:
+          tls: bool = False, out: Path | None = None) -> dict[str, Any]:
+    """Every stage of the smoke; ``out`` gets the figures so far after each stage (``stage`` names the last one
+    begun, ``ok`` is written at the end), so a failure keeps what was measured."""
     if not engine_answers():
         raise SmokeError("no Docker engine answers (docs/deployment.md: start dockerd)")
     if not image_exists(image):
@@ -221,18 +214,28 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
     res: dict[str, Any] = {"image": image, "image_mb": round(int(subprocess.run(
         ["docker", "image", "inspect", "-f", "{{.Size}}", image], capture_output=True, text=True).stdout) / 1e6),
         "steps": steps, "window_s": window, "wire": "mTLS" if tls else "tcp + passwords", "port": c.port,
-        "work": str(work)}
+        "work": str(work), "file": c.FILE.name, "ok": False}
+
+    def stage(name: str) -> None:
+        res["stage"] = name
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(res, indent=2) + "\n")
+
     t0 = time.time()
     try:
+        stage("up")
         c.compose("up", "-d")
         n_up = len(c.compose("ps", "-q").split())
         res["containers_up"] = n_up
         res["train_phase_s"] = round(wait("phase train", lambda: any(
             r.get("kind") == "train" for r in c.learner_episodes()), timeout), 1)
         console.print(f"up: {n_up} containers, training after {res['train_phase_s']} s")
+        stage("train")
         train = lambda since: [r for r in c.learner_episodes(since) if r.get("kind") == "train"]  # noqa: E731
         time.sleep(window)
         res["rate_2_actors"] = round(steps_per_s(train(time.time() - window)), 1)
+        stage("scale")
         c.compose("up", "-d", "--no-recreate", "--scale", "actor=3")
         ids = lambda: {r["id"] for r in c.learner_episodes() if r.get("kind") != "eval"}  # noqa: E731
         res["scale_s"] = round(wait("episodes from a third actor", lambda: len(ids()) >= 3, timeout), 1)
@@ -241,47 +244,58 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
         time.sleep(window)
         res["rate_3_actors"] = round(steps_per_s(train(time.time() - window)), 1)
         console.print(f"env steps/s in phase train: {res['rate_2_actors']} (2 actors), {res['rate_3_actors']} (3)")
+        stage("checkpoint")
         wait("a checkpoint", lambda: (c.run_dir / "checkpoints" / "latest").exists(), timeout)
+        stage("crash")
         res["crash"] = crash_and_come_back(c, "crash", timeout)
         console.print(f"crash: {res['crash']}")
+        stage("docker_kill")
         res["docker_kill"] = crash_and_come_back(c, "docker-kill", timeout)
         console.print(f"docker kill: {res['docker_kill']}")
+        stage("budget")
         cid = c.container("learner")
         wait("the step budget", lambda: c.inspect(cid, "{{.State.Status}}") == "exited", timeout * 3, poll=2)
         res["learner_exit_code"] = int(c.inspect(cid, "{{.State.ExitCode}}"))
         eps = c.learner_episodes()
         res["env_steps_final"] = eps[-1]["env_steps"] if eps else 0
         res["wall_s"] = round(time.time() - t0, 1)
+        stage("down")
         t_down = time.time()
         c.compose("down", timeout=120)
         res["down_s"] = round(time.time() - t_down, 1)
         res["mcap"] = finished_mcap(c.run_dir)
         res["ok"] = (res["learner_exit_code"] == 0 and res["env_steps_final"] >= steps and res["mcap"]["files"] > 0
                      and res["mcap"]["finished"] == res["mcap"]["files"])
+        stage("done")
+    except (SmokeError, subprocess.TimeoutExpired) as exc:
+        res["error"] = str(exc)
+        stage(res.get("stage", "up"))
+        raise
     finally:
-        subprocess.run([*c.cmd, "down", "-v", "-t", "5"], capture_output=True, cwd=ROOT)  # -v: its volume
-        if not keep:
-            subprocess.run(["docker", "run", "--rm", "--network", "none", "-v", f"{work}:/w", "--entrypoint", "sh",
-                            image, "-c", "rm -rf /w/runs/*"], capture_output=True)  # files owned by uid 1000
+        if not keep:  # the project's containers and volumes (-v: the runs volume), dangling images, the work dir
+            subprocess.run([*c.cmd, "down", "-v", "-t", "5"], capture_output=True, cwd=ROOT, env=c.env)
+            subprocess.run(["docker", "image", "prune", "-f"], capture_output=True)
             shutil.rmtree(work, ignore_errors=True)
     return res
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=60000, help="the learner's env-step budget")
+    ap.add_argument("--steps", type=int, default=30000, help="the learner's env-step budget")
     ap.add_argument("--window", type=float, default=40, help="seconds over which each env steps/s is measured")
     ap.add_argument("--image", default="lesc:latest")
-    ap.add_argument("--timeout", type=float, default=300, help="seconds per step of the smoke")
+    ap.add_argument("--timeout", type=float, default=600, help="seconds per stage (a loaded 2-core machine: 600)")
     ap.add_argument("--tls", action="store_true", help="mTLS certificates (lesc auth init --tls) and tls/ endpoints")
-    ap.add_argument("--keep", action="store_true", help="keep the work directory (run dir, compose file, secrets)")
-    ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--keep", action="store_true", help="keep the project, its volume and the work directory")
+    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "lesc-compose-smoke.json",
+                    help="the figures as JSON, rewritten after every stage (default: %(default)s; the committed "
+                         "record is bench/results/faults/compose_smoke.json, written only when named)")
     args = ap.parse_args(argv)
     console = Console()
     try:
-        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window, args.tls)
+        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window, args.tls, args.out)
     except (SmokeError, subprocess.TimeoutExpired) as exc:
-        console.print(f"[red]compose smoke failed:[/red] {exc}")
+        console.print(f"[red]compose smoke failed:[/red] {exc} (figures so far: {args.out})")
         return 1
     table = Table(title="docker-compose cluster on loopback")
     table.add_column("figure")
@@ -289,9 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in res.items():
         table.add_row(k, json.dumps(v) if isinstance(v, dict | list) else str(v))
     console.print(table)
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(res, indent=2) + "\n")
+    console.print(f"figures: {args.out}")
     return 0 if res.get("ok") else 1
 
 

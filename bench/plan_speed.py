@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lesc_lab.plan_probe import decide_under, load_planner, parse_variant
+from lesc_lab.plan_probe import decide_under, parse_variant
 from services.run.checkpoints import find_checkpoint
 from services.run.provenance import machine_info
+from services.run.restore import load_planner
 
 SETTINGS = ("value:plan.edges=value", "experienced:plan.edges=experienced")
 
@@ -38,9 +39,10 @@ def main() -> None:
     ckpt = find_checkpoint(args.run_dir, which)
     cfg, learner, planner = load_planner(ckpt)
     settings = [parse_variant(s, cfg) for s in SETTINGS]
+    T, c = cfg.horizon(), cfg.task.c
     starts = [(ep.obs[t], ep.goal.astype(np.float32))
               for slot in learner.replay.train_slots()[::-1][: args.decisions]
-              for ep in [learner.replay.episode(int(slot))] for t in range(0, learner.T, cfg.task.c)][: args.decisions]
+              for ep in [learner.replay.episode(int(slot))] for t in range(0, T, c)][: args.decisions]
     times: dict[str, list[dict[str, float]]] = {name: [] for name, _ in settings}
     for _name, vcfg in settings:  # warm-up: builds the reach index once
         decide_under(planner, vcfg, planner.rng.bit_generator.state, *starts[0])

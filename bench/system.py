@@ -102,7 +102,7 @@ def bench_planner_latency(cfg: RunConfig, n_cov: list[int], queries: int) -> lis
             c = cfg.model_copy(update={"task": cfg.task.model_copy(update={"n_cov": k})})
             planner = Planner(c, server)
             planner.load_weights(learner.latest("planner") or b"")
-            for eid in learner.pool_ids:
+            for eid in learner.core.pool_ids:
                 planner.add_pool_episode(learner.pool_blob(eid.encode()) or b"")
             planner.refresh_on_query = False
             planner.rebuild_caches()

@@ -57,7 +57,7 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
         "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
         "swapped": [] if phi_from is None else list(swap), "sampled": list(sample),
         "phi_version": other_state["versions"].get("phi") if phi_from is not None and "phi" in swap
-        else learner.versions.get("phi"),
+        else learner.core.versions.get("phi"),
         "env_steps": learner.env_steps, "episodes": episodes, "success_rate": result.success_rate,
         "steps_mean": sum(result.steps) / len(result.steps),
         "final_dist_mean": sum(result.final_dist) / len(result.final_dist),

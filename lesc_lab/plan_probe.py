@@ -35,23 +35,8 @@ from lesc_core.envs import GeodesicField, MazeGeometry, geometry_of
 from lesc_core.planning.landmarks import LSelRule
 from lesc_core.roles.learner import Learner
 from lesc_core.roles.planner import Planner
-from lesc_core.wire.transport import InMemoryTransport
-from lesc_lab.eval_checkpoint import learner_from_checkpoint
 from services.run.checkpoints import find_checkpoint
-
-
-def load_planner(ckpt: Path) -> tuple[RunConfig, Learner, Planner]:
-    """The checkpoint's learner (with its buffer) and a planner holding its bundle and pool."""
-    cfg, learner, _state = learner_from_checkpoint(ckpt, with_buffer=True)
-    planner = Planner(cfg, InMemoryTransport())
-    blob = learner.pack_bundle("planner")
-    if blob is None or not planner.load_weights(blob):
-        raise SystemExit(f"{ckpt}: no planner bundle (phase {learner.phase})")
-    for key, payload in learner.outbox:
-        if key == "pool/new":
-            planner.add_pool_episode(payload)
-    planner.rebuild_caches()
-    return cfg, learner, planner
+from services.run.restore import load_planner
 
 
 class Geodesic(GeodesicField):
@@ -224,7 +209,7 @@ def paired_by_alpha(rows: list[dict[str, Any]], edges: tuple[float, ...] = (0.0,
 def _segments(learner: Learner, geo: Geodesic, episodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every c-step segment of the newest ``episodes`` training episodes: the distance left to the goal along
     the maze at its start (m), its progress (start minus end, to min(t + c, T)), and its ``hl_source`` code."""
-    replay, c = learner.replay, learner.c
+    replay, c = learner.replay, learner.cfg.task.c
     starts = np.arange(0, replay.T, c)
     ends = np.minimum(starts + c, replay.T)
     slots = replay.train_slots()[-episodes:]
@@ -304,7 +289,7 @@ def subgoal_reach(learner: Learner, episodes: int = 200) -> dict[str, dict[str, 
     move over the segment (metres)."""
     from lesc_core.wire.messages import SOURCE_CODES
 
-    replay, c, delta = learner.replay, learner.c, learner.cfg.value.delta
+    replay, c, delta = learner.replay, learner.cfg.task.c, learner.cfg.value.delta
     names = {v: k for k, v in SOURCE_CODES.items()}
     cols: dict[str, list[tuple[float, float, float, float]]] = {}
     for slot in replay.train_slots()[-episodes:]:

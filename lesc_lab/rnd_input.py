@@ -155,7 +155,8 @@ def main() -> None:
         t0 = time.time()
         _, learner, _ = learner_from_checkpoint(ckpt)
         name = f"own_{cfg.rnd.input}"
-        out[name] = score(learner.rnd.errors(learner.rnd.features(pool["obs"], pool["xy"])).astype(np.float64), t0)
+        rnd = learner.core.rnd
+        out[name] = score(rnd.errors(rnd.features(pool["obs"], pool["xy"])).astype(np.float64), t0)
         console.print(f"[bold]{name}[/bold] {json.dumps(out[name])}")
     for name, fx in inputs.items():
         t0 = time.time()

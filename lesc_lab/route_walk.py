@@ -123,7 +123,7 @@ def finetune(learner: Learner, updates: int, relabel: float, seed: int = 0, pret
     rng = np.random.default_rng(seed)
     cfg = learner.cfg
     for _ in range(updates):
-        learner.low.update(learner.replay.sample_low(cfg.low.batch_size, rng, cfg.low.relative_goal, relabel,
+        learner.core.low.update(learner.replay.sample_low(cfg.low.batch_size, rng, cfg.low.relative_goal, relabel,
                                                      cfg.task.c, pretrain_share, cfg.low.egocentric), stats=False)
 
 

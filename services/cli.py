@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Annotated
 
@@ -249,8 +250,10 @@ def router(
 ) -> None:
     """A Zenoh session in router mode: the rendezvous of every other process. With --zenoh-config, e.g.
     deploy/auth/router.json5: user/password or mTLS authentication and the ACL of every role."""
+    from services.run.lifetime import die_with_supervisor
     from services.transport.router import main as router_main
 
+    die_with_supervisor()
     raise typer.Exit(router_main(listen, str(zenoh_config) if zenoh_config else None))
 
 
@@ -310,7 +313,9 @@ def actor(
     config: ConfigOpt = None,
     set_: SetOpt = None, env: EnvOpt = None, preset: PresetOpt = None, max_env_steps: StepsOpt = None,
     seed: SeedOpt = None,
-    actor_id: Annotated[int, typer.Option("--actor-id", min=0, help="Actor index K (seeds, keys).")] = 0,
+    actor_id: Annotated[str, typer.Option(
+        "--actor-id", help="Actor index K (seeds, keys), or 'auto': one per container, kept across its restarts "
+                           "(the compose files).")] = "0",
     eval_: Annotated[bool, typer.Option("--eval", help="Run as the evaluator.")] = False,
     record: Annotated[bool, typer.Option("--record/--no-record", help="Write MCAP recordings.")] = True,
     foxglove_port: Annotated[int | None, typer.Option(
@@ -318,11 +323,17 @@ def actor(
     foxglove_host: Annotated[str, typer.Option("--foxglove-host", help="Address the WebSocket binds.")] = "127.0.0.1",
 ) -> None:
     """An environment actor (or, with --eval, the evaluator)."""
+    from services.run.actor_id import resolve_actor_id
     from services.run.processes import exit_on_error, run_actor
 
+    try:
+        index = resolve_actor_id(actor_id)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
     _use_zenoh(zenoh_config)
     cfg, rd = _role_config(config, set_, env, preset, max_env_steps, seed, run_dir)
-    raise typer.Exit(exit_on_error("evaluator" if eval_ else "actor", run_actor, cfg, connect, rd, actor_id,
+    raise typer.Exit(exit_on_error("evaluator" if eval_ else "actor", run_actor, cfg, connect, rd, index,
                                    eval_mode=eval_, record=record, foxglove_port=foxglove_port,
                                    foxglove_host=foxglove_host))
 
@@ -439,8 +450,14 @@ def auth_init(
     tls: Annotated[bool, typer.Option("--tls", help="mTLS instead of passwords: a CA, a cert per role.")] = False,
     host: Annotated[list[str] | None, typer.Option("--host", help="--tls: another router name or IP.")] = None,
     days: Annotated[int, typer.Option("--days", min=1, help="--tls: validity of the certificates.")] = 365,
+    owner: Annotated[int, typer.Option(
+        "--owner", help="--mount: the uid the containers run as (the image's user `lesc`); the files, 0600, "
+                        "are given to it.")] = 1000,
 ) -> None:
-    """Write credentials (or --tls certificates), the router's config with its ACL, one config per role."""
+    """Write credentials (or --tls certificates), the router's config with its ACL, one config per role.
+
+    Every file with a secret (passwords, private keys) is 0600. With --mount the files are for containers:
+    they are given to the containers' uid (--owner), so that the services, and nobody else, read them."""
     if tls:
         from services.transport.zenoh_mtls import write_tls_configs
 
@@ -455,9 +472,30 @@ def auth_init(
         paths = write_auth_configs(out_dir, mount_dir=mount)
     scheme = "tls" if tls else "tcp"
     console.print(f"wrote {', '.join(p.name for p in paths.values())} in {out_dir}")
-    console.print(f"router: lesc router --listen {scheme}/0.0.0.0:7447 --zenoh-config {paths['router']}")
+    if mount:  # the configs name paths under the mount: they work inside the containers only
+        _give_to(paths.values(), owner)
+        console.print(f"for containers that see {out_dir} at {mount} (uid {owner}): docker-compose up -d; the "
+                      f"services read {mount}/<role>.json5 through LESC_ZENOH_CONFIG")
+        console.print(f"for processes on this host, run `lesc auth init` again without --mount (its files name "
+                      f"{mount}/…, which exists only in the containers)")
+        return
+    console.print(f"router: lesc router --listen {scheme}/127.0.0.1:7447 --zenoh-config {paths['router']}"
+                  f"  (0.0.0.0 to take roles on other hosts)")
     console.print(f"roles:  lesc <role> --connect {scheme}/ROUTER_HOST:7447 --zenoh-config {out_dir}/<role>.json5 "
                   f"...  or  lesc train --zenoh-config-dir {out_dir}")
+
+
+def _give_to(paths: Iterable[Path], uid: int) -> None:
+    """chown the files to ``uid`` (keeping their group); exits with a hint where this user may not."""
+    for p in paths:
+        if p.stat().st_uid == uid:
+            continue
+        try:
+            os.chown(p, uid, -1)
+        except PermissionError:
+            console.print(f"[red]error:[/red] cannot give {p} to uid {uid} (only root may); rerun as root, or "
+                          f"with --owner $(id -u) and the services run as that uid (docker-compose `user:`)")
+            raise typer.Exit(2) from None
 
 
 @app.command()

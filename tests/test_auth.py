@@ -38,6 +38,8 @@ def test_generated_acl_denies_by_default_and_names_every_role(tmp_path: Path) ->
     assert all(set(p["subjects"]) <= set(ROLES) and set(p["rules"]) <= set(rules) for p in acl["policies"])
     paths = write_auth_configs(tmp_path)
     assert oct(paths["credentials"].stat().st_mode & 0o777) == "0o600"
+    mounted = write_auth_configs(tmp_path / "mounted", mount_dir="/secrets")  # the compose path (issue 35)
+    assert {oct(p.stat().st_mode & 0o777) for p in mounted.values()} == {"0o600"}
     users = dict(line.split(":", 1) for line in paths["credentials"].read_text().splitlines())
     assert set(users) == set(ROLES) and len(set(users.values())) == len(ROLES)
     zenoh_config("router", listen=["tcp/127.0.0.1:0"], config_file=paths["router"])  # zenoh accepts the files
@@ -95,3 +97,45 @@ def test_authenticated_cluster_trains_on_through_forgeries(tmp_path: Path) -> No
                 for topic, m, _t in read_messages(f) if topic == "/lesc/episode"]
     assert versions and max(versions) < 10**6  # the forged bundle never reached the actor
     assert os.environ.get("LESC_ZENOH_CONFIG") in (None, "")  # the test process itself stayed unauthenticated
+
+
+def test_status_without_credentials_fails_fast_against_an_authenticated_router(tmp_path: Path) -> None:
+    """issue 35: `lesc status` without credentials used to hang silently; it exits 2 within seconds, with the
+    endpoint and the likely cause, while the same command with the monitor's credentials gets an answer."""
+    paths = write_auth_configs(tmp_path / "auth")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"}
+    router = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", endpoint, "--zenoh-config",
+                               str(paths["router"])], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        line = router.stdout.readline() if router.stdout else ""
+        assert line.startswith("router ready"), line
+        t0 = time.monotonic()
+        bare = subprocess.run([sys.executable, "-m", "services.cli", "status", "--connect", endpoint, "--run", "r"],
+                              cwd=ROOT, env={**env, "COLUMNS": "200"}, capture_output=True, text=True, timeout=60)
+        took = time.monotonic() - t0
+        assert bare.returncode == 2 and took <= 10.0 + 5.0, (took, bare.stdout, bare.stderr)  # + interpreter start
+        out = " ".join(bare.stdout.split())
+        assert f"no router answered at {endpoint}" in out and "credentials" in out
+        ok = subprocess.run([sys.executable, "-m", "services.cli", "status", "--connect", endpoint, "--run", "r",
+                             "--zenoh-config", str(paths["monitor"])], cwd=ROOT, env=env, capture_output=True,
+                            text=True, timeout=60)
+        assert ok.returncode == 0, ok.stdout + ok.stderr
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
+
+
+def test_auth_init_for_containers_gives_the_files_to_their_uid(tmp_path: Path) -> None:
+    """issue 35: `lesc auth init --mount` writes every file 0600 (it used to write 0644, passwords readable by
+    everyone) and gives them to the containers' uid; its hint no longer points a host router at /secrets."""
+    out_dir = tmp_path / "secrets"
+    r = subprocess.run([sys.executable, "-m", "services.cli", "auth", "init", str(out_dir), "--mount", "/secrets",
+                        "--owner", str(os.getuid())], cwd=ROOT, capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "COLUMNS": "200"})
+    assert r.returncode == 0, r.stdout + r.stderr
+    files = sorted(out_dir.iterdir())
+    assert files and {oct(p.stat().st_mode & 0o777) for p in files} == {"0o600"}
+    assert {p.stat().st_uid for p in files} == {os.getuid()}
+    assert "docker-compose up" in r.stdout and "--zenoh-config" not in r.stdout

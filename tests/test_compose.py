@@ -1,8 +1,11 @@
-"""docker-compose.yml, deploy/Dockerfile and the Zenoh config files, checked without a Docker engine.
+"""docker-compose.yml, docker-compose.host.yml, deploy/Dockerfile and the Zenoh config files, checked without a
+Docker engine.
 
-Each service's command is turned into the argv its container would exec (shell commands are run
-through ``/bin/sh`` with a stand-in ``lesc`` that prints its arguments), parsed by the real typer
-CLI, and compared with ``services.run.cluster.role_argv`` — the command ``lesc train`` starts.
+Both compose files (the bridge network and the host network, issue 35) are read as compose reads them (``${VAR:-
+default}`` filled in from a given environment). Each service's command is turned into the argv its container
+would exec (shell commands are run through ``/bin/sh`` with a stand-in ``lesc`` that prints its arguments),
+parsed by the real typer CLI, and compared with ``services.run.cluster.role_argv`` — the command ``lesc train``
+starts.
 """
 
 from __future__ import annotations
@@ -27,19 +30,48 @@ from services.run.cluster import role_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker-compose.yml"
+HOST_COMPOSE = ROOT / "docker-compose.host.yml"
 DOCKERFILE = ROOT / "deploy" / "Dockerfile"
-ROUTER = "tcp/router:7447"
+ROUTER = "tcp/router:7447"  # the bridge file's clients; the host file's connect to the host's loopback
+ROUTERS = {COMPOSE.name: ROUTER, HOST_COMPOSE.name: "tcp/127.0.0.1:7447"}
 ROLES = {"router": "router", "learner": "learner", "planner": "planner", "actor": "actor", "evaluator": "actor"}
 
 
+def interpolate(text: str, env: dict[str, str] | None = None) -> str:
+    """Compose's interpolation: ``${NAME:-default}``, ``${NAME}`` from ``env``; ``$$`` is a literal ``$``."""
+    env = env or {}
+
+    def fill(m: re.Match[str]) -> str:
+        name, default = m.group(1), m.group(3)
+        return env.get(name) or (default if default is not None else "")
+
+    out = re.sub(r"(?<!\$)\$\{([A-Z_][A-Z0-9_]*)(:-([^}]*))?\}", fill, text)
+    assert "$" not in out.replace("$$", ""), "a lone $ compose would fill in from the host"
+    return out.replace("$$", "$")
+
+
+def load_compose(path: Path, env: dict[str, str] | None = None) -> dict[str, Any]:
+    return yaml.safe_load(interpolate(path.read_text(), env))
+
+
+@pytest.fixture(scope="module", params=[COMPOSE, HOST_COMPOSE], ids=["bridge", "host"])
+def compose_file(request: pytest.FixtureRequest) -> Path:
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def compose() -> dict[str, Any]:
-    return yaml.safe_load(COMPOSE.read_text())
+def compose(compose_file: Path) -> dict[str, Any]:
+    return load_compose(compose_file)
 
 
 @pytest.fixture(scope="module")
 def services(compose: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return compose["services"]
+
+
+@pytest.fixture(scope="module")
+def router_endpoint(compose_file: Path) -> str:
+    return ROUTERS[compose_file.name]
 
 
 def _dockerfile_instr(name: str) -> list[str]:
@@ -56,12 +88,6 @@ def _image_entrypoint() -> list[str]:
 
 def _workdir() -> str:
     return _dockerfile_instr("WORKDIR")[-1]
-
-
-def _compose_unescape(text: str) -> str:
-    """Compose interpolation: ``$$`` is a literal ``$``; a lone ``$`` would be filled in from the host."""
-    assert "$" not in text.replace("$$", ""), f"unescaped $ (host interpolation) in {text!r}"
-    return text.replace("$$", "$")
 
 
 def _fake_bin(tmp: Path) -> Path:
@@ -87,8 +113,6 @@ def container_argv(svc: dict[str, Any], tmp: Path, hostname: str = "3f2a9c1d0b7e
     command = svc.get("command", [])
     if isinstance(command, str):
         command = shlex.split(command)
-    entrypoint = [_compose_unescape(x) for x in entrypoint]
-    command = [_compose_unescape(x) for x in command]
     if entrypoint == ["lesc"]:
         return command
     assert entrypoint[:2] == ["/bin/sh", "-c"], f"unexpected entrypoint {entrypoint}"
@@ -134,13 +158,14 @@ def test_services_and_image(services: dict[str, dict[str, Any]]) -> None:
         assert "build" not in services[name], name
 
 
-def test_every_command_parses_against_the_cli(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+def test_every_command_parses_against_the_cli(services: dict[str, dict[str, Any]], router_endpoint: str,
+                                              tmp_path: Path) -> None:
     for name, role in ROLES.items():
         argv = container_argv(services[name], tmp_path)
         got, params = parse_cli(argv)
         assert got == role, f"{name} runs lesc {got}, expected lesc {role}"
         if role != "router":
-            assert params["connect"] == ROUTER, name
+            assert params["connect"] == router_endpoint, name
             assert params["run_dir"] is not None and params["config"] is not None, name
     _, params = parse_cli(container_argv(services["evaluator"], tmp_path))
     assert params["eval_"] is True
@@ -155,8 +180,9 @@ def test_a_bad_flag_is_rejected_by_the_parser() -> None:
         parse_cli(["evaluator", "--connect", ROUTER])
 
 
-def test_commands_match_role_argv(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+def test_commands_match_role_argv(services: dict[str, dict[str, Any]], router_endpoint: str, tmp_path: Path) -> None:
     """Same argv as ``lesc train`` gives its subprocesses, modulo endpoint, run dir and config path."""
+    ROUTER = router_endpoint  # noqa: N806 - the endpoint this file's clients use
     argvs = {name: container_argv(services[name], tmp_path) for name in ROLES}
     run_dir = Path(_value(argvs["learner"], "--run-dir"))
     strip = 3  # [sys.executable, "-m", "services.cli"]
@@ -175,17 +201,53 @@ def test_commands_match_role_argv(services: dict[str, dict[str, Any]], tmp_path:
                                                                                     "services.cli"]
 
 
-def test_router_listens_where_clients_connect(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
-    listen = _value(container_argv(services["router"], tmp_path), "--listen")
-    assert listen == "tcp/0.0.0.0:7447"  # all interfaces inside the container
+def test_router_listens_where_clients_connect(tmp_path: Path) -> None:
+    """issue 35: the bridge file publishes the router on the host's loopback only unless told otherwise; the host
+    file publishes nothing (an engine refuses ports beside network_mode: host) and listens on the loopback."""
+    bridge = load_compose(COMPOSE)["services"]
+    listen = _value(container_argv(bridge["router"], tmp_path), "--listen")
+    assert listen == "tcp/0.0.0.0:7447"  # all interfaces inside the container's own network
     assert ROUTER.rsplit(":", 1)[1] == listen.rsplit(":", 1)[1]
-    assert any(str(p).split(":")[-1] == "7447" for p in services["router"].get("ports", []))
+    assert bridge["router"]["ports"] == ["127.0.0.1:7447:7447"]
+    exposed = load_compose(COMPOSE, {"LESC_ROUTER_BIND": "0.0.0.0"})["services"]["router"]
+    assert exposed["ports"] == ["0.0.0.0:7447:7447"]
+    assert all("network_mode" not in svc for svc in bridge.values())
+    for env, endpoint in (({}, "tcp/127.0.0.1:7447"), ({"LESC_PORT": "7500"}, "tcp/127.0.0.1:7500")):
+        host = load_compose(HOST_COMPOSE, env)["services"]
+        assert all(svc["network_mode"] == "host" and "ports" not in svc for svc in host.values())
+        assert _value(container_argv(host["router"], tmp_path), "--listen") == endpoint
+        for name in ROLES:
+            if name != "router":
+                assert _value(container_argv(host[name], tmp_path), "--connect") == endpoint, name
+    for path in (COMPOSE, HOST_COMPOSE):  # mTLS (lesc auth init --tls): every endpoint on tls/
+        tls = load_compose(path, {"LESC_SCHEME": "tls"})["services"]
+        assert _value(container_argv(tls["router"], tmp_path), "--listen").startswith("tls/")
+        assert _value(container_argv(tls["learner"], tmp_path), "--connect").startswith("tls/")
+    host_exposed = load_compose(HOST_COMPOSE, {"LESC_LISTEN_HOST": "0.0.0.0"})["services"]["router"]
+    assert _value(container_argv(host_exposed, tmp_path), "--listen") == "tcp/0.0.0.0:7447"
+
+
+def test_the_two_files_run_the_same_cluster(tmp_path: Path) -> None:
+    """The host file is the bridge file on another network: the same services, commands (but the endpoints),
+    volumes, environment and restart policies."""
+    bridge, host = load_compose(COMPOSE), load_compose(HOST_COMPOSE)
+    assert set(bridge["services"]) == set(host["services"]) and bridge["volumes"] == host["volumes"]
+    for name in bridge["services"]:
+        a, b = bridge["services"][name], host["services"][name]
+        argv_a, argv_b = container_argv(a, tmp_path), container_argv(b, tmp_path)
+        for flag in ("--connect", "--listen"):
+            if flag in argv_a:
+                argv_a[argv_a.index(flag) + 1] = argv_b[argv_b.index(flag) + 1] = "<endpoint>"
+        assert argv_a == argv_b, name
+        for key in ("volumes", "environment", "restart", "image", "deploy"):
+            assert a.get(key) == b.get(key), (name, key)
 
 
 def test_run_dir_and_config(compose: dict[str, Any], services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
     from services.run.runio import build_config
 
     assert "runs" in compose["volumes"]
+    configs_mount = "./deploy/configs:/app/deploy/configs:ro"  # the repository's configs, over the image's copy
     run_dirs, configs = set(), set()
     for name, role in ROLES.items():
         if role == "router":
@@ -193,6 +255,7 @@ def test_run_dir_and_config(compose: dict[str, Any], services: dict[str, dict[st
         svc = services[name]
         mounts = {str(v).split(":")[1]: str(v).split(":")[0] for v in svc["volumes"]}
         assert mounts.get("/runs") == "runs", f"{name} does not mount the named volume runs on /runs"
+        assert configs_mount in svc["volumes"], name
         argv = container_argv(svc, tmp_path)
         run_dirs.add(_value(argv, "--run-dir"))
         configs.add(_value(argv, "--config"))
@@ -216,17 +279,39 @@ def test_restart_policies(services: dict[str, dict[str, Any]]) -> None:
 
 
 def test_actor_ids_are_unique_per_container_and_stable(services: dict[str, dict[str, Any]], tmp_path: Path) -> None:
+    """issue 35: the product picks a replica's id (``--actor-id auto``: the CRC-32 of the container id, which the
+    engine's mounts name under either network), not a shell line in the compose file."""
+    from services.run.actor_id import resolve_actor_id
+
     actor = services["actor"]
-    hosts = ["3f2a9c1d0b7e", "9b1e22c4a0f1", "d41d8cd98f00", "lesc-actor-3"]
-    ids = [_value(container_argv(actor, tmp_path, hostname=h), "--actor-id") for h in hosts]
-    assert all(i.isdigit() for i in ids)
+    assert _value(container_argv(actor, tmp_path), "--actor-id") == "auto"
+
+    def in_container(cid: str) -> Path:
+        f = tmp_path / f"mountinfo-{cid[:4]}"
+        f.write_text(f"612 598 0:52 / / rw,relatime - overlay overlay rw\n"
+                     f"640 612 254:1 /var/lib/docker/containers/{cid}/hostname /etc/hostname rw - ext4 /dev/vda1\n")
+        return f
+
+    cids = [f"{i:x}" * 64 for i in (3, 9, 13)]
+    ids = [resolve_actor_id("auto", in_container(c[:64])) for c in cids]
     assert len(set(ids)) == len(ids), "scaled replicas would share an actor id"
-    again = _value(container_argv(actor, tmp_path, hostname=hosts[0]), "--actor-id")
-    assert again == ids[0], "a restarted container (same hostname) must keep its id"
-    pinned = _value(container_argv(actor, tmp_path, env={"ACTOR_ID": "7"}), "--actor-id")
-    assert pinned == "7"
+    assert resolve_actor_id("auto", in_container(cids[0][:64])) == ids[0], "a restarted container keeps its id"
+    assert resolve_actor_id("7") == 7
+    bare = tmp_path / "mountinfo-host"
+    bare.write_text("22 1 254:1 / / rw,relatime - ext4 /dev/vda1 rw\n")
+    for bad, match in (("auto", "no container id"), ("-1", ">= 0"), ("two", "integer")):
+        with pytest.raises(ValueError, match=match):
+            resolve_actor_id(bad, bare)
     # scalable: no fixed container_name (it would forbid --scale), no host port
     assert "container_name" not in actor and "ports" not in actor
+
+
+def test_actor_id_auto_outside_a_container_is_a_clear_error() -> None:
+    r = subprocess.run([sys.executable, "-m", "services.cli", "actor", "--actor-id", "auto"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60, env={**os.environ, "COLUMNS": "200"})
+    if "/containers/" in Path("/proc/self/mountinfo").read_text():
+        pytest.skip("this test runs in a container")
+    assert r.returncode == 2 and "--actor-id K" in " ".join(r.stdout.split()), r.stdout + r.stderr
 
 
 def compose_command() -> list[str] | None:
@@ -237,11 +322,12 @@ def compose_command() -> list[str] | None:
     return None
 
 
-def test_docker_compose_config_parses() -> None:
+def test_docker_compose_config_parses(compose_file: Path) -> None:
     cmd = compose_command()
     if cmd is None:
         pytest.skip("neither docker compose nor docker-compose installed")
-    out = subprocess.run([*cmd, "-f", str(COMPOSE), "config", "--quiet"], capture_output=True, text=True, cwd=ROOT)
+    out = subprocess.run([*cmd, "-f", str(compose_file), "config", "--quiet"], capture_output=True, text=True,
+                         cwd=ROOT)
     assert out.returncode == 0, out.stderr
 
 

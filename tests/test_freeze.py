@@ -32,7 +32,7 @@ def to_training(cfg: RunConfig, episodes: int = 4, lines: list[dict] | None = No
     tx = InMemoryTransport()
     learner = Learner(cfg, tx, serial=True, metrics=None if lines is None else lines.append)
     actor = Actor(cfg, tx, "actor-0", 0)
-    while learner.episodes_train < episodes:
+    while learner.core.episodes_train < episodes:
         actor.run_episode()
         learner.pump()
     return tx, learner, actor
@@ -45,13 +45,13 @@ def test_the_window_mean_freezes_phi_and_the_low_level_and_the_rest_goes_on() ->
     publish_eval(tx, cfg, 0.8, learner.env_steps)
     publish_eval(tx, cfg, 0.9, learner.env_steps)  # mean 0.85 < 0.9
     learner.pump()
-    assert not learner.low_frozen and not learner.status().low_frozen
+    assert not learner.core.low_frozen and not learner.status().low_frozen
     publish_eval(tx, cfg, 1.0, learner.env_steps)  # the last two: mean 0.95
     learner.pump()
-    assert learner.low_frozen and learner.status().low_frozen
+    assert learner.core.low_frozen and learner.status().low_frozen
     assert [e["validation"] for e in lines if e.get("event") == "freeze"] == [[0.9, 1.0]]
     before, n_lines = dict(learner.updates), len(lines)
-    phi_version = learner.versions["phi"]
+    phi_version = learner.core.versions["phi"]
     deterministic: list[bool] = []
     act = actor.lo_pi.act
 
@@ -64,7 +64,7 @@ def test_the_window_mean_freezes_phi_and_the_low_level_and_the_rest_goes_on() ->
         actor.run_episode()
         learner.pump()
     assert learner.updates["low"] == before["low"] and learner.updates["phi"] == before["phi"]
-    assert learner.versions["phi"] == phi_version
+    assert learner.core.versions["phi"] == phi_version
     assert learner.updates["high"] > before.get("high", 0) and learner.updates["v"] > before["v"]
     assert learner.updates["rnd"] > before["rnd"]
     assert deterministic and all(deterministic)  # π_l's mean in training once frozen
@@ -86,13 +86,13 @@ def test_reported_evaluations_never_freeze_and_are_logged_apart() -> None:
     for _ in range(4):
         publish_eval(tx, cfg, 1.0, learner.env_steps, purpose="report")
     learner.pump()
-    assert not learner.low_frozen and list(learner.evals) == [] and learner.wants_validation
+    assert not learner.core.low_frozen and list(learner.core.evals) == [] and learner.core.wants_validation
     assert [e["eval"] for e in lines if e.get("role") == "evaluator"] == ["report"] * 4
     assert all("eval_success_rate" in e and "validation_success_rate" not in e for e in lines if e.get("eval"))
     publish_eval(tx, cfg, 1.0, learner.env_steps)
     publish_eval(tx, cfg, 1.0, learner.env_steps)
     learner.pump()
-    assert learner.low_frozen and not learner.wants_validation
+    assert learner.core.low_frozen and not learner.core.wants_validation
     assert [e["eval"] for e in lines if e.get("role") == "evaluator"][-2:] == ["validation"] * 2
 
 
@@ -110,13 +110,13 @@ def test_off_by_default_and_foreign_evaluations_do_not_count() -> None:
     for _ in range(6):
         publish_eval(tx, cfg, 1.0, learner.env_steps)
     learner.pump()
-    assert not learner.low_frozen
+    assert not learner.core.low_frozen
     cfg = make_cfg(*FREEZE)
     tx, learner, _actor = to_training(cfg, episodes=1)
     publish_eval(tx, cfg, 1.0, learner.env_steps, run="another-run")
     publish_eval(tx, cfg, 1.0, learner.env_steps, run="another-run")
     learner.pump()
-    assert not learner.low_frozen and learner.counters["malformed_eval"] == 2
+    assert not learner.core.low_frozen and learner.counters["malformed_eval"] == 2
 
 
 def test_evaluations_before_the_train_phase_stay_out_of_the_window() -> None:
@@ -126,17 +126,17 @@ def test_evaluations_before_the_train_phase_stay_out_of_the_window() -> None:
     assert learner.phase == "collect"
     publish_eval(tx, cfg, 1.0, 0)  # an evaluation of the untrained policies, during pretraining
     learner.pump()
-    assert list(learner.evals) == []
+    assert list(learner.core.evals) == []
     actor = Actor(cfg, tx, "actor-0", 0)
-    while learner.episodes_train < 1:
+    while learner.core.episodes_train < 1:
         actor.run_episode()
         learner.pump()
     publish_eval(tx, cfg, 1.0, learner.env_steps)  # one train-phase evaluation: the window (2) is not full
     learner.pump()
-    assert list(learner.evals) == [1.0] and not learner.low_frozen
+    assert list(learner.core.evals) == [1.0] and not learner.core.low_frozen
     publish_eval(tx, cfg, 0.9, learner.env_steps)
     learner.pump()
-    assert learner.low_frozen
+    assert learner.core.low_frozen
 
 
 def test_an_evaluation_from_before_a_resume_is_counted_and_dropped() -> None:
@@ -149,10 +149,10 @@ def test_an_evaluation_from_before_a_resume_is_counted_and_dropped() -> None:
     publish_eval(tx, cfg, 1.0, learner.env_steps + 5000)
     learner.pump()
     assert learner.counters["eval_from_before_resume"] == 2
-    assert list(learner.evals) == [] and not any("validation_success_rate" in e for e in lines)
+    assert list(learner.core.evals) == [] and not any("validation_success_rate" in e for e in lines)
     publish_eval(tx, cfg, 0.5, learner.env_steps)
     learner.pump()
-    assert list(learner.evals) == [0.5]
+    assert list(learner.core.evals) == [0.5]
     assert [e["validation_success_rate"] for e in lines if "validation_success_rate" in e] == [0.5]
 
 
@@ -164,17 +164,17 @@ def test_a_checkpoint_keeps_the_freeze_and_the_evaluations_seen() -> None:
     tensors, state = learner.state_dict()
     again = Learner(cfg, InMemoryTransport(), serial=True)
     again.load_state_dict(tensors, state, with_buffer=False)
-    assert list(again.evals) == [0.95] and not again.low_frozen
+    assert list(again.core.evals) == [0.95] and not again.core.low_frozen
     publish_eval(tx, cfg, 0.95, learner.env_steps)
     learner.pump()
     tensors, state = learner.state_dict()
     again = Learner(cfg, InMemoryTransport(), serial=True)
     again.load_state_dict(tensors, state, with_buffer=False)
-    assert again.low_frozen and again.status().low_frozen
+    assert again.core.low_frozen and again.status().low_frozen
     del state["freeze"]  # a checkpoint from before the option
     older = Learner(cfg, InMemoryTransport(), serial=True)
     older.load_state_dict(tensors, state, with_buffer=False)
-    assert not older.low_frozen and not older.evals
+    assert not older.core.low_frozen and not older.core.evals
 
 
 def test_a_resume_under_a_smaller_window_freezes_at_once_if_it_is_met() -> None:
@@ -186,22 +186,22 @@ def test_a_resume_under_a_smaller_window_freezes_at_once_if_it_is_met() -> None:
     for rate in (0.6, 1.0):  # mean 0.8 over the window of 2: not frozen
         publish_eval(tx, cfg, rate, learner.env_steps)
     learner.pump()
-    assert not learner.low_frozen
+    assert not learner.core.low_frozen
     tensors, state = learner.state_dict()
     again = Learner(cfg, InMemoryTransport(), serial=True)
     again.load_state_dict(tensors, state, with_buffer=False)
-    assert not again.low_frozen  # the same window: nothing new
+    assert not again.core.low_frozen  # the same window: nothing new
     forked: list[dict] = []
     one = make_cfg(*FREEZE, "freeze.window=1")
     fork = Learner(one, InMemoryTransport(), serial=True, metrics=forked.append)
     fork.load_state_dict(tensors, state, with_buffer=False)
-    assert fork.low_frozen and list(fork.evals) == [1.0]
+    assert fork.core.low_frozen and list(fork.core.evals) == [1.0]
     assert [e["validation"] for e in forked if e.get("event") == "freeze"] == [[1.0]]
     strict = make_cfg("freeze.success=0.95", "freeze.window=1", *FREEZE[2:])
     kept = Learner(strict, InMemoryTransport(), serial=True)
     state["freeze"]["validation"] = [0.9]
     kept.load_state_dict(tensors, state, with_buffer=False)
-    assert not kept.low_frozen
+    assert not kept.core.low_frozen
 
 
 def test_a_split_low_learner_stops_when_the_main_learner_freezes() -> None:
@@ -211,7 +211,7 @@ def test_a_split_low_learner_stops_when_the_main_learner_freezes() -> None:
     learner = Learner(cfg, tx, serial=False)
     low = LowLearner(cfg, tx)
     actor = Actor(cfg, tx, "actor-0", 0)
-    while learner.episodes_train < 2 or low.updates_low == 0:
+    while learner.core.episodes_train < 2 or low.updates_low == 0:
         actor.run_episode()
         learner.pump(max_slices=1000)
         for _ in range(20):
@@ -219,7 +219,7 @@ def test_a_split_low_learner_stops_when_the_main_learner_freezes() -> None:
     publish_eval(tx, cfg, 1.0, learner.env_steps)
     publish_eval(tx, cfg, 1.0, learner.env_steps)
     learner.pump(max_slices=1000)
-    assert learner.low_frozen
+    assert learner.core.low_frozen
     low.pump()
     paid = low.updates_low
     for _ in range(3):

@@ -117,7 +117,7 @@ def test_a_batch_under_another_actors_key_is_counted() -> None:
     learner = Learner(make_cfg(), tx := InMemoryTransport(), serial=True)
     tx.publish("transitions/actor-7", wire.encode_batch(batch_header(t0=0), batch_arrays()))
     learner.pump()
-    assert learner.counters["malformed_transitions"] == 1 and learner.env_steps_received == 0
+    assert learner.counters["malformed_transitions"] == 1 and learner.core.env_steps_received == 0
 
 
 def test_non_finite_losses_are_skipped_and_poisoned_weights_never_published() -> None:
@@ -139,10 +139,10 @@ def test_non_finite_losses_are_skipped_and_poisoned_weights_never_published() ->
     learner = Learner(cfg, tx, serial=True)
     sub = tx.subscribe("weights/actor")
     with torch.no_grad():
-        learner.high.actor.net[0].weight[0, 0] = float("nan")
+        learner.core.high.actor.net[0].weight[0, 0] = float("nan")
     learner._publish_weights(force=True)  # noqa: SLF001 - the publish path itself is under test
     assert not sub.poll() and learner.counters["nonfinite_bundle_actor"] == 1
-    assert not learner.weights_finite()
+    assert not learner.core.weights_finite()
 
 
 def test_forged_or_replayed_seqs_drop_only_themselves() -> None:

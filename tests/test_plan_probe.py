@@ -12,7 +12,6 @@ from lesc_lab.plan_probe import (
     Geodesic,
     episode_progress,
     inside_walls_m,
-    load_planner,
     paired_by_alpha,
     parse_variant,
     plot,
@@ -22,6 +21,7 @@ from lesc_lab.plan_probe import (
     subgoal_reach,
     summarise,
 )
+from services.run.restore import load_planner
 from services.run.runio import find_checkpoint
 from tests.test_trainer import make_cfg, train
 
@@ -67,7 +67,7 @@ def test_probe_a_checkpoint_under_both_rules(tmp_path: Path) -> None:
     n_train = learner.replay.train_slots().size
     goal = learner.replay.episode(int(learner.replay.train_slots()[-1])).goal
     segments = segment_progress(learner, Geodesic(learner.cfg.env, goal), episodes=n_train)
-    assert sum(v["segments"] for v in segments.values()) == n_train * -(-learner.T // learner.c)
+    assert sum(v["segments"] for v in segments.values()) == n_train * -(-learner.core.T // learner.core.c)
     assert set(segments) <= {"policy", "random", "explore", "fallback", "none"}
     reach = subgoal_reach(learner, episodes=n_train)
     assert {k: v["segments"] for k, v in reach.items()} == {k: v["segments"] for k, v in segments.items()}
@@ -112,7 +112,7 @@ def test_episode_progress_is_measured_along_the_maze(tmp_path: Path) -> None:
     assert 0.0 <= out["within_8m_of_goal"] <= 1.0 and out["closest_m"] >= 0.0
     geo = Geodesic(learner.cfg.env, learner.replay.episode(0).goal)
     bands = progress_by_band(learner, geo, episodes=n_train)  # the bands cover [0, 100) m: every segment once
-    assert sum(b["segments"] for b in bands.values()) == n_train * -(-learner.replay.T // learner.c)
+    assert sum(b["segments"] for b in bands.values()) == n_train * -(-learner.replay.T // learner.core.c)
     assert sum(b["share"] for b in bands.values()) == pytest.approx(1.0)
     by_source = segment_progress(learner, geo, episodes=n_train)
     total = sum(v["segments"] * v["progress_m"] for v in by_source.values())
@@ -149,7 +149,8 @@ def test_progress_by_band_counts_each_segment_once_when_c_divides_t() -> None:
                    hl_action=np.zeros((T, 2), np.float32), hl_t0=(np.arange(T) // c * c).astype(np.int32),
                    hl_source=np.zeros(T, np.uint8), goal=np.array([0.0, 8.0], np.float32)))
     geo = Geodesic("lesc/AntMaze-v0", np.array([0.0, 8.0]))
-    bands = progress_by_band(SimpleNamespace(replay=rb, c=c), geo, episodes=1)
+    probe = SimpleNamespace(replay=rb, cfg=SimpleNamespace(task=SimpleNamespace(c=c)))  # what it reads of a learner
+    bands = progress_by_band(probe, geo, episodes=1)
     assert sum(b["segments"] for b in bands.values()) == T // c
     gained = sum(b["segments"] * b["progress_m"] for b in bands.values() if b["segments"])
     assert gained == pytest.approx(geo(xy[0]) - geo(xy[-1]))

@@ -37,7 +37,7 @@ def test_pretrain_episode_after_the_fit_keeps_the_allowance_open() -> None:
     for _ in range(cfg.pretrain.episodes):
         fwd.episode()
     learner.pump()  # ingest, then the whole fit job (serial)
-    assert learner.phase == "train" and learner.train_start == 2 * T
+    assert learner.phase == "train" and learner.core.train_start == 2 * T
     fwd.episode()  # a pretrain episode begun before the phase change arrives late
     learner.pump()
     assert learner.env_steps == 3 * T and learner.replay.n_train_episodes == 0

@@ -134,7 +134,7 @@ def test_plan_subgoal_needs_the_places_with_reach() -> None:
 def test_the_planner_keeps_its_index_with_its_pool() -> None:
     """Planner under ``plan.edges=experienced``: the index holds exactly the pool's episodes after evictions,
     and is rebuilt when ``reach_cell`` changes."""
-    from lesc_core.roles.learner import Learner
+    from lesc_core.roles.learner import Learner, encode_pool_episode
     from lesc_core.roles.planner import Planner
     from lesc_core.wire.transport import InMemoryTransport
     from tests.test_replay import make_episode
@@ -145,13 +145,12 @@ def test_the_planner_keeps_its_index_with_its_pool() -> None:
     learner, planner = Learner(cfg, InMemoryTransport(), serial=True), Planner(cfg, InMemoryTransport())
     assert planner.reach_index() is not None and len(planner.reach_index()) == 0
     for name in [f"t{i}" for i in range(5)]:
-        ep = make_episode(len(learner.outbox), T, 5, rng, kind="train")
+        ep = make_episode(len(learner.core.outbox), T, 5, rng, kind="train")
         ep.obs = np.zeros((T + 1, 6), np.float32)
         ep.xy = np.stack([np.arange(T + 1) * 0.05, np.zeros(T + 1)], 1).astype(np.float32)
-        learner._insert(name, ep)
-    for key, blob in learner.outbox:
-        if key == "pool/new":
-            assert planner.add_pool_episode(blob)
+        learner.core._insert(name, ep)
+    for entry in learner.core.outbox:
+        assert planner.add_pool_episode(encode_pool_episode(entry))
     assert json.loads(learner.pool_manifest()) == list(planner.pool) == ["t2", "t3", "t4"]
     assert sorted(planner.reach_index()._pairs) == ["t2", "t3", "t4"]
     planner.cfg = make_cfg("plan.pool_episodes=3", "plan.edges=experienced", "plan.reach_cell=0.5")

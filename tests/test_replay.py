@@ -319,7 +319,7 @@ def test_learners_pass_low_relabel_to_the_replay() -> None:
 
     learner = Learner(cfg, InMemoryTransport(), serial=True)
     try:
-        learner.components["low"].sample(Spy(10, 5, 3, 2), np.random.default_rng(0))
+        learner.core.components["low"].sample(Spy(10, 5, 3, 2), np.random.default_rng(0))
     except Sampled:
         pass
     low = LowLearner(cfg, InMemoryTransport())
@@ -368,7 +368,7 @@ def test_keep_pretrain_evicts_the_oldest_training_episode_and_survives_a_reload(
 def test_keep_pretrain_pins_the_pool_in_the_learner_and_the_planner() -> None:
     """R20: the learner's pool manifest and the planner's pool mirror both keep the pretraining episodes past
     ``plan.pool_episodes`` training ones; with ``pretrain.keep_episodes=false`` both are plain FIFO."""
-    from lesc_core.roles.learner import Learner
+    from lesc_core.roles.learner import Learner, encode_pool_episode
     from lesc_core.roles.planner import Planner
     from lesc_core.wire.transport import InMemoryTransport
     from tests.test_roles import make_cfg
@@ -379,12 +379,11 @@ def test_keep_pretrain_pins_the_pool_in_the_learner_and_the_planner() -> None:
         learner, planner = Learner(cfg, InMemoryTransport(), serial=True), Planner(cfg, InMemoryTransport())
         names = ["p0", "p1"] + [f"t{i}" for i in range(5)]
         for name in names:
-            ep = make_episode(len(learner.outbox), T, 5, rng, kind="pretrain" if name[0] == "p" else "train")
+            ep = make_episode(len(learner.core.outbox), T, 5, rng, kind="pretrain" if name[0] == "p" else "train")
             ep.obs, ep.xy = np.zeros((T + 1, 6), np.float32), np.zeros((T + 1, 2), np.float32)
-            learner._insert(name, ep)
+            learner.core._insert(name, ep)
         assert json.loads(learner.pool_manifest()) == want
         assert all(learner.pool_blob(n.encode()) is None for n in names if n not in want)
-        for key, blob in learner.outbox:
-            if key == "pool/new":
-                assert planner.add_pool_episode(blob)
+        for entry in learner.core.outbox:
+            assert planner.add_pool_episode(encode_pool_episode(entry))
         assert list(planner.pool) == want

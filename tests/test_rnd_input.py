@@ -82,7 +82,7 @@ def _pretrained(cfg_extra: tuple[str, ...] = ()) -> tuple[Learner, Planner, Acto
 
 def test_the_planner_scores_its_pool_with_rnd_on_xy() -> None:
     learner, planner, actor, _ = _pretrained(("rnd.input=xy",))
-    assert learner.rnd.in_dim == 2 and planner.rnd.in_dim == 2
+    assert learner.core.rnd.in_dim == 2 and planner.rnd.in_dim == 2
     s = actor.run_episode()
     assert s.sources.get("explore", 0) > 0
     planner.rebuild_caches()
@@ -101,11 +101,11 @@ def test_resume_with_another_rnd_input_starts_a_fresh_rnd_and_catches_it_up() ->
     new.replay.load_state_dict(old.replay.state_dict())
     new.load_state_dict(tensors, state, with_buffer=True)
     event = next(r for r in records if r.get("event") == "rnd_reinit")
-    assert event["input"] == "xy" and event["catch_up_updates"] == int(cfg.rnd.utd * old.env_steps_pretrain) > 0
+    assert event["input"] == "xy" and event["catch_up_updates"] == int(cfg.rnd.utd * old.core.env_steps_pretrain) > 0
     assert new.updates["rnd_reinit"] == event["catch_up_updates"] and new.updates["rnd"] == old.updates["rnd"]
-    assert new.rnd.in_dim == 2
+    assert new.core.rnd.in_dim == 2
     # every other component came back as saved
-    for a, b in zip(old.low.actor.parameters(), new.low.actor.parameters(), strict=True):
+    for a, b in zip(old.core.low.actor.parameters(), new.core.low.actor.parameters(), strict=True):
         np.testing.assert_array_equal(a.detach().numpy(), b.detach().numpy())
     # the same input resumes without a re-init
     again: list[dict] = []
@@ -119,11 +119,11 @@ def test_obs_norm_fixes_the_statistics_at_fit_and_ships_them_to_the_planner() ->
     learner, planner, actor, records = _pretrained(("rnd.input=obs_norm",))
     assert any(r.get("event") == "rnd_input_fit" for r in records)
     slots = learner.replay.pool_slots(learner.replay.n_episodes)
-    obs = learner.replay.obs[slots].reshape(-1, learner.D)
-    first = learner.rnd.target[0]
+    obs = learner.replay.obs[slots].reshape(-1, learner.core.D)
+    first = learner.core.rnd.target[0]
     assert isinstance(first, Standardize)
     np.testing.assert_allclose(first.mean.numpy(), obs.mean(0), rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(learner.rnd.predictor[0].std.numpy(), np.maximum(obs.std(0), 1e-6), rtol=1e-4)
+    np.testing.assert_allclose(learner.core.rnd.predictor[0].std.numpy(), np.maximum(obs.std(0), 1e-6), rtol=1e-4)
     actor.run_episode()
     learner.pump()
     bundle = learner.pack_bundle("planner")
@@ -132,7 +132,7 @@ def test_obs_norm_fixes_the_statistics_at_fit_and_ships_them_to_the_planner() ->
     planner.catch_up()
     planner.refresh()
     # the planner's RND (statistics included) came with the bundle: both compute the same errors
-    np.testing.assert_allclose(planner.rnd.errors(obs[:50]), learner.rnd.errors(obs[:50]), rtol=1e-5)
+    np.testing.assert_allclose(planner.rnd.errors(obs[:50]), learner.core.rnd.errors(obs[:50]), rtol=1e-5)
     assert planner.rnd.target[0].std.numpy().min() > 0 and not np.allclose(planner.rnd.target[0].std.numpy(), 1.0)
 
 

@@ -106,7 +106,7 @@ def test_learner_counts_and_drops_malformed_payloads() -> None:
     assert learner.counters["malformed_transitions"] == len(per_key["transitions/actor-0"])
     assert learner.counters["malformed_episode"] == len(per_key["episode/actor-0"])
     assert learner.counters["malformed_eval"] == len(per_key["eval/evaluator-0"])
-    assert learner.env_steps == 0 and learner.env_steps_received == 0 and learner.replay.n_episodes == 0
+    assert learner.env_steps == 0 and learner.core.env_steps_received == 0 and learner.replay.n_episodes == 0
     events = [r for r in records if r.get("event") == "malformed"]
     assert sorted(r["key"] for r in events) == sorted(per_key)  # reported once per kind, with the key
     assert all(r["reason"] for r in events)
@@ -133,7 +133,7 @@ def test_seq_gap_drops_the_episode_in_progress() -> None:
     assert learner.counters["batches_orphaned"] == 1  # the final batch of the dropped episode
     assert learner.replay.n_episodes == 0 and learner.env_steps == 0
     # every decoded batch counts as received (the rate limit's view of the actor), dropped or not
-    assert learner.env_steps_received == 40 and learner.received_by_actor[fwd.actor.id] == 40
+    assert learner.core.env_steps_received == 40 and learner.core.received_by_actor[fwd.actor.id] == 40
 
     assert fwd.episode() == [5, 6, 7, 8, 9]  # the next episode is intact
     learner.pump()
@@ -203,7 +203,7 @@ def test_planner_warming_then_ok() -> None:
     for _ in range(2):  # collect, then fit at the second pump
         assert actor.run_episode().kind == "pretrain"
         learner.pump()
-    assert learner.phase == "train" and learner.versions["planner"] >= 1
+    assert learner.phase == "train" and learner.core.versions["planner"] >= 1
 
     start = learner.replay.episode(int(learner.replay.all_slots()[0])).obs[0].astype(np.float32)  # a real start
     r = reply_of(planner, request(start, want_candidates=True))
@@ -216,7 +216,7 @@ def test_planner_warming_then_ok() -> None:
     assert r.alpha is not None and 0.0 <= r.alpha <= 1.0
     assert r.l_sel is not None and len(r.l_sel) == 2
     assert r.n_landmarks >= 1 and r.n_candidates >= 1
-    assert r.versions["phi"] == learner.versions["phi"] >= 1
+    assert r.versions["phi"] == learner.core.versions["phi"] >= 1
     assert r.versions["pool_episodes"] == 2
     assert r.path and r.path[-1]["kind"] == "goal" or not r.path_found
     assert r.candidates is not None and len(r.candidates["phi"]) == r.n_candidates
@@ -352,7 +352,7 @@ def test_actor_falls_back_and_counts_the_reason(planner_kind: str, reason: str) 
     learner.publish_status()
 
     s = actor.run_episode()
-    assert s is not None and s.kind == "train" and learner.p == 1.0
+    assert s is not None and s.kind == "train" and learner.core.p == 1.0
     n_decisions = -(-T // cfg.task.c)
     assert s.sources == {"fallback": n_decisions}  # every decision asked (p = 1), none got a subgoal
     assert s.fallbacks == {reason: n_decisions}

@@ -58,19 +58,19 @@ def test_split_learner_in_memory() -> None:
         for _ in range(20):
             low.pump()
         learner.pump(max_slices=1000)
-        if learner.episodes_train >= 6 and learner.versions["phi"] >= 2:
+        if learner.core.episodes_train >= 6 and learner.core.versions["phi"] >= 2:
             break
     settle(learner, low)
     low.publish_status()  # pump throttles its status to one per 0.1 s: send the final count now
     learner.pump(max_slices=0)
-    assert learner.phase == "train" and learner.episodes_train >= 6
-    assert low.updates_low > 0 and learner.low.updates == 0  # every low update ran in the low learner
+    assert learner.phase == "train" and learner.core.episodes_train >= 6
+    assert low.updates_low > 0 and learner.core.low.updates == 0  # every low update ran in the low learner
     assert learner.updates["low"] == low.updates_low
-    assert low.updates_low == int(cfg.utd.low * (low.env_steps - learner.train_start))  # owed, all paid
+    assert low.updates_low == int(cfg.utd.low * (low.env_steps - learner.core.train_start))  # owed, all paid
     st = learner.status()
     assert st.env_steps_allowed == low.env_steps_covered() + cfg.utd.rate_slack
     # φ: the low learner follows every commit and its cache matches the main learner's
-    assert low.phi_version == learner.versions["phi"] >= 2
+    assert low.phi_version == learner.core.versions["phi"] >= 2
     slots = learner.replay.all_slots()
     np.testing.assert_allclose(low.replay.phi[slots], learner.replay.phi[slots], atol=1e-5)
     # the actor bundle carries the low learner's π_l
@@ -122,11 +122,11 @@ def test_a_low_learner_that_joined_late_still_pays_its_updates() -> None:
         learner.pump(max_slices=1000)
         for _ in range(20):
             low.pump()
-        if learner.episodes_train >= 4:
+        if learner.core.episodes_train >= 4:
             break
     settle(learner, low)
     assert low.env_steps < learner.env_steps  # it lacks the pretrain episodes
-    assert low.updates_low == int(cfg.utd.low * (learner.env_steps - learner.train_start)) > 0
+    assert low.updates_low == int(cfg.utd.low * (learner.env_steps - learner.core.train_start)) > 0
 
 
 def test_lesc_train_places_the_learner_by_task(tmp_path: Path) -> None:

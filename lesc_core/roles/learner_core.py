@@ -1,8 +1,8 @@
 """The learner's algorithm, with no transport (issue 9): replay B, every network, the phases, p, the
 update-to-data ratios, φ commits and checkpoints. (Past 400 lines on purpose: phases, ratios, the rate
 limit, φ commits and the checkpoint state all read and move the same counters; one class keeps that
-invariant in one place.) :class:`lesc_core.roles.learner.Learner` is the node around
-it (subscriptions, served keys, publish cadence); serial and distributed runs use the same core.
+invariant in one place.) :class:`lesc_core.roles.learner.Learner` is the node that holds
+it (subscriptions, decoding, served keys, publish cadence); serial and distributed runs use the same core.
 
 Phases (algorithm.md §3.1)::
 
@@ -11,11 +11,15 @@ Phases (algorithm.md §3.1)::
 
 Every trainable part but φ sits behind one interface, ``step(replay, rng, stats) -> metrics``, and is owed
 ``utd × env steps since its base − updates done`` steps (algorithm.md §3.11); the ratios live in one table,
-:meth:`LearnerCore.ratios`. φ trains in rounds every I training episodes (algorithm.md §3.5). Long jobs (φ rounds,
+:func:`~lesc_core.roles.ratios.update_ratios`. φ trains in rounds every I training episodes (algorithm.md
+§3.5). Long jobs (φ rounds,
 pre-training) run as generators in slices, so a distributed learner stays live.
 
-What the node must publish the core reports: ``outbox`` (pool episodes), ``stale`` (bundles whose
-networks changed) and ``urgent`` (bundles to send now: the end of ``fit``, a φ commit, a resume).
+The core knows no topic and no bytes: it takes decoded messages (``ingest_batch(header, arrays)``,
+``ingest_summary``, ``ingest_eval``, ``ingest_low_status``, ``ingest_low_actor``) and reports what the node must
+publish as typed values: ``outbox`` (new :class:`PoolEpisode` s), ``stale`` (bundles whose networks changed),
+``urgent`` (bundles to send now: the end of ``fit``, a φ commit, a resume) and :meth:`LearnerCore.new_bundle`
+(a :class:`Bundle`, header and tensors).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import time
 import uuid
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -80,6 +85,23 @@ class SACStep:
         return self.sac.update(self.sample(replay, rng), stats=stats)
 
 
+@dataclass(frozen=True)
+class PoolEpisode:
+    """One episode of the planner's pool: its header, obs (T + 1, D) and xy (T + 1, 2)."""
+
+    header: wire.PoolHeader
+    obs: np.ndarray
+    xy: np.ndarray
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """A new version of a weights bundle: its header and its tensors by key."""
+
+    header: wire.WeightsHeader
+    tensors: dict[str, np.ndarray]
+
+
 class LearnerCore:
     """Holds B and all learners; the node calls ``ingest_*``, :meth:`work` and publishes what it reports."""
 
@@ -120,14 +142,13 @@ class LearnerCore:
         self.versions = {"actor": 0, "planner": 0, "phi": 0, "v": 0, "rnd": 0}
         self.pool_ids: deque[str] = deque()  # the planner pool's evictable episode ids, oldest first
         self.pool_pinned: list[str] = []  # R20 (pretrain.keep_episodes): pretraining ids, never evicted
-        self._pool_blobs: dict[str, bytes] = {}
-        self._latest: dict[str, bytes] = {}
+        self.pool: dict[str, PoolEpisode] = {}  # the pool's episodes by id (pinned and evictable)
         self.assembler = EpisodeAssembler(self.T, self.counters)
         self._job: Iterator[None] | None = None
         self._phi_round_due = False
         self.low_status: wire.LowLearnerStatus | None = None
         self.awaiting_low = False  # split, at the budget: the low learner still pays its owed updates
-        self.outbox: list[tuple[str, bytes]] = []  # (key, payload) for the node to publish, in order
+        self.outbox: list[PoolEpisode] = []  # new pool episodes for the node to publish, in order
         self.stale: set[str] = set(b for b in BUNDLES if not (self.flat and b == "planner"))
         self.urgent: set[str] = set(self.stale) if self.phase == "train" else set()
 
@@ -171,31 +192,27 @@ class LearnerCore:
         return key != "high" or self.replay.n_high_transitions(self.c) >= self.cfg.high.min_transitions
 
     # ------------------------------------------------------------------ ingestion
-    def ingest_batch(self, key: str, payload: bytes) -> None:
-        """One TransitionBatch from ``key`` (``transitions/<actor>``); bad ones are counted, never raised."""
-        try:
-            h, arrays = wire.decode_batch(payload, self.D, self.A)
-            if key.rsplit("/", 1)[-1] != h.actor:
-                raise wire.WireError(f"key {key} carries a batch of actor {h.actor!r}")
-            self.env_steps_received += h.n
-            self.received_by_actor[h.actor] += h.n
-            for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
-                self._insert(episode_id, episode)
-        except Exception as exc:  # noqa: BLE001 - one bad message must never stop the learner (issue 10)
-            self._malformed(key, f"{type(exc).__name__}: {exc}")
+    def ingest_batch(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray]) -> None:
+        """One decoded TransitionBatch: counted, then assembled into episodes (complete ones are stored).
+        The assembler raises on a batch that does not fit its episode; the node counts that as malformed."""
+        self.env_steps_received += h.n
+        self.received_by_actor[h.actor] += h.n
+        for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
+            self._insert(episode_id, episode)
 
-    def ingest_json(self, key: str, payload: bytes) -> None:
-        """An ``episode/*`` summary or an ``eval/*`` result: logged to the metrics."""
-        model = wire.EpisodeSummary if key.startswith("episode/") else wire.EvalResult
-        try:
-            msg = wire.decode_json(payload, model)
-        except wire.WireError as exc:
-            self._malformed(key, str(exc))
-            return
-        if isinstance(msg, wire.EpisodeSummary):
-            self._log_episode(msg)
-        elif msg.run != self.cfg.run:
-            self._malformed(key, f"an evaluation of run {msg.run!r}")
+    def drop_stale_episodes(self) -> None:
+        """Store the episodes the assembler gives up waiting for (their last batch is overdue)."""
+        for episode_id, episode in self.assembler.drop_stale(self.clock()):
+            self._insert(episode_id, episode)
+
+    def ingest_summary(self, s: wire.EpisodeSummary) -> None:
+        """An actor's episode summary: logged to the metrics."""
+        self._log_episode(s)
+
+    def ingest_eval(self, msg: wire.EvalResult) -> None:
+        """An evaluation: a validation one may freeze the run; a reported one is logged and read by nothing."""
+        if msg.run != self.cfg.run:
+            self.malformed(f"eval/{msg.evaluator}", f"an evaluation of run {msg.run!r}")
         elif msg.env_steps > self.env_steps:  # of a learner before this one's resume: weights this run no longer has
             self.counters["eval_from_before_resume"] += 1
         elif msg.purpose == "validation":  # the freeze's own episodes; logged apart from the reported curve
@@ -234,20 +251,15 @@ class LearnerCore:
         self.emit({"role": "learner", "event": "freeze", "env_steps": self.env_steps,
                    "updates": sum(self.updates.values()), "validation": list(self.evals)})
 
-    def ingest_low(self, key: str, payload: bytes) -> None:
-        """Split learner: the low learner's status (its update count) or π_l (into ``self.low.actor``)."""
-        try:
-            if key.startswith("status/"):
-                self.low_status = wire.decode_json(payload, wire.LowLearnerStatus)
-                self.updates["low"] = self.low_status.updates_low
-                return
-            header, tensors = wire.decode_weights(payload)
-            if header.bundle != B.LOW or header.obs_dim != self.D:
-                raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-            load_into(self.low.actor, tensors, B.LO_ACTOR)
-            self.stale.add("actor")
-        except Exception as exc:  # noqa: BLE001
-            self._malformed(key, f"{type(exc).__name__}: {exc}")
+    def ingest_low_status(self, status: wire.LowLearnerStatus) -> None:
+        """Split learner: the low learner's status carries its update count."""
+        self.low_status = status
+        self.updates["low"] = status.updates_low
+
+    def ingest_low_actor(self, tensors: dict[str, np.ndarray]) -> None:
+        """Split learner: the low learner's newest π_l (a ``low`` bundle's tensors) into ``self.low.actor``."""
+        load_into(self.low.actor, tensors, B.LO_ACTOR)
+        self.stale.add("actor")
 
     def _insert(self, episode_id: str, ep: Episode) -> None:
         self.replay.add(ep)
@@ -265,27 +277,21 @@ class LearnerCore:
     def _add_to_pool(self, episode_id: str, ep: Episode) -> None:
         header = wire.PoolHeader(run=self.cfg.run, episode=episode_id, kind=ep.kind,
                                  insert_seq=self.replay.insert_count - 1)
-        blob = wire.encode_arrays({"obs": ep.obs, "xy": ep.xy}, header)
+        entry = PoolEpisode(header, ep.obs.copy(), ep.xy.copy())  # never a view the replay may overwrite
         pinned = self.cfg.pretrain.keep_episodes and ep.kind == "pretrain"
         (self.pool_pinned if pinned else self.pool_ids).append(episode_id)
-        self._pool_blobs[episode_id] = blob
+        self.pool[episode_id] = entry
         while len(self.pool_pinned) + len(self.pool_ids) > self.cfg.plan.pool_episodes:
             gone = self.pool_ids.popleft() if self.pool_ids else self.pool_pinned.pop(0)
-            self._pool_blobs.pop(gone, None)
-        self.outbox.append(("pool/new", blob))
+            self.pool.pop(gone, None)
+        self.outbox.append(entry)
 
-    def pool_manifest(self) -> bytes:
-        return wire.json.dumps([*self.pool_pinned, *self.pool_ids]).encode()
+    def pool_order(self) -> list[str]:
+        """The pool's episode ids: pinned pretraining episodes first, then the evictable ones, oldest first."""
+        return [*self.pool_pinned, *self.pool_ids]
 
-    def pool_blob(self, episode_id: bytes) -> bytes | None:
-        """``pool/get/<id>``: the query payload carries the episode id."""
-        return self._pool_blobs.get(episode_id.decode(errors="replace"))
-
-    def latest(self, bundle: str) -> bytes | None:
-        """The newest packed bundle (``weights/<bundle>/latest``), None before the first."""
-        return self._latest.get(bundle)
-
-    def _malformed(self, key: str, reason: str) -> None:
+    def malformed(self, key: str, reason: str) -> None:
+        """Count a message on ``key`` that could not be used; the first of each kind goes to the metrics."""
         kind = key.split("/", 1)[0]
         self.counters[f"malformed_{kind}"] += 1
         if self.counters[f"malformed_{kind}"] == 1:
@@ -394,9 +400,9 @@ class LearnerCore:
         return pack({B.PHI: self.phi.committed, B.VALUE: self.value.net, B.RND_PREDICTOR: self.rnd.predictor,
                      B.RND_TARGET: self.rnd.target})
 
-    def pack_bundle(self, bundle: str) -> bytes | None:
-        """A new version of ``bundle`` as WeightsBundle bytes (kept for ``latest``), or None — counted and
-        alarmed — when a weight is not finite: poisoned weights are never shipped."""
+    def new_bundle(self, bundle: str) -> Bundle | None:
+        """A new version of ``bundle`` (header and tensors), or None — counted and alarmed — when a weight is not
+        finite: poisoned weights are never shipped."""
         self.stale.discard(bundle)
         self.urgent.discard(bundle)
         tensors = self.actor_bundle() if bundle == B.ACTOR else self.planner_bundle()
@@ -412,8 +418,7 @@ class LearnerCore:
             env_steps=self.env_steps, updates=sum(self.updates.values()), created_ns=time.time_ns(),
             config_hash=self.cfg.config_hash(), obs_dim=self.D, act_dim=self.A,
         )
-        self._latest[bundle] = wire.encode_weights(header, tensors)
-        return self._latest[bundle]
+        return Bundle(header, tensors)
 
     def _mark_all_urgent(self) -> None:
         new = {b for b in BUNDLES if not (self.flat and b == "planner")}

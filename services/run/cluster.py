@@ -31,7 +31,7 @@ from lesc_core.envs import env_spec
 from lesc_core.wire import messages as wire
 from services.run.checkpoints import CheckpointError, guard_fresh_start
 from services.run.provenance import record_start
-from services.run.runio import achieved_ratios, atomic_write_text, load_config_file, write_config
+from services.run.runio import achieved_ratios, atomic_write_text, held_lock_fds, load_config_file, write_config
 from services.transport.zenoh_mtls import uses_tls
 from services.transport.zenoh_transport import CONFIG_ENV, ZenohTransport
 
@@ -78,7 +78,11 @@ class Child:
     def start(self) -> None:
         self.log.parent.mkdir(parents=True, exist_ok=True)
         with self.log.open("ab") as out:
-            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+            # LESC_LOG_STDERR=0: logs/<role>-<id>.log has the lines already. LESC_SUPERVISOR_PID: the role dies
+            # with this process (processes.die_with_supervisor). pass_fds: the run-dir lock lives in every role.
+            env = {**os.environ, "LESC_LOG_STDERR": "0", "LESC_SUPERVISOR_PID": str(os.getpid())}
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                                         env=env, pass_fds=held_lock_fds())
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

@@ -28,6 +28,7 @@ from services.recording.foxglove_scene import MAZE_TOPIC, SceneBuilder, topic_sc
 from services.recording.recorder import McapRecorder
 from services.run.checkpoints import CheckpointError, load_checkpoint, resume_checkpoint, save_checkpoint
 from services.run.cluster import LOW_DRAIN_S
+from services.run.lifetime import die_with_supervisor
 from services.run.runio import MetricsWriter, write_config
 from services.transport.zenoh_transport import ZenohTransport
 
@@ -38,6 +39,7 @@ def exit_on_error(role: str, fn: Callable[..., int], *args: Any, **kwargs: Any) 
     """Run a role's loop. An uncaught exception is logged and ends the process at once with ``os._exit``
     (2 for a checkpoint problem, with its message; 1 otherwise, with the traceback): an open zenoh
     session's threads would otherwise keep the process, and its liveliness token, alive (issue 10)."""
+    die_with_supervisor()
     try:
         return fn(*args, **kwargs)
     except KeyboardInterrupt:
@@ -66,10 +68,15 @@ def install_stop_handlers() -> threading.Event:
 
 
 def setup_logging(run_dir: Path, role: str, ident: str) -> logging.Logger:
-    """``logs/<role>-<id>.log`` with the pid and role id on every line (algorithm.md §5.15)."""
+    """``logs/<role>-<id>.log`` with the pid, role id and level on every line (algorithm.md §5.15), and the same
+    lines on stderr, where ``docker-compose logs`` and a terminal look (``LESC_LOG_STDERR=0`` turns that off:
+    ``lesc train`` does, as it keeps each role's output in ``logs/<role>.out`` already)."""
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    handlers: list[logging.Handler] = [logging.FileHandler(run_dir / "logs" / f"{role}-{ident}.log")]
+    if os.environ.get("LESC_LOG_STDERR", "1") != "0":
+        handlers.append(logging.StreamHandler(sys.stderr))
     logging.basicConfig(
-        filename=run_dir / "logs" / f"{role}-{ident}.log", level=logging.INFO,
+        level=logging.INFO, handlers=handlers,
         format=f"%(asctime)s pid={os.getpid()} {role}-{ident} %(levelname)s %(name)s: %(message)s",
     )
     return logging.getLogger(f"lesc.{role}")
@@ -112,7 +119,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     tx = ZenohTransport(cfg.run, connect)
     tx.declare_alive("learner", "0")
     control = _Control(tx, cfg)
-    metrics = MetricsWriter(run_dir / "metrics.jsonl")
+    metrics = MetricsWriter(run_dir / "metrics.jsonl", log=log)
 
     low_alive = threading.Event()  # the low learner's liveliness token is up: at the budget, wait for it to drain
 
@@ -144,7 +151,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
     control.counters = learner.counters
 
     def checkpoint() -> None:
-        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+        if not learner.core.weights_finite():  # never checkpoint poisoned weights: the last good one stays
             log.error("non-finite weights at %d env steps; checkpoint skipped", learner.env_steps)
             learner.counters["nonfinite_checkpoint"] += 1
             return
@@ -152,17 +159,21 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
         save_checkpoint(run_dir, *learner.state_dict(), extra=extra, config=cfg.model_dump(mode="json"))
 
     last_ckpt = time.monotonic()
-    log.info("learner up, phase %s", learner.phase)
+    phase = learner.phase
+    log.info("learner up, phase %s", phase)
     while not stop.is_set() and not control.stop_requested():
         t0 = time.perf_counter()
         learner.pump(max_slices=1)
+        if learner.phase != phase:
+            phase = learner.phase
+            log.info("phase %s at %d env steps, %d updates", phase, learner.env_steps, sum(learner.updates.values()))
         if learner.done:
             learner.publish_status()  # first: a low learner that sees the stop then counts its debt at the budget
             tx.publish("control", wire.encode_json(wire.Control(cmd="stop", reason="max_env_steps", run=cfg.run,
                                                                 config_hash=cfg.config_hash())))
-            if learner.split:
+            if learner.core.split:
                 await_low_learner(learner, low_alive, stop, log)
-                learner.emit_done()
+                learner.core.emit_done()
                 learner.publish_status()
             break
         if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
@@ -376,6 +387,7 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
         live = FoxgloveLive(cfg, foxglove_port, foxglove_host, os.environ.get("LESC_RECORD_CANDIDATES", "") == "1")
         log.info("foxglove websocket server on ws://%s:%d", foxglove_host, live.port)
     t_start, last_status, next_eval, eval_success = time.monotonic(), 0.0, 0, None
+    last_log = -1e9
 
     def publish_status() -> None:
         nonlocal last_status
@@ -409,11 +421,17 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
                             observer.rec.write("/lesc/eval", result.model_dump(by_alias=True))
                         observer.rec.end_episode()
                     eval_success = results[-1].success_rate
+                    for result in results:
+                        log.info("eval %s: success %.2f over %d episodes at %d env steps", result.purpose,
+                                 result.success_rate, result.episodes, st.env_steps)
                     next_eval = (st.env_steps // cfg.eval.every + 1) * cfg.eval.every
                 else:
                     time.sleep(0.2)
             elif actor.run_episode() is None:
                 time.sleep(0.2)
+            elif time.monotonic() - last_log >= 10.0:
+                last_log = time.monotonic()
+                log.info("%d env steps", actor.env_steps)
             publish_status()
             if actor.status is not None and actor.status.stop:
                 break

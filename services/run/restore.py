@@ -20,7 +20,7 @@ from lesc_core.agent.replay import EpisodeReplay
 from lesc_core.config import RunConfig
 from lesc_core.envs import make_env
 from lesc_core.roles.actor import Actor
-from lesc_core.roles.learner import Learner
+from lesc_core.roles.learner import Learner, encode_pool_episode
 from lesc_core.roles.planner import Planner
 from lesc_core.wire.messages import EvalResult
 from lesc_core.wire.transport import InMemoryTransport
@@ -69,9 +69,8 @@ def load_planner(ckpt: Path) -> tuple[RunConfig, Learner, Planner]:
     blob = learner.pack_bundle("planner")
     if blob is None or not planner.load_weights(blob):
         raise SystemExit(f"{ckpt}: no planner bundle (phase {learner.phase})")
-    for key, payload in learner.outbox:
-        if key == "pool/new":
-            planner.add_pool_episode(payload)
+    for entry in learner.core.outbox:
+        planner.add_pool_episode(encode_pool_episode(entry))
     planner.rebuild_caches()
     return cfg, learner, planner
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import logging
 import os
 import threading
 import time
@@ -54,9 +55,21 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         f.truncate()
         f.write(f"pid {os.getpid()}\n")
         f.flush()
+        _HELD.append(f.fileno())
         yield
     finally:
-        f.close()  # closing the descriptor releases the lock
+        _HELD.remove(f.fileno())
+        f.close()  # closing the descriptor releases the lock (once every role that inherited it has exited too)
+
+
+_HELD: list[int] = []
+
+
+def held_lock_fds() -> tuple[int, ...]:
+    """The descriptors of the run-directory locks this process holds: ``lesc train`` hands them to its roles
+    (``pass_fds``), so the lock holds until the last role has exited, even when ``lesc train`` itself was
+    killed with SIGKILL (issue 35: a ``--resume latest`` could start beside its still-running roles)."""
+    return tuple(_HELD)
 
 
 def run_dir_busy(run_dir: Path) -> bool:
@@ -132,16 +145,39 @@ def atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def progress_line(rec: dict[str, Any]) -> str | None:
+    """One log line for a metrics record that marks progress: an event (``fit_done``, ``phi_commit``,
+    ``freeze``, ``done``, ``resume``, ``alarm``, ``malformed`` …), an evaluation, or the learner's update
+    statistics (env steps, updates); None for the rest (actor episodes, liveliness)."""
+    steps = rec.get("env_steps")
+    at = f" at {steps:,} env steps" if isinstance(steps, int) else ""
+    event = rec.get("event")
+    if event is not None and not str(event).startswith("alive_"):
+        keep = ("phi_version", "reason", "counter", "message", "key", "checkpoint", "updates_low", "validation")
+        extra = ", ".join(f"{k} {rec[k]}" for k in keep if k in rec)
+        return f"{event}{at}" + (f" ({extra})" if extra else "")
+    if rec.get("role") == "evaluator" and "eval" in rec:
+        rate = rec.get("eval_success_rate", rec.get("validation_success_rate"))
+        return f"eval {rec['eval']}: success {rate:.2f}{at}"
+    if rec.get("role") == "learner" and "updates" in rec and event is None:
+        return f"train{at}, {int(rec['updates']):,} updates"
+    return None
+
+
 class MetricsWriter:
     """Appends one flat JSON object per line; every record gets ``time`` and a default ``role``. With
-    ``tensorboard`` (the default) the numeric fields also go to ``tensorboard/<role>-<id>/`` beside it."""
+    ``tensorboard`` (the default) the numeric fields also go to ``tensorboard/<role>-<id>/`` beside it.
+    With ``log``, records that mark progress (:func:`progress_line`) also go to that logger, events and
+    evaluations each, the learner's update statistics at most every ``log_every_s``."""
 
-    def __init__(self, path: Path, role: str = "learner", ident: str = "0", tensorboard: bool = True) -> None:
+    def __init__(self, path: Path, role: str = "learner", ident: str = "0", tensorboard: bool = True,
+                 log: logging.Logger | None = None, log_every_s: float = 10.0) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self._f = path.open("a", buffering=1)
         self._lock = threading.Lock()
         self.role, self.ident = role, ident
         self.last: dict[str, dict[str, Any]] = {}
+        self._log, self._log_every_s, self._last_log = log, log_every_s, -1e9
         self._tb = None
         if tensorboard:
             from services.recording.tensorboard_sink import TensorBoardSink
@@ -155,6 +191,20 @@ class MetricsWriter:
             if self._tb is not None:
                 self._tb(rec)
         self.last[str(rec.get("event") or rec["role"])] = rec
+        if self._log is not None:
+            self._log_progress(rec)
+
+    def _log_progress(self, rec: dict[str, Any]) -> None:
+        line = progress_line(rec)
+        if line is None:
+            return
+        periodic = line.startswith("train")
+        now = time.monotonic()
+        if periodic and now - self._last_log < self._log_every_s:
+            return
+        if periodic:
+            self._last_log = now
+        (self._log.warning if rec.get("event") in ("alarm", "malformed") else self._log.info)(line)
 
     def close(self) -> None:
         self._f.close()

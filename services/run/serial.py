@@ -101,7 +101,7 @@ class SerialRun:
     def checkpoint(self) -> Path | None:
         """A checkpoint of every role (None, and an alarm, when a weight is not finite: the last good one stays)."""
         learner = self.learner
-        if not learner.weights_finite():  # never checkpoint poisoned weights: the last good one stays
+        if not learner.core.weights_finite():  # never checkpoint poisoned weights: the last good one stays
             self.metrics({"event": "alarm", "counter": "nonfinite_checkpoint", "env_steps": learner.env_steps,
                           "message": "non-finite weights; checkpoint skipped"})
             return None
@@ -114,7 +114,7 @@ class SerialRun:
         """The evaluation of a milestone (or of the budget): the freeze's validation episodes first while they
         could still freeze the run, then the reported ones, which decide nothing; then one learner pump."""
         learner, cfg = self.learner, self.cfg
-        if learner.wants_validation:
+        if learner.core.wants_validation:
             self.evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
         result = self.evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
         self.last_eval = result.success_rate

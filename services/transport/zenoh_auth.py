@@ -92,8 +92,9 @@ def write_auth_configs(out_dir: Path, passwords: dict[str, str] | None = None,
                        mount_dir: str | None = None) -> dict[str, Path]:
     """Write credentials.txt, router.json5 and one <role>.json5 per role into ``out_dir``; returns the paths.
     Passwords are random (``secrets.token_urlsafe``) unless given. ``mount_dir`` is where the router will
-    see the directory (e.g. ``/secrets`` in docker-compose; default: ``out_dir`` itself). The files are
-    readable by their owner only, except with ``mount_dir`` (containers may run as another user)."""
+    see the directory (e.g. ``/secrets`` in docker-compose; default: ``out_dir`` itself). Every file holds a
+    password and is readable by its owner only (0600), ``mount_dir`` or not: the compose services run as root,
+    which reads them; a service run as another ``user:`` needs the files' owner's uid."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     pw = {r: (passwords or {}).get(r) or secrets.token_urlsafe(18) for r in ROLES}
@@ -115,5 +116,5 @@ def write_auth_configs(out_dir: Path, passwords: dict[str, str] | None = None,
         paths[role].write_text(f"// lesc {role}: its credentials for the router (services/transport/zenoh_auth.py)\n"
                                + json.dumps(client, indent=2) + "\n")
     for p in paths.values():
-        p.chmod(0o644 if mount_dir else 0o600)
+        p.chmod(0o600)
     return paths

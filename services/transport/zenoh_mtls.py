@@ -106,7 +106,7 @@ def write_tls_configs(out_dir: Path, mount_dir: str | None = None, router_hosts:
     """Write the CA, certificates and keys, ``router.json5`` and one ``<role>.json5`` per role into
     ``out_dir``; returns the paths. ``mount_dir`` is where the processes will see the directory (e.g.
     ``/secrets`` in docker-compose; default: ``out_dir`` itself, absolute). Keys are readable by their
-    owner only, except with ``mount_dir`` (containers may run as another user)."""
+    owner only (0600), ``mount_dir`` or not; certificates are public (0644)."""
     out_dir = Path(out_dir)
     paths = make_certificates(out_dir, ["router", *ROLES], router_hosts=router_hosts, days=days)
     base = mount_dir.rstrip("/") if mount_dir else str(out_dir.resolve())
@@ -121,7 +121,7 @@ def write_tls_configs(out_dir: Path, mount_dir: str | None = None, router_hosts:
                                "(services/transport/zenoh_mtls.py)\n" + json.dumps(_tls(base, role, server=False),
                                                                        indent=2) + "\n")
     for name, p in paths.items():
-        p.chmod(0o600 if name.endswith(".key") and not mount_dir else 0o644)
+        p.chmod(0o600 if name.endswith(".key") else 0o644)  # private keys: owner only, always
     return paths
 
 

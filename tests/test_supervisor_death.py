@@ -1,0 +1,69 @@
+"""kill -9 of ``lesc train`` (issue 35): its roles used to train on unsupervised while the run directory's lock
+was released, so a ``--resume latest`` ran beside them and two learners wrote one ``checkpoints/``. Now every role
+gets SIGTERM when the supervisor dies (``PR_SET_PDEATHSIG``), writes its final checkpoint and exits, and the lock
+(handed to every role) holds until the last of them has: a resume meanwhile is refused."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from services.run.checkpoints import find_checkpoint
+from services.run.cluster import free_port
+from services.run.runio import RunDirInUse, run_dir_busy, run_dir_lock
+from tests.test_trainer import FAST
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
+def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
+            "--max-env-steps", "100000", "--seed", "0", "--router", f"tcp/127.0.0.1:{free_port()}",
+            "--run-dir", str(run_dir), "--no-progress", *[a for f in FAST for a in ("--set", f)]]
+    sup = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           start_new_session=True)
+    pids: dict[str, int] = {}
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # up and past pretraining: the learner has episodes to checkpoint
+            if (run_dir / "cluster.json").exists() and (run_dir / "metrics.jsonl").exists() and \
+                    '"kind": "train"' in (run_dir / "metrics.jsonl").read_text():
+                pids = {k: v for k, v in json.loads((run_dir / "cluster.json").read_text())["pids"].items()}
+                break
+            assert sup.poll() is None, "lesc train ended early"
+            time.sleep(0.5)
+        assert pids, "the cluster never reached its train phase"
+        os.kill(sup.pid, signal.SIGKILL)
+        sup.wait(timeout=10)
+        t0 = time.monotonic()
+        with pytest.raises(RunDirInUse), run_dir_lock(run_dir):  # the roles hold the lock: no second trainer ...
+            pass
+        while any(_alive(p) for p in pids.values()):
+            assert time.monotonic() - t0 < 60, {k: p for k, p in pids.items() if _alive(p)}
+            time.sleep(0.2)
+        while run_dir_busy(run_dir):  # a process whose main thread is a zombie may still be closing its files
+            assert time.monotonic() - t0 < 60, "the lock outlived the roles"
+            time.sleep(0.05)
+        assert find_checkpoint(run_dir) is not None  # the learner's final checkpoint, written on the SIGTERM
+        log = (run_dir / "logs" / "learner-0.log").read_text()
+        assert "final checkpoint at" in log
+    finally:
+        for p in [sup.pid, *pids.values()]:
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
