@@ -14,7 +14,7 @@ minimum, writing qpos/qvel and calling ``mj_forward`` once per env step (marked 
 Runs are interleaved in chunks of 50 env steps on the same trajectory (the raw MjData copies the env's
 state before each chunk). Overhead = median over chunks of t_env / t_raw − 1 (robust on a shared CPU);
 rates come from the best of ``--repeats`` runs; single-threaded.
-Writes bench/results/env_speed.json with the machine info.
+Writes bench/results/speed/env_speed.json with the machine info.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from rich.table import Table
 from lesc_core.envs import ENV_SPECS, MazeEnv
 from services.run.provenance import cpu_model
 
-RESULTS = Path(__file__).resolve().parent / "results" / "env_speed.json"
+RESULTS = Path(__file__).resolve().parent / "results" / "speed" / "env_speed.json"
 
 
 CHUNK = 50  # env steps per interleaved chunk; divides every T so resets fall on chunk ends

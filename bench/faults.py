@@ -16,7 +16,7 @@
   seconds until ``lesc train`` has restarted it and it has resumed from its checkpoint with its buffer,
   and until it logs training episodes again; the run must then reach its budget.
 
-Writes bench/results/faults_<scenario>.json.
+Writes bench/results/faults/faults_<scenario>.json.
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ def main() -> None:
     else:
         out = learner_kills(args.kills or 3, args.seed, args.steps if args.steps != 6000 else 60000)
     out["machine"] = machine_info()
-    dest = ROOT / "bench" / "results" / f"faults_{args.scenario.replace('-', '_')}.json"
+    dest = ROOT / "bench" / "results" / "faults" / f"faults_{args.scenario.replace('-', '_')}.json"
     dest.write_text(json.dumps(out, indent=2))
     print(json.dumps({k: v for k, v in out.items() if k not in ("runs", "results", "machine")}))
     print(f"wrote {dest}")

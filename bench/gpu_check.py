@@ -7,7 +7,7 @@ Runs the real update of each component at the Ant's shapes and the paper's batch
 and checks that every parameter stays finite and on the device; then the low SAC through autograd
 (``analytic_grads=False``) for the rate, and 20 updates each way from one state to check that the
 hand-derived gradients of ``lesc_core.agent.grads`` give autograd's result on this device too.
-Writes bench/results/gpu_check_<device>.json.
+Writes bench/results/speed/gpu_check_<device>.json.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ def main() -> None:
         for p in mod.parameters():
             assert p.device.type == torch.device(args.device).type, (name, p.device)
             assert bool(torch.isfinite(p).all()), name
-    dest = ROOT / "bench" / "results" / f"gpu_check_{args.device.replace(':', '')}.json"
+    dest = ROOT / "bench" / "results" / "speed" / f"gpu_check_{args.device.replace(':', '')}.json"
     dest.write_text(json.dumps(out, indent=2))
     print(f"all parameters finite on {args.device}; wrote {dest}")
 

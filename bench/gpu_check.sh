@@ -11,4 +11,4 @@ fi
 "$PY" -c "import torch; print('torch', torch.__version__, 'cuda', torch.cuda.is_available())"
 "$PY" bench/gpu_check.py --device cuda --updates "${UPDATES:-3000}"
 "$PY" bench/gpu_check.py --device cpu --updates "${CPU_UPDATES:-300}"
-if [ -n "${OUT:-}" ]; then cp bench/results/gpu_check_*.json "$OUT"/; fi
+if [ -n "${OUT:-}" ]; then cp bench/results/speed/gpu_check_*.json "$OUT"/; fi

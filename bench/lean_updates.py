@@ -14,7 +14,7 @@ is the median per-round ratio. Cases (Ant shapes, batch 128, 2×256, one torch t
 * ``analytic_sac_low`` / ``analytic_value`` / ``analytic_rnd``: ``SAC.update``, V's and RND's update through
   autograd (``analytic_grads=False``) vs the hand-derived gradients of :mod:`lesc_core.agent.grads` (the default).
 
-Writes bench/results/lean_updates.json.
+Writes bench/results/speed/lean_updates.json.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from services.run.provenance import machine_info
 
 ROOT = Path(__file__).resolve().parents[1]
 
-RESULTS = ROOT / "bench" / "results" / "lean_updates.json"
+RESULTS = ROOT / "bench" / "results" / "speed" / "lean_updates.json"
 
 
 def reference_update(sac: SAC, batch: dict[str, torch.Tensor]) -> None:

@@ -9,7 +9,7 @@
 | flat  | obs ⊕ g (29 + 2), `flat-sac`    | 8, ±16         | auto                | none         |
 
 Also times `Policy.act` on one observation (the actor-process inference path). Writes
-bench/results/learner_speed.json with the machine info.
+bench/results/speed/learner_speed.json with the machine info.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import torch
 from lesc_core.agent.sac import SAC, Policy, SACConfig
 from services.run.provenance import cpu_model
 
-RESULTS = Path(__file__).resolve().parent / "results" / "learner_speed.json"
+RESULTS = Path(__file__).resolve().parent / "results" / "speed" / "learner_speed.json"
 
 
 def cases(batch: int) -> dict[str, tuple[int, float, SACConfig]]:

@@ -5,7 +5,7 @@ Both settings decide from the same segment starts of the newest training episode
 process, so the ratio holds even on a busy machine; the absolute times do not.
 
     python bench/plan_speed.py --run-dir ~/lesc-runs/ab/r21-lesc-egocentric/AntMaze-v0-s0 \\
-        --out bench/results/plan_speed_AntMaze.json
+        --out bench/results/speed/plan_speed_AntMaze.json
 """
 
 from __future__ import annotations

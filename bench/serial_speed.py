@@ -8,7 +8,7 @@ the order), same env, seed, budget and the short schedule of ``bench/system.py``
 ratios. The algorithm settings that changed since the old tree (R1, R2, R3, R8, R9) are set back to the old
 values in the new tree, so both run the same computation and only the code differs. The figure is the
 train-phase env steps/s (``fit_done`` to the last record); the ratio is new over old per round.
-Writes bench/results/serial_speed.json.
+Writes bench/results/speed/serial_speed.json.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12_000)
     ap.add_argument("--env", default="lesc/AntMaze-v0")
-    ap.add_argument("--out", default="serial_speed.json", help="bench/results/<name>")
+    ap.add_argument("--out", default="serial_speed.json", help="bench/results/speed/<name>")
     args = ap.parse_args()
     trees = {"old": (args.old.resolve(), COMMON), "new": (ROOT, COMMON + AS_BEFORE)}
     rows: list[dict[str, object]] = []
@@ -66,7 +66,7 @@ def main() -> None:
            "settings": COMMON, "new_tree_as_before": AS_BEFORE, "runs": rows,
            "speedup_median": statistics.median(ratios), "speedups": ratios}
     print(f"serial {args.env}: new / old env steps/s ×{out['speedup_median']:.2f} (rounds {ratios})")
-    dest = ROOT / "bench" / "results" / args.out
+    dest = ROOT / "bench" / "results" / "speed" / args.out
     dest.write_text(json.dumps(out, indent=2))
     print(f"wrote {dest}")
 

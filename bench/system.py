@@ -214,7 +214,7 @@ def main() -> None:
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-latency", action="store_true", help="only the throughput part")
     ap.add_argument("--modes", nargs="+", default=["serial", "actors=1", "actors=2", "actors=2,split"])
-    ap.add_argument("--out", default="system.json", help="bench/results/<name>")
+    ap.add_argument("--out", default="system.json", help="bench/results/speed/<name>")
     args = ap.parse_args()
     console = Console()
     cfg = resolve_config({}, SCHEDULE, env=args.env, preset="lesc", max_env_steps=args.steps, seed=0, run="bench")
@@ -236,7 +236,7 @@ def main() -> None:
             for r in rows:
                 t.add_row(*[f"{v:.3g}" if isinstance(v, float) else str(v) for v in r.values()])
             console.print(t)
-    dest = ROOT / "bench" / "results" / args.out
+    dest = ROOT / "bench" / "results" / "speed" / args.out
     dest.write_text(json.dumps(out, indent=2))
     console.print(f"wrote {dest}")
 

@@ -3,7 +3,7 @@
     .venv/bin/python bench/vs_sac_her.py train --env PointMaze_UMaze-v3 --seed 0 --steps 200000 --run-dir DIR \\
         [--eval-every N] [--eval-episodes 50] [--checkpoint-every-s 600] [--no-progress]
     .venv/bin/python bench/vs_sac_her.py report --env PointMaze_UMaze-v3 --lesc DIR [DIR ...] \\
-        --sac-her DIR [DIR ...] --out bench/results/vs_sac_her_PointMaze_UMaze-v3
+        --sac-her DIR [DIR ...] --out bench/results/learning/vs_sac_her_PointMaze_UMaze-v3
 
 ``train``: SB3 ``SAC("MultiInputPolicy")`` + ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``; all else
 SB3's defaults but ``learning_starts`` = the id's T, since HER cannot sample before an episode has ended) on

@@ -27,16 +27,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 ANT_REACH = {"value": {"delta": 3.0}, "plan": {"tau": 63.0}}
 """R2 on the Ant mazes (φ spans ≈ 5.5 units/m there): δ = 3, τ = 63. Measured on Ant Maze U, seed 0, 250k steps
-(bench/results/learn_AntMaze_R2.json): exploratory decisions that found a landmark path 0 → 0.35–0.98, mean α
+(bench/results/learning/learn_AntMaze_R2.json): exploratory decisions that found a landmark path 0 → 0.35–0.98, mean α
 1.0 → 0.60–0.82."""
 
 ANT_NOVELTY = {"rnd": {"input": "obs_norm"}}
 """R8 on the Ant mazes: RND sees the observation standardised per dimension with the pretraining episodes'
 statistics, not the raw 29-dim observation, whose joint velocities make the error flat in position.
 Offline, a fresh RND on the first Ant U run's 350k buffer (``lesc_lab/rnd_input.py``,
-bench/results/rnd_input_AntMaze.json; 400 pure-novelty choices, pool mean distance from the start 1.00 m):
+bench/results/probes/rnd_input_AntMaze.json; 400 pure-novelty choices, pool mean distance from the start 1.00 m):
 the chosen candidates lie 1.01 m from the start on the raw observation, 2.12 m standardised, 1.54 m on xy.
-Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learn_AntMaze_R8_ab.json): mean
+Online, three branches of one 400k checkpoint over 400k–450k (bench/results/learning/learn_AntMaze_R8_ab.json): mean
 max travel 3.06 m raw, 3.76 m standardised, 3.04 m on xy."""
 
 ANT_U_LANDMARKS = {"task": {"c": 20, "n_cov": 100}, "plan": {**ANT_REACH["plan"], "pool_episodes": 2000}}
@@ -46,7 +46,7 @@ keeps FPS landmarks (≈ 2 m apart) within V's reach (−V ≤ τ = 63 up to ≈
 Ant U run's 400k checkpoint, offline (100 decisions): the recent-400-episode pool never finds a landmark path
 (α ≡ 1, progress along the U −0.07 ± 0.12 m per decision); the whole buffer with n_cov 40 finds one in 9 %; with
 n_cov 100 in 100 %, α 0.23, progress +0.21 ± 0.07 m. Online A/B from that checkpoint:
-bench/results/learn_AntMaze_R9_ab.json (``lesc_lab/branch_ab.py``)."""
+bench/results/learning/learn_AntMaze_R9_ab.json (``lesc_lab/branch_ab.py``)."""
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "lesc/PointMaze-v0": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
@@ -77,7 +77,7 @@ ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 budget. c stays 20: a gymnasium-robotics step moves the robot less than ours (Point ≤ 0.05 m in 1 m cells,
 Ant dt 0.05 s vs 0.2 s), so longer segments are not needed. Untuned beyond the U mazes' short runs: on
 PointMaze_UMaze-v3 φ spans ≈ 19.6 units/m (ours 2.5), so δ = 1 is 5 cm, no landmark path is found and the low
-level reaches 2–7 % of its subgoals (bench/results/learn_PointMazeUMazeV3.json: 0.62 at 75k, 0.48 at 300k)."""
+level reaches 2–7 % of its subgoals (bench/results/learning/learn_PointMazeUMazeV3.json: 0.62 at 75k, 0.48 at 300k)."""
 
 
 class _Section(BaseModel):

@@ -3,7 +3,7 @@
 #   python -m lesc_lab.campaign --plan lesc_lab/archive.yaml --report-only
 #   python -m lesc_lab.campaign --plan lesc_lab/archive.yaml --status --all
 # `retired` / `parked` says what became of an entry and why; `resume_force` why a run resumed with --force.
-# `group` runs are reported together as bench/results/<group>.{png,csv,json} and <group>_diag.png.
+# `group` runs are reported together as bench/results/learning/<group>.{png,csv,json} and <group>_diag.png.
 # `args` are extra `lesc train` arguments. The A/B rows keep every other setting at its old value, so each
 # row changes one revision against the committed baseline named in `baseline`.
 
@@ -131,7 +131,7 @@ runs:
   # (`lesc_lab/plan_probe.py --variant`, plan_probe_AntMaze_818k.json, 300 decisions on the same draws) the chosen
   # candidate is +0.26 m along the maze under the defaults (α 0.31), +0.89 m with α = 0 and +2.72 m with
   # α = 0 and n_cov 40 (no path in 68 % of decisions, so l_sel = g and prospect pulls toward φ(g)).
-  # The A/B window is 818k–868k (bench/results/learn_AntMaze_R14_ab.json: mean max travel 8.08 m against the
+  # The A/B window is 818k–868k (bench/results/learning/learn_AntMaze_R14_ab.json: mean max travel 8.08 m against the
   # control's 6.82 m); the prospect-only branch then goes on to 1M as the paper's ablation on this seed.
   - {retired: "results committed; run directory lost",
      group: learn_AntMaze_R14, dir: ab/r14-prospect/AntMaze-v0-lesc-s0, env: lesc/AntMaze-v0,
@@ -167,12 +167,12 @@ runs:
   # the Ant tasks, R9 on Ant Maze U; the first Ant s0 run, RND on the observation, was stopped at 438k and kept
   # in archive/, a second one, started with R8 alone, at 43k (pretraining) when R9 was adopted),
   # R17: RND on the achieved goal xy (rnd.input=xy) instead of the standardised observation (R8).
-  # Offline on s0's 1.115M buffer (lesc_lab/rnd_input.py, bench/results/rnd_input_AntMaze_1115k.json; fresh RNDs,
+  # Offline on s0's 1.115M buffer (lesc_lab/rnd_input.py, bench/results/probes/rnd_input_AntMaze_1115k.json; fresh RNDs,
   # 20k updates): Spearman(e, visitation density) −0.06 obs_norm, −0.75 xy; e on the pool's farthest 0.1 % along
   # the maze ×1.07 obs_norm, ×2.70 xy; a pure-novelty choice moves the candidate −0.19 m (obs_norm) or +0.75 m (xy)
   # along the maze. R8 had chosen obs_norm by Euclidean max travel, which cannot tell the U's arms apart.
   # Same fork and window as R14–R16; the control is s0 (lesc, obs_norm) over 818k–868k.
-  # Result (bench/results/learn_AntMaze_R17_ab.json): episode progress along the maze 4.26 m (lesc + xy) and
+  # Result (bench/results/learning/learn_AntMaze_R17_ab.json): episode progress along the maze 4.26 m (lesc + xy) and
   # 2.87 m (novelty only + xy) over 818k–868k, 4.14 / 3.50 m over 868k–892.5k, against R16's 7.11 m; mean max
   # travel 4.95 / 3.34 m against s0's 6.82 m. The branch's own xy RND at 892.5k (rnd_input.py --own,
   # rnd_input_AntMaze_R17_892k_own.json) scores the U's dead end behind the start 1.19× its pool mean and the
@@ -206,7 +206,7 @@ runs:
   # only where training episodes have been (route_walk on s0's 818k checkpoint: 0.0–0.3 m from (8, 4) with
   # subgoals 2 m ahead), and that the turn is where the episodes stall (R20's arm at 1.2M,
   # route_walk_AntMaze_1200k_r20-keep-pretrain.json). φ is close to linear in xy on the Ant
-  # (bench/results/phi_jacobian_AntMaze_r20_1344k.json: a linear fit in xy has R² 0.95, and the local Jacobian
+  # (bench/results/probes/phi_jacobian_AntMaze_r20_1344k.json: a linear fit in xy has R² 0.95, and the local Jacobian
   # turns by at most 29° between cells), so the offset g − φ(s) names about the same xy direction anywhere in
   # the maze. Two arms from zero on R18_zero's setting, same seed; R18_zero below is the control at equal steps.
   - {retired: "stopped at 249k: relative goals with xy in the input walk no further than R18_zero",

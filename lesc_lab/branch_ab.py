@@ -1,7 +1,7 @@
 """Compare runs that branch from one checkpoint over a common env-step window (issue 8, R8 / R9).
 
     python lesc_lab/branch_ab.py --root ~/lesc-runs --window 400000 450000 \\
-        --runs ab/r8-obs/AntMaze-v0-lesc-s0 ab/r8-xy/AntMaze-v0-lesc-s0 ... --out bench/results/branch_ab.json
+        --runs ab/r8-obs/AntMaze-v0-lesc-s0 ab/r8-xy/AntMaze-v0-lesc-s0 ... --out bench/results/learning/branch_ab.json
 
 For each run, over the training episodes that end inside the window: the mean of every diagnostics field
 (:data:`services.analysis.diagnostics.FIELDS`), the 90th percentile and maximum of ``max_travel`` and of

@@ -1,7 +1,7 @@
 """Run, continue and report the whole learning campaign (issue 8) with one command.
 
     python lesc_lab/campaign.py --root ~/lesc-runs --jobs 3          # start / resume every live unfinished entry
-    python lesc_lab/campaign.py --root ~/lesc-runs --report-only     # only rewrite bench/results/<group>.*
+    python lesc_lab/campaign.py --root ~/lesc-runs --report-only     # only rewrite bench/results/learning/<group>.*
     python lesc_lab/campaign.py --root ~/lesc-runs --status          # live and parked runs (--all: retired too)
 
 Each entry of ``lesc_lab/campaign.yaml`` is one ``lesc train --serial`` run in ``<root>/<dir>``; finished
@@ -15,7 +15,7 @@ an entry whose ``args`` were changed on purpose after it started (``lesc train -
 ``--nice N`` for every entry without one) runs its trainer at a lower priority, e.g. an ablation that should
 leave a core to the main runs or to interactive work on the same machine. Keep ``--root`` outside the
 work tree so runs outlive a checkout. Every ``group`` is reported as
-``bench/results/<group>.{png,csv,json}``, ``<group>_diag.png`` and ``<group>_series.json`` (the figure's
+``bench/results/learning/<group>.{png,csv,json}``, ``<group>_diag.png`` and ``<group>_series.json`` (the figure's
 diagnostic series, thinned). A report never loses a run or an evaluation:
 a run the committed report holds evaluations of is carried over from it while ``--root`` has no run of that
 entry evaluated as far (its directory lost, or the run started again from zero), and a report whose runs are all
@@ -52,6 +52,8 @@ from services.run.provenance import machine_info, read_starts
 from services.run.runio import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
+LEARNING = ROOT / "bench" / "results" / "learning"
+"""Where every group's report lives (``<group>.{png,csv,json}``)."""
 
 DEFAULT_PLAN = Path(__file__).with_name("heldout.yaml")
 ARCHIVE = Path(__file__).with_name("archive.yaml")
@@ -245,7 +247,7 @@ def check_pooled_settings(rows: list[dict[str, Any]], records: dict[str, dict[st
                              "to pool them anyway")
 
 
-def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = ROOT / "bench" / "results",
+def report(plan: list[dict[str, Any]], root: Path, console: Console, out: Path = LEARNING,
            full_plan: list[dict[str, Any]] | None = None, allow_mixed: bool = False) -> None:
     """Rewrite each group's report. An entry's ``compare: [dir, …]`` draws those runs of ``full_plan`` (the
     whole campaign) in its group's report too: the control an ablation is measured against. A run the committed
@@ -337,13 +339,13 @@ def run_plan(plan_path: Path, root: Path, jobs: int = 2, only: list[str] | None 
 
 def report_plan(plan_path: Path, root: Path, only: list[str] | None = None, earlier_from: str | None = None,
                 console: Console | None = None, allow_mixed: bool = False) -> None:
-    """Write ``bench/results/<group>.*`` for the plan's groups (``earlier_from``: first adopt earlier runs)."""
+    """Write ``bench/results/learning/<group>.*`` for the plan's groups (``earlier_from``: first adopt earlier runs)."""
     console = console or Console()
     full_plan = load_plan(plan_path)
     plan = select_entries(full_plan, only) if only else full_plan
     if earlier_from:
         for group in dict.fromkeys(r["group"] for r in plan):
-            report_json = ROOT / "bench" / "results" / f"{group}.json"
+            report_json = LEARNING / f"{group}.json"
             try:
                 older = committed_report(group, earlier_from)
             except SystemExit:  # the group had no report at that revision

@@ -79,7 +79,7 @@ def main() -> None:
                   "steps": args.max_env_steps, "args": list(args.extra), "eval_episodes": args.eval_episodes}
                  for p, s, rd in todo], args.run_root, args.jobs, console)
     name = args.name or f"learn_{args.env.split('/')[-1]}"
-    out = ROOT / "bench" / "results"
+    out = ROOT / "bench" / "results" / "learning"
     out.mkdir(parents=True, exist_ok=True)
     dirs = [rd for _, _, rd in todo if (rd / "metrics.jsonl").exists()]
     plot_curves(dirs, out / f"{name}.png", out / f"{name}.csv")

@@ -8,7 +8,7 @@ This script asks where that comes from. It takes the ``kind=pretrain`` episodes 
 200 random-start episodes round 0 trains on), runs round 0 (``PhiLearner``, the run's settings, no
 regulariser; ``--spread`` sets ``phi.spread``) once per ``--seeds`` entry, and prints
 ``lesc_lab.phi_scale.fold_measures`` of each result and of the checkpoint's own φ. Writes
-``bench/results/phi_fold_<env>.json`` (``--out`` elsewhere).
+``bench/results/probes/phi_fold_<env>.json`` (``--out`` elsewhere).
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def main() -> None:
         row = {"triplet": loss, **measure(phi.net)}
         out["round0"][str(seed)] = row  # type: ignore[index]
         print(f"seed {seed}: {time.perf_counter() - t0:.0f} s, " + ", ".join(f"{k} {v:.3g}" for k, v in row.items()))
-    dest = args.out or ROOT / "bench" / "results" / f"phi_fold_{cfg.env.split('/')[-1]}.json"
+    dest = args.out or ROOT / "bench" / "results" / "probes" / f"phi_fold_{cfg.env.split('/')[-1]}.json"
     dest.write_text(json.dumps(out, indent=2))
     print(f"wrote {dest}")
 

@@ -6,7 +6,7 @@ Reads the committed φ and the replay buffer of one checkpoint (saved with ``--s
 ``--pairs`` (s_t, s_{t+k}) from stored episodes and prints the median ‖Δφ‖, the median ‖Δxy‖ and the median
 ratio (pairs that moved ≥ 5 cm), for k = 1, c/4 and c; then the standard deviation of φ and of xy per
 dimension over every 50th stored state. δ, τ, r_g and the ±box of the run are φ-units, so this says what
-they mean in metres. Writes bench/results/phi_scale_<env>.json.
+they mean in metres. Writes bench/results/probes/phi_scale_<env>.json.
 
 ``--cells`` also fits φ ≈ J·xy + b by least squares over all stored states and then per free maze cell
 (cells holding ≥ 500 states): R² of each fit, and per cell J's singular values and its rotation (the polar
@@ -150,7 +150,7 @@ def main() -> None:
             print("fold: " + ", ".join(f"{k} {v:.3g}" for k, v in out["fold"].items()))  # type: ignore[union-attr]
     print(f"φ std per dimension {np.round(out['phi_std'], 2)}, xy std {np.round(out['xy_std_m'], 2)} m; "
           f"δ {cfg.value.delta}, τ {cfg.plan.tau}, r_g {cfg.task.r_g}, box ±{cfg.high.action_scale} (φ-units)")
-    dest = args.out or ROOT / "bench" / "results" / f"phi_scale_{cfg.env.split('/')[-1]}.json"
+    dest = args.out or ROOT / "bench" / "results" / "probes" / f"phi_scale_{cfg.env.split('/')[-1]}.json"
     dest.write_text(json.dumps(out, indent=2))
     print(f"wrote {dest}")
 

@@ -41,7 +41,7 @@ class PlanEntry(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    group: str = Field(description="runs reported together as bench/results/<group>.{png,csv,json}")
+    group: str = Field(description="runs reported together as bench/results/learning/<group>.{png,csv,json}")
     dir: str = Field(description="the run directory, relative to the campaign root")
     env: str
     preset: str = "lesc"

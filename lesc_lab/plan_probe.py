@@ -14,7 +14,7 @@ subgoal (the low level's share of the work), and ``progress_by_band`` where alon
 their segments and how far each one gets there.
 
     python lesc_lab/plan_probe.py --run-dir ~/lesc-runs/long/AntMaze-v0-lesc-s0 \\
-        --out bench/results/plan_probe_AntMaze.json --png bench/results/plan_probe_AntMaze.png
+        --out bench/results/probes/plan_probe_AntMaze.json --png bench/results/probes/plan_probe_AntMaze.png
     python lesc_lab/plan_probe.py --run-dir RUN --variant paper:task.n_cov=100 --variant ncov40:task.n_cov=40 \\
         --variant alpha0:explore.alpha_mode=fixed,explore.fixed_alpha=0
 """

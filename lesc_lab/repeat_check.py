@@ -9,7 +9,7 @@ draw the same curve. For every run of the group that is under ``--root`` and in 
 report as of that git revision, by default the file in the work tree), this compares the evaluations and the φ
 commits (``phi_rms_move``, ``phi_scale_ratio``: floats that any difference in the updates moves) at the steps both
 have, and names the first step where they differ. Prints a table and writes
-``bench/results/repeat_<group>.json``.
+``bench/results/learning/repeat_<group>.json``.
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ from rich.table import Table
 from services.run.runio import read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
+LEARNING = ROOT / "bench" / "results" / "learning"  # the campaign's group reports
 
 PHI_FIELDS = ("phi_rms_move", "phi_scale_ratio")
 
 
-def committed_report(group: str, rev: str | None, results: Path = ROOT / "bench" / "results") -> dict[str, Any]:
+def committed_report(group: str, rev: str | None, results: Path = LEARNING) -> dict[str, Any]:
     path = results / f"{group}.json"
     if rev is None:
         return json.loads(path.read_text())
@@ -82,7 +83,7 @@ def main() -> None:
     ap.add_argument("--root", type=Path, required=True)
     ap.add_argument("--group", required=True)
     ap.add_argument("--rev", default=None, help="read the report as of this git revision")
-    ap.add_argument("--out", type=Path, default=None, help="default: bench/results/repeat_<group>.json")
+    ap.add_argument("--out", type=Path, default=None, help="default: bench/results/learning/repeat_<group>.json")
     args = ap.parse_args()
     rep = committed_report(args.group, args.rev)
     phi = rep.get("phi_commits", {})
@@ -99,7 +100,7 @@ def main() -> None:
                       str(f["first_eval_difference"]), str(f["phi_commits_compared"]), str(f["first_phi_difference"]),
                       "yes" if f["repeats"] else "no")
     Console(width=150).print(table)
-    out = args.out or ROOT / "bench" / "results" / f"repeat_{args.group}.json"
+    out = args.out or LEARNING / f"repeat_{args.group}.json"
     out.write_text(json.dumps({"group": args.group, "rev": args.rev, "runs": found}, indent=2) + "\n")
 
 

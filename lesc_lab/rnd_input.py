@@ -24,7 +24,7 @@ standardisation, clipped to ±5, with the statistics of the buffer's first ``pre
 the learner fixes them), ``xy`` (the achieved goal) and ``phi`` (φ(s) from the checkpoint's cache).
 
     python lesc_lab/rnd_input.py --run-dir ~/lesc-runs/archive/AntMaze-v0-lesc-s0-rndobs \\
-        --checkpoint ckpt-000350000 --out bench/results/rnd_input_AntMaze.json
+        --checkpoint ckpt-000350000 --out bench/results/probes/rnd_input_AntMaze.json
     python lesc_lab/rnd_input.py --run-dir RUN --checkpoint NAME --own --inputs   # only the run's own RND
 
 ``--own`` also scores the run's own RND, as the checkpoint holds it, with the same statistics.
@@ -75,7 +75,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--own", action="store_true", help="also score the run's own RND as the checkpoint holds it")
     ap.add_argument("--inputs", nargs="*", default=None, help="fresh RNDs to train (default: all of them)")
-    ap.add_argument("--out", type=Path, default=Path("bench/results/rnd_input.json"))
+    ap.add_argument("--out", type=Path, default=Path("bench/results/probes/rnd_input.json"))
     args = ap.parse_args()
     torch.set_num_threads(1)
     console = Console()

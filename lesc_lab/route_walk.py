@@ -16,7 +16,7 @@ at the training frontier means the low level cannot go where the agent has not b
 limit; stalling well short of it means the low level is.
 
     python lesc_lab/route_walk.py --checkpoint ~/lesc-runs/long/AntMaze-v0-lesc-s0/checkpoints/ckpt-001115000 \\
-        --lead 1 2 3 --episodes 10 --out bench/results/route_walk_AntMaze.json
+        --lead 1 2 3 --episodes 10 --out bench/results/probes/route_walk_AntMaze.json
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Issue 8's learning targets, checked in one command from the committed campaign reports.
 
-    python lesc_lab/targets.py                          # reads bench/results/<group>.json, writes targets.json
+    python lesc_lab/targets.py                          # reads bench/results/learning/<group>.json, writes targets.json
     python lesc_lab/campaign.py --root ~/lesc-runs --report-only --only ab/r31/ ab/r32/ && python lesc_lab/targets.py
 
 Each target names the ``lesc_lab/campaign.yaml`` group whose entries answer it and reads the evaluation lists that
@@ -237,7 +237,7 @@ def target_rows(found: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 
 def table(found: dict[str, Any]) -> Table:
-    t = Table(title="learning targets (50-episode reported evaluations, from bench/results/<group>.json)")
+    t = Table(title="learning targets (50-episode reported evaluations, from bench/results/learning/<group>.json)")
     t.add_column("target", overflow="fold")
     t.add_column("state", no_wrap=True)
     t.add_column("figures", overflow="fold")
@@ -271,7 +271,7 @@ def update_readme(readme: Path, found: dict[str, Any]) -> bool:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--plan", type=Path, nargs="+", default=[ARCHIVE, DEFAULT_PLAN])
-    ap.add_argument("--results", type=Path, default=ROOT / "bench" / "results")
+    ap.add_argument("--results", type=Path, default=ROOT / "bench" / "results" / "learning")
     ap.add_argument("--out", type=Path, default=None, help="default: <results>/targets.json")
     ap.add_argument("--readme", action="store_true", help="also rewrite the results table of README.md")
     args = ap.parse_args()

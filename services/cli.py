@@ -431,7 +431,8 @@ def campaign_status(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt =
 def campaign_report(plan: PlanArg, root: RootOpt = DEFAULT_ROOT, only: OnlyOpt = None,
                     allow_mixed: Annotated[bool, typer.Option("--allow-mixed", help="Pool runs whose settings "
                                                                                     "differ.")] = False) -> None:
-    """Write bench/results/<group>.{png,csv,json} (+ diagnostics) for the plan's groups from the runs under --root.
+    """Write bench/results/learning/<group>.{png,csv,json} (+ diagnostics) for the plan's groups from the runs
+    under --root.
     Runs drawn as one mean must share their setting hash (run.json), unless --allow-mixed."""
     from lesc_lab.campaign import report_plan
 

@@ -98,7 +98,8 @@ def test_the_readme_results_table_is_the_generated_one(tmp_path: Path) -> None:
     from lesc_lab.targets import BEGIN, END, check, markdown
 
     root = Path(__file__).resolve().parents[1]
-    found = check([*load_plan(ARCHIVE), *load_plan(DEFAULT_PLAN)], root / "bench" / "results")
+    found = check([*load_plan(ARCHIVE), *load_plan(DEFAULT_PLAN)], root / "bench" / "results" / "learning")
     text = (root / "README.md").read_text()
     assert text.split(BEGIN, 1)[1].split(END, 1)[0].strip() == markdown(found)
-    assert json.loads((root / "bench" / "results" / "targets.json").read_text()) == json.loads(json.dumps(found))
+    committed = root / "bench" / "results" / "learning" / "targets.json"
+    assert json.loads(committed.read_text()) == json.loads(json.dumps(found))
