@@ -27,6 +27,8 @@ from rich.console import Console
 from rich.table import Table
 
 from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
+from lesc_lab.maze_table import maze_rows
+from lesc_lab.maze_table import update_readme as update_maze_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -189,6 +191,7 @@ def check(plan: list[dict[str, Any]], results: Path) -> dict[str, Any]:
         else:
             res = ablation_target(entries, evals, report_earlier(results, spec["group"]))
         out[name] = {"group": spec["group"], **res}
+    out["maze_table"] = maze_rows(plan, results)  # one row per maze and setting (the README's second table)
     return out
 
 
@@ -280,6 +283,7 @@ def main() -> None:
     (args.out or args.results / "targets.json").write_text(json.dumps(found, indent=2) + "\n")
     if args.readme:
         update_readme(ROOT / "README.md", found)
+        update_maze_table(ROOT / "README.md", found["maze_table"])
 
 
 if __name__ == "__main__":

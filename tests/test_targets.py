@@ -103,3 +103,22 @@ def test_the_readme_results_table_is_the_generated_one(tmp_path: Path) -> None:
     assert text.split(BEGIN, 1)[1].split(END, 1)[0].strip() == markdown(found)
     committed = root / "bench" / "results" / "learning" / "targets.json"
     assert json.loads(committed.read_text()) == json.loads(json.dumps(found))
+    from lesc_lab import maze_table
+
+    block = text.split(maze_table.BEGIN, 1)[1].split(maze_table.END, 1)[0].strip()
+    assert block == maze_table.markdown(found["maze_table"])
+
+
+def test_maze_rows_mean_and_interval_over_the_seeds_that_reached_each_step() -> None:
+    from lesc_lab.maze_table import group_row, markdown
+
+    entries = [{"dir": f"d{s}", "seed": s, "steps": 1_000_000} for s in (0, 3, 4)]
+    evals = {"d0": [(500_000, 0.9), (1_000_000, 1.0)], "d3": [(500_000, 0.7), (1_000_000, 0.8)],
+             "d4": [(500_000, 0.8)]}  # seed 4 still running: it counts at 500k, not at 1M
+    row = group_row("Ant Maze U", "g", "s", entries, evals)
+    assert row["heldout"] == [3, 4] and row["started"] == 3 and row["last_step"] == 1_000_000
+    assert row["at_500k"]["n"] == 3 and abs(row["at_500k"]["mean"] - 0.8) < 1e-12
+    assert abs(row["at_500k"]["half_width"] - 4.302652729749464 * 0.1 / 3 ** 0.5) < 1e-9  # t(0.975, 2) · sd / √n
+    assert row["at_1M"]["n"] == 2 and abs(row["at_1M"]["mean"] - 0.9) < 1e-12
+    assert row["first_mean_at_0.8"] == 500_000
+    assert "0, **3**, **4**" in markdown([row]) and "1M of 1M (3 of 3 started)" in markdown([row])
