@@ -17,11 +17,12 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # The main job: a local cluster on loopback (router, learner, planner, 2 actors, evaluator).
-RUN_DIR ?= runs/quickstart
-STEPS ?= 20000
+RUN_DIR ?= runs/quickstart-s$(SEED)
+STEPS ?= 30000
+SEED ?= 0
 run: $(STAMP)
 	$(BIN)/lesc train --env lesc/PointMaze-v0 --preset lesc --actors 2 --max-env-steps $(STEPS) \
-	  --seed 0 --run-dir $(RUN_DIR) --config configs/quickstart.yaml
+	  --seed $(SEED) --run-dir $(RUN_DIR) --config configs/quickstart.yaml
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -7,7 +7,7 @@ import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -103,11 +103,28 @@ def train(
     except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path, a run dir in use
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
+    from services.run.runio import run_outputs
+
+    out.update(run_outputs(run_dir))
     console.print_json(json.dumps(out, default=str))
+    _print_outputs(out)
     if str(out.get("reason", "")).startswith("learner exited"):
         raise typer.Exit(1)
     if str(out.get("reason", "")).startswith("stalled"):
         raise typer.Exit(3)
+
+
+def _print_outputs(out: dict[str, Any]) -> None:
+    """After the JSON: the evaluation curve and where the files are, for a person reading the terminal."""
+    curve = out.get("eval_curve") or []
+    if curve:
+        console.print("evaluation (env steps → success): " + ", ".join(f"{s:,} → {v:.2f}" for s, v in curve))
+    else:
+        console.print("evaluation: none reported (raise --max-env-steps past eval.every)")
+    for name, path in out.get("files", {}).items():
+        console.print(f"{name:>12}: {path}")
+    if "tensorboard" in out.get("files", {}):
+        console.print(f"      browse: .venv/bin/tensorboard --logdir {out['files']['tensorboard']}")
 
 
 def _run_id(name: str | None) -> str | None:

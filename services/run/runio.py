@@ -243,3 +243,16 @@ def achieved_ratios(run_dir: Path, cfg: RunConfig) -> dict[str, float]:
     u = state["updates"]
     steps = {"train": trained, "start": max(state["env_steps"], 1)}
     return {key: u.get(key, 0) / steps[r.since] / r.utd for key, r in update_ratios(cfg).items()}
+
+
+def run_outputs(run_dir: Path) -> dict[str, Any]:
+    """What a finished run leaves for its user: the reported evaluation curve (``[env_steps, success]``, from
+    ``metrics.jsonl``) and where its files are. Added to ``lesc train``'s final summary."""
+    run_dir = Path(run_dir)
+    rows = read_metrics(run_dir / "metrics.jsonl") if (run_dir / "metrics.jsonl").exists() else []
+    curve = [[int(r["env_steps"]), float(r["eval_success_rate"])] for r in rows
+             if r.get("role") == "evaluator" and r.get("eval") == "report"]
+    where = {"metrics": run_dir / "metrics.jsonl", "checkpoints": run_dir / "checkpoints",
+             "recordings": run_dir / "recordings", "tensorboard": run_dir / "tensorboard", "logs": run_dir / "logs"}
+    return {"eval_curve": curve, "files": {k: str(v) for k, v in where.items() if v.exists()}}
+
