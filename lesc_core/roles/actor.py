@@ -150,9 +150,7 @@ class Actor:
         """Install an actor bundle; returns False (and counts it) when it is malformed or old."""
         try:
             header, tensors = wire.decode_weights(payload)
-            if header.bundle != B.ACTOR or header.obs_dim != self.obs_dim:
-                raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-            if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
+            if not wire.of_this_run(header, B.ACTOR, self.obs_dim, self.cfg.run, self._config_hash):
                 self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
                 return False
             # versions grow within one learner process; a restarted learner (new boot) starts again from

@@ -79,9 +79,7 @@ class Planner:
         phi, rnd, value = models
         try:
             header, tensors = wire.decode_weights(payload)
-            if header.bundle != B.PLANNER or header.obs_dim != self.D:
-                raise wire.WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
-            if (header.run, header.config_hash) != (self.cfg.run, self._config_hash):
+            if not wire.of_this_run(header, B.PLANNER, self.D, self.cfg.run, self._config_hash):
                 self.counters["foreign_weights"] += 1  # another run or configuration: never loaded
                 return None
             if header.version <= self.versions["bundle"] and header.boot == self._bundle_boot:

@@ -240,6 +240,14 @@ def decode_weights(buf: bytes) -> tuple[WeightsHeader, dict[str, np.ndarray]]:
     return decode_arrays(buf, WeightsHeader)
 
 
+def of_this_run(header: WeightsHeader, bundle: str, obs_dim: int, run: str, config_hash: str) -> bool:
+    """Whether a decoded bundle is this run's and configuration's (False: another's, to count and ignore);
+    raises :class:`WireError` when it is not a ``bundle`` bundle for ``obs_dim`` (malformed for this reader)."""
+    if header.bundle != bundle or header.obs_dim != obs_dim:
+        raise WireError(f"wrong bundle {header.bundle}/{header.obs_dim}")
+    return (header.run, header.config_hash) == (run, config_hash)
+
+
 class PoolHeader(_Header):
     schema_: Literal["PoolEpisode/1"] = Field("PoolEpisode/1", alias="schema")
     run: str

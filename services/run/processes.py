@@ -108,17 +108,24 @@ class _Control:
         return False
 
 
+def start_role(cfg: RunConfig, connect: str, run_dir: Path, role: str, ident: str, threads: int,
+               stop: threading.Event | None) -> tuple[threading.Event, logging.Logger, ZenohTransport, _Control]:
+    """What every role does first: stop handlers, its log, torch threads, its Zenoh session with a liveliness
+    token, and the ``control`` watch."""
+    stop = stop or install_stop_handlers()
+    log = setup_logging(run_dir, role, ident)
+    torch.set_num_threads(threads)
+    tx = ZenohTransport(cfg.run, connect)
+    tx.declare_alive(role, ident)
+    return stop, log, tx, _Control(tx, cfg)
+
+
 # ---------------------------------------------------------------------------------------- learner
 def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
                 stop: threading.Event | None = None, force: bool = False, save_buffer: bool = False) -> int:
-    stop = stop or install_stop_handlers()
-    log = setup_logging(run_dir, "learner", "0")
-    torch.set_num_threads(cfg.torch_threads)
+    stop, log, tx, control = start_role(cfg, connect, run_dir, "learner", "0", cfg.torch_threads, stop)
     if not (run_dir / "config.yaml").exists():  # e.g. compose: plots and measures read it from the run dir
         write_config(run_dir, cfg)
-    tx = ZenohTransport(cfg.run, connect)
-    tx.declare_alive("learner", "0")
-    control = _Control(tx, cfg)
     metrics = MetricsWriter(run_dir / "metrics.jsonl", log=log)
 
     low_alive = threading.Event()  # the low learner's liveliness token is up: at the budget, wait for it to drain
@@ -209,12 +216,7 @@ def await_low_learner(learner: Learner, low_alive: threading.Event, stop: thread
 def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None = None,
                     stop: threading.Event | None = None) -> int:
     """``lesc low-learner``: the low-level SAC of a split learner (issue 9), checkpointed in ``low/``."""
-    stop = stop or install_stop_handlers()
-    log = setup_logging(run_dir, "lowlearner", "0")
-    torch.set_num_threads(cfg.torch_threads)
-    tx = ZenohTransport(cfg.run, connect)
-    tx.declare_alive("lowlearner", "0")
-    control = _Control(tx, cfg)
+    stop, log, tx, control = start_role(cfg, connect, run_dir, "lowlearner", "0", cfg.torch_threads, stop)
     metrics = MetricsWriter(run_dir / "metrics.jsonl", role="lowlearner")
     low = LowLearner(cfg, tx, metrics=metrics)
     ckpt_dir = run_dir / "low"
@@ -251,12 +253,7 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
 
 # ---------------------------------------------------------------------------------------- planner
 def run_planner(cfg: RunConfig, connect: str, run_dir: Path, stop: threading.Event | None = None) -> int:
-    stop = stop or install_stop_handlers()
-    log = setup_logging(run_dir, "planner", "0")
-    torch.set_num_threads(cfg.torch_threads)
-    tx = ZenohTransport(cfg.run, connect)
-    tx.declare_alive("planner", "0")
-    control = _Control(tx, cfg)
+    stop, log, tx, control = start_role(cfg, connect, run_dir, "planner", "0", cfg.torch_threads, stop)
     planner = Planner(cfg, tx)
     planner.refresh_on_query = False
     planner.serve()
@@ -371,13 +368,8 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
               foxglove_host: str = "127.0.0.1") -> int:
     """An actor process (or, with ``eval_mode``, the evaluator); ``foxglove_port`` also streams the Foxglove
     scene channels live on a Foxglove SDK WebSocket server (actors only)."""
-    stop = stop or install_stop_handlers()
     role, ident = ("evaluator", str(actor_index)) if eval_mode else ("actor", str(actor_index))
-    log = setup_logging(run_dir, role, ident)
-    torch.set_num_threads(1)
-    tx = ZenohTransport(cfg.run, connect)
-    tx.declare_alive(role, ident)
-    control = _Control(tx, cfg)
+    stop, log, tx, control = start_role(cfg, connect, run_dir, role, ident, 1, stop)
     boot = uuid.uuid4().hex[:8]
     observer = McapObserver(run_dir, cfg, role, ident, boot) if record else None
     live = None
