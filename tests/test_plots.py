@@ -193,3 +193,23 @@ def test_diagnostic_series_survive_the_report_thinned_and_draw_the_same_lines(
     plot_training_diagnostics([back, runs["s2"]], png, note="not drawn: ab/lost")
     _png(png)
     assert "not drawn: ab/lost" in texts  # the figure names the runs it cannot draw
+
+
+def test_the_validation_evaluations_are_drawn_apart_from_the_reported_ones(tmp_path: Path) -> None:
+    """issue 33: the freeze's validation evaluations come back as their own curve, never in the reported one."""
+    from lesc_core.config import resolve_config
+    from services.analysis.plots import EvalCurve, plot_curves
+    from services.run.runio import MetricsWriter, write_config
+
+    run = tmp_path / "run"
+    write_config(run, resolve_config({}, ["freeze.success=0.9"], env="lesc/PointMaze-v0"))
+    w = MetricsWriter(run / "metrics.jsonl", tensorboard=False)
+    for step, rep, val in ((25_000, 0.1, 0.3), (50_000, 0.5, 0.9)):
+        w({"role": "evaluator", "eval": "validation", "env_steps": step, "validation_success_rate": val})
+        w({"role": "evaluator", "eval": "report", "env_steps": step, "eval_success_rate": rep})
+    w.close()
+    c = EvalCurve.from_run(run)
+    assert c.success.tolist() == [0.1, 0.5] and c.val_success.tolist() == [0.3, 0.9]
+    assert c.val_steps.tolist() == [25_000, 50_000]
+    plot_curves([run], tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 5_000

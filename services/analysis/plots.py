@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv as csv_mod
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -53,12 +53,17 @@ class EvalCurve:
     episodes: int
     steps: np.ndarray
     success: np.ndarray
+    val_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The validation evaluations the freeze reads (R33), when the run had them: steps and success."""
+    val_success: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))
 
     @classmethod
     def from_run(cls, run_dir: Path) -> EvalCurve:
         cfg, steps, sr = load_eval_curve(run_dir)
+        v_steps, v_sr = load_eval_curve(run_dir, "validation")[1:] if _has_validation(run_dir) else (
+            np.zeros(0, np.int64), np.zeros(0, np.float64))
         return cls(env=cfg.env, preset=cfg.preset, T=int(cfg.env_kwargs.get("max_episode_steps", env_spec(cfg.env).T)),
-                   episodes=cfg.eval.episodes, steps=steps, success=sr)
+                   episodes=cfg.eval.episodes, steps=steps, success=sr, val_steps=v_steps, val_success=v_sr)
 
     @classmethod
     def from_evals(cls, env: str, preset: str, episodes: int, evals: list[tuple[int, float]],
@@ -72,12 +77,19 @@ class EvalCurve:
                    steps=steps, success=np.array([by_step[int(s)] for s in steps], dtype=np.float64))
 
 
-def load_eval_curve(run_dir: Path) -> tuple[RunConfig, np.ndarray, np.ndarray]:
-    """(config, env_steps, success_rate) of one run's evaluator lines, sorted by steps.
+def _has_validation(run_dir: Path) -> bool:
+    path = Path(run_dir) / "metrics.jsonl"
+    return path.exists() and '"validation_success_rate"' in path.read_text()
+
+
+def load_eval_curve(run_dir: Path, kind: str = "report") -> tuple[RunConfig, np.ndarray, np.ndarray]:
+    """(config, env_steps, success_rate) of one run's evaluator lines, sorted by steps: the reported evaluation
+    (``kind="report"``) or the validation one the freeze reads (``"validation"``).
 
     A step evaluated twice (e.g. after a resume) keeps its last value. Raises ``FileNotFoundError``
     without ``config.yaml``/``metrics.jsonl`` and ``ValueError`` when there is no eval line.
     """
+    key = "eval_success_rate" if kind == "report" else "validation_success_rate"
     run_dir = Path(run_dir)
     for name in ("config.yaml", "metrics.jsonl"):
         if not (run_dir / name).exists():
@@ -85,8 +97,8 @@ def load_eval_curve(run_dir: Path) -> tuple[RunConfig, np.ndarray, np.ndarray]:
     cfg = read_run_config(run_dir)
     by_step: dict[int, float] = {}
     for rec in read_metrics(run_dir / "metrics.jsonl"):
-        if rec.get("role") == "evaluator" and rec.get("eval_success_rate") is not None and "env_steps" in rec:
-            by_step[int(rec["env_steps"])] = float(rec["eval_success_rate"])
+        if rec.get("role") == "evaluator" and rec.get(key) is not None and "env_steps" in rec:
+            by_step[int(rec["env_steps"])] = float(rec[key])
     if not by_step:
         raise ValueError(f"{run_dir}: metrics.jsonl has no evaluator lines (role == 'evaluator' with "
                          f"eval_success_rate); the run never reached an evaluation (eval.every = {cfg.eval.every})")
@@ -158,7 +170,11 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
         ValueError: a run without evaluator lines (naming the run), or no runs.
         FileNotFoundError: a directory that is not a run directory.
     """
-    rows, env_info = curve_rows(run_dirs, labels)
+    loaded = [run if isinstance(run, EvalCurve) else EvalCurve.from_run(Path(run)) for run in run_dirs]
+    rows, env_info = curve_rows(loaded, labels)
+    curves_of: dict[tuple[str, str], list[EvalCurve]] = {}
+    for i, c in enumerate(loaded):
+        curves_of.setdefault((c.env, labels[i] if labels else c.preset), []).append(c)
     envs = list(env_info)
     fig = Figure(figsize=(5.5 * len(envs), 4))
     axes = fig.subplots(1, len(envs), squeeze=False)
@@ -175,6 +191,11 @@ def plot_curves(run_dirs: Sequence[Path | EvalCurve], output: Path, csv: Path | 
                 lo = np.clip([r["ci_low"] for r in pr], 0.0, 1.0)
                 hi = np.clip([r["ci_high"] for r in pr], 0.0, 1.0)
                 ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+            val = [(c.val_steps, c.val_success) for c in curves_of[(env, preset)] if c.val_steps.size]
+            if val:  # the freeze's own episodes, apart from the reported curve
+                grid, vmean, *_ = _group_stats(val)
+                ax.plot(grid, vmean, linestyle="--", linewidth=1.0, color=line.get_color(),
+                        label=f"{preset}: validation (the freeze reads it)")
         for k, (label, c) in enumerate(e for e in earlier if e[1].env == env):
             ax.plot(c.steps, c.success, linestyle=":", linewidth=1.0, color="0.4", marker="x+1234"[k % 6],
                     markersize=4, label=label)
