@@ -197,8 +197,9 @@ def measures(
 
 @app.command("eval")
 def eval_(
-    checkpoint: Annotated[Path, typer.Argument(help="A run directory (its newest valid checkpoint) or a checkpoint "
-                                                    "directory (RUN/checkpoints/ckpt-…).", exists=True)],
+    checkpoint: Annotated[Path, typer.Argument(help="A run directory (its newest valid checkpoint), a checkpoint "
+                                                    "directory (RUN/checkpoints/ckpt-…) or RUN/checkpoints/latest.",
+                                                    exists=True)],
     episodes: Annotated[int, typer.Option("--episodes", min=1, help="Evaluation episodes.")] = 50,
     trace: Annotated[int, typer.Option("--trace", min=0, metavar="K",
                                        help="Also print every high-level decision of the first K episodes.")] = 0,
@@ -212,6 +213,8 @@ def eval_(
     from services.run.restore import evaluate_checkpoint
 
     try:
+        if checkpoint.is_file() and checkpoint.name == "latest":  # RUN/checkpoints/latest names the newest one
+            checkpoint = checkpoint.parent / checkpoint.read_text().strip()
         ckpt = checkpoint if (checkpoint / "state.json").is_file() else find_checkpoint(checkpoint, "latest")
     except (CheckpointError, FileNotFoundError) as exc:
         console.print(f"[red]error:[/red] {exc}")
