@@ -295,7 +295,9 @@ class RunConfig(_Section):
     preset: PresetName = "lesc"
     algo: Literal["lesc", "flat"] = "lesc"
     seed: int = 0
-    run: str = "run"
+    run: str = Field("run", min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$", description=(
+        "run id: the key prefix lesc/<run>/ (letters, digits, _ and -; lesc train makes it of the run "
+        "directory's name)"))
     max_env_steps: int = Field(1_000_000, ge=1)
     buffer_transitions: int = Field(1_000_000, ge=1000)
     gamma: float = Field(0.99, gt=0, lt=1)

@@ -53,7 +53,9 @@ def train(
     router: Annotated[str | None, typer.Option("--router", help="Router endpoint tcp/127.0.0.1:PORT "
                                                                 "(default: a free port).")] = None,
     resume: Annotated[str | None, typer.Option("--resume", help="latest or a checkpoint directory.")] = None,
-    save_buffer: Annotated[bool, typer.Option("--save-buffer", help="Also checkpoint the replay (.npz).")] = False,
+    save_buffer: Annotated[bool | None, typer.Option(
+        "--save-buffer/--no-save-buffer", help="Also checkpoint the replay (.npz), so that --resume goes on with it. "
+                                               "Default: on for a cluster, off with --serial.")] = None,
     eval_episodes: Annotated[int | None, typer.Option("--eval-episodes", min=1)] = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress")] = True,
     fresh: Annotated[bool, typer.Option("--fresh", help="Start over in a run dir that holds checkpoints "
@@ -84,6 +86,8 @@ def train(
         if split != cfg.system.learner_split:
             cfg = _config(config, [*overrides, f"system.learner_split={str(split).lower()}"], **top)
     run_dir = run_dir or Path("runs") / cfg.run
+    if save_buffer is None:  # a cluster's learner may be restarted at any time: it keeps its buffer by default
+        save_buffer = not serial
     from services.run.checkpoints import CheckpointError
     from services.run.runio import run_dir_lock
 

@@ -67,3 +67,14 @@ def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(
         for p in [sup.pid, *pids.values()]:
             if _alive(p):
                 os.kill(p, signal.SIGKILL)
+
+
+def test_a_cluster_resume_with_nothing_to_resume_is_refused(tmp_path: Path) -> None:
+    """issue 35: `lesc train --resume latest` on an empty run directory started a fresh cluster without a word
+    (the serial runner refused); now both refuse, before any process starts."""
+    run_dir = tmp_path / "empty"
+    r = subprocess.run([sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0",
+                        "--run-dir", str(run_dir), "--resume", "latest", "--no-progress"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120, env={**os.environ, "COLUMNS": "200"})
+    assert r.returncode == 2 and "no checkpoint" in r.stdout, r.stdout + r.stderr
+    assert not (run_dir / "cluster.json").exists()

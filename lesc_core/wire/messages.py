@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import numpy as np
 import safetensors.numpy
@@ -43,6 +43,11 @@ class _Header(_Model):
         return super().model_dump(**kw)
 
 
+RunId = Annotated[str, Field(max_length=64, pattern=r"^[A-Za-z0-9_-]*$")]
+"""A run id on the wire (``lesc/<run>/…`` keys): what ``lesc train`` makes of a run directory's name, at most 64
+characters (issue 35: a 60 KB ``run`` string was accepted)."""
+Name = Annotated[str, Field(max_length=128)]
+"""An actor, evaluator or episode id: bounded, so no message can carry an unbounded string in it."""
 MAX_JSON_BYTES = 4_000_000  # a JSON payload or header larger than this is refused unparsed
 MAX_JSON_DEPTH = 32  # deeper nesting is refused before parsing (issue 10: a 6 KB nested header was fatal)
 _OPEN = np.zeros(256, np.int8)
@@ -139,11 +144,11 @@ def decode_arrays(buf: bytes, model: type[M]) -> tuple[M, dict[str, np.ndarray]]
 # --------------------------------------------------------------------------- transition batches
 class BatchHeader(_Header):
     schema_: Literal["TransitionBatch/1"] = Field("TransitionBatch/1", alias="schema")
-    run: str
-    actor: str
+    run: RunId
+    actor: Name
     boot: str
     seq: int = Field(ge=0)
-    episode: str
+    episode: Name
     kind: Literal["pretrain", "train"]
     t0: int = Field(ge=0)
     n: int = Field(ge=1, le=100)
@@ -217,7 +222,7 @@ def decode_batch(buf: bytes, obs_dim: int, act_dim: int) -> tuple[BatchHeader, d
 # --------------------------------------------------------------------------- weights and pool
 class WeightsHeader(_Header):
     schema_: Literal["WeightsBundle/1"] = Field("WeightsBundle/1", alias="schema")
-    run: str
+    run: RunId
     bundle: Literal["actor", "planner", "low"]
     version: int = Field(ge=0)
     boot: str = ""  # the publishing learner process: versions only compare within one boot
@@ -250,8 +255,8 @@ def of_this_run(header: WeightsHeader, bundle: str, obs_dim: int, run: str, conf
 
 class PoolHeader(_Header):
     schema_: Literal["PoolEpisode/1"] = Field("PoolEpisode/1", alias="schema")
-    run: str
-    episode: str
+    run: RunId
+    episode: Name
     kind: Literal["pretrain", "train"]
     insert_seq: int = Field(ge=0)
 
@@ -267,8 +272,8 @@ def decode_pool(buf: bytes, obs_dim: int) -> tuple[PoolHeader, dict[str, np.ndar
 # --------------------------------------------------------------------------- JSON messages
 class EpisodeSummary(_Model):
     schema_: Literal["EpisodeSummary/1"] = Field("EpisodeSummary/1", alias="schema")
-    run: str
-    actor: str
+    run: RunId
+    actor: Name
     episode: str
     kind: Literal["pretrain", "train"]
     length: int
@@ -297,8 +302,8 @@ class EpisodeSummary(_Model):
 
 class EvalResult(_Model):
     schema_: Literal["EvalResult/1"] = Field("EvalResult/1", alias="schema")
-    run: str
-    evaluator: str
+    run: RunId
+    evaluator: Name
     env_steps: int
     weights_version: int
     episodes: int
@@ -313,7 +318,7 @@ class EvalResult(_Model):
 class SelectRequest(_Model):
     schema_: Literal["SelectRequest/1"] = Field("SelectRequest/1", alias="schema")
     request_id: str
-    actor: str
+    actor: Name
     episode: str
     t: int
     obs: list[float]
@@ -352,7 +357,7 @@ class LearnerStatus(_Model):
     """Published by the learner (1 Hz distributed; after every ingest in serial mode)."""
 
     schema_: Literal["LearnerStatus/1"] = Field("LearnerStatus/1", alias="schema")
-    run: str
+    run: RunId
     boot: str = ""  # the learner process's boot id: a restarted learner has a new one
     phase: Literal["collect", "fit", "train", "done"]
     env_steps: int
@@ -379,7 +384,7 @@ class LowLearnerStatus(_Model):
     """Published by the low learner of a split learner (issue 9) at 10 Hz on ``status/lowlearner/0``."""
 
     schema_: Literal["LowLearnerStatus/1"] = Field("LowLearnerStatus/1", alias="schema")
-    run: str
+    run: RunId
     boot: str
     env_steps: int  # steps of complete episodes in its replay (counted as the main learner counts them)
     updates_low: int
@@ -396,7 +401,7 @@ class Control(_Model):
     schema_: Literal["Control/1"] = Field("Control/1", alias="schema")
     cmd: Literal["stop"]
     reason: str = ""
-    run: str = ""  # receivers ignore a stop from another run or configuration (issue 10)
+    run: RunId = ""  # receivers ignore a stop from another run or configuration (issue 10)
     config_hash: str = ""
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
@@ -425,8 +430,8 @@ class ActorStatus(_Model):
     """Published by actors and the evaluator at 1 Hz on ``status/actor/<id>``."""
 
     schema_: Literal["ActorStatus/1"] = Field("ActorStatus/1", alias="schema")
-    run: str
-    actor: str
+    run: RunId
+    actor: Name
     boot: str
     env_steps: int
     episodes: int
@@ -446,8 +451,8 @@ class ActorStatus(_Model):
 class StepRecord(_Model):
     """One env step as recorded on ``/lesc/step`` (flat, so Foxglove plots can index it)."""
 
-    run: str
-    actor: str
+    run: RunId
+    actor: Name
     episode: str
     t: int
     kind: str

@@ -29,7 +29,7 @@ from rich.table import Table
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
 from lesc_core.wire import messages as wire
-from services.run.checkpoints import CheckpointError, guard_fresh_start
+from services.run.checkpoints import CheckpointError, guard_fresh_start, resume_checkpoint
 from services.run.provenance import record_start
 from services.run.runio import achieved_ratios, atomic_write_text, held_lock_fds, load_config_file, write_config
 from services.transport.zenoh_mtls import uses_tls
@@ -402,6 +402,8 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     run_dir = Path(run_dir)
     if not resume:
         guard_fresh_start(run_dir, fresh)
+    else:  # as the serial runner: a resume with nothing to resume from, or another configuration, is refused here
+        resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force)
     write_config(run_dir, cfg)
     record_start(run_dir, cfg, resume)
     endpoint = router or f"{'tls' if uses_tls(auth_dir) else 'tcp'}/127.0.0.1:{free_port()}"  # --tls: mTLS
