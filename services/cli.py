@@ -110,8 +110,8 @@ def train(
     from services.run.runio import run_outputs
 
     out.update(run_outputs(run_dir))
+    _print_outputs(out)  # first, so the JSON stays the last thing a script reads
     console.print_json(json.dumps(out, default=str))
-    _print_outputs(out)
     if str(out.get("reason", "")).startswith("learner exited"):
         raise typer.Exit(1)
     if str(out.get("reason", "")).startswith("stalled"):
