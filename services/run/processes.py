@@ -45,14 +45,18 @@ def exit_on_error(role: str, fn: Callable[..., int], *args: Any, **kwargs: Any) 
     except KeyboardInterrupt:
         os._exit(130)
     except CheckpointError as exc:
-        logging.getLogger(f"lesc.{role}").error("%s", exc)
-        print(f"error: {exc}", file=sys.stderr, flush=True)
-        os._exit(2)
+        try:
+            logging.getLogger(f"lesc.{role}").error("%s", exc)
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+        finally:  # even when the report itself fails (a full disk under the log): exit
+            os._exit(2)
     except BaseException:  # noqa: BLE001 - whatever it is, the process must not linger
-        logging.getLogger(f"lesc.{role}").exception("fatal error; exiting")
-        traceback.print_exc()
-        sys.stderr.flush()
-        os._exit(1)
+        try:
+            logging.getLogger(f"lesc.{role}").exception("fatal error; exiting")
+            traceback.print_exc()
+            sys.stderr.flush()
+        finally:  # issue 35: on ENOSPC writing this report raised, and the learner stayed up, silent
+            os._exit(1)
 
 
 def install_stop_handlers() -> threading.Event:
