@@ -66,3 +66,17 @@ def test_metrics_writer_logs_progress_throttled(tmp_path: Path) -> None:
         "eval validation: success 1.00 at 5,000 env steps"]
     assert records[1].levelno == logging.WARNING
     assert len((tmp_path / "metrics.jsonl").read_text().splitlines()) == 7
+
+
+def test_a_failing_role_exits_even_when_its_error_report_cannot_be_written() -> None:
+    """issue 35: on a full disk the learner logged "fatal error; exiting" and then stayed alive: writing the
+    traceback raised (ENOSPC), so os._exit was never reached while Zenoh's threads kept the process up. Here a
+    non-daemon thread plays Zenoh's part and stderr is /dev/full, where every write fails with ENOSPC."""
+    code = ("import threading, time; from services.run.processes import exit_on_error\n"
+            "threading.Thread(target=time.sleep, args=(600,)).start()\n"
+            "def boom(): raise OSError(28, 'No space left on device')\n"
+            "exit_on_error('learner', boom)\n")
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=full,
+                              timeout=120)
+    assert proc.returncode == 1
