@@ -151,6 +151,7 @@ class LearnerCore:
         self.outbox: list[PoolEpisode] = []  # new pool episodes for the node to publish, in order
         self.stale: set[str] = set(b for b in BUNDLES if not (self.flat and b == "planner"))
         self.urgent: set[str] = set(self.stale) if self.phase == "train" else set()
+        self.should_stop: Callable[[], bool] = lambda: False  # a distributed node sets its stop event's is_set
 
     # ------------------------------------------------------------------ construction, ratios
     def _build_learners(self) -> None:
@@ -567,10 +568,12 @@ class LearnerCore:
 
     def _pay_owed(self) -> None:
         """At the budget: run every update still owed, so each component ends on its configured ratio (a
-        distributed learner pays at most ``max_updates`` per pump and may be behind by the rate slack)."""
+        distributed learner pays at most ``max_updates`` per pump and may be behind by the rate slack). In chunks
+        of 100, asking ``should_stop`` between them: a SIGTERM during a long debt still ends in a final
+        checkpoint (a resumed run pays the rest; issue 35)."""
         for key in self.ratios():
-            if self._ready(key):
-                self._update(key, self._owed(key))
+            while self._ready(key) and (n := self._owed(key, 100)) and not self.should_stop():
+                self._update(key, n)
 
     # ------------------------------------------------------------------ checkpoints
     def _checkpointed(self) -> dict[str, Any]:

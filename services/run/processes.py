@@ -143,6 +143,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
 
     tx.watch_alive("alive/**", on_alive)
     learner = Learner(cfg, tx, metrics=metrics, serial=False)
+    learner.core.should_stop = stop.is_set  # the debt at the budget is paid in chunks that a SIGTERM ends
     if resume:
         try:
             ckpt = resume_checkpoint(run_dir, resume, cfg.model_dump(mode="json"), force, note=log.warning)
