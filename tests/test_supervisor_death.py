@@ -18,17 +18,10 @@ import pytest
 from services.run.checkpoints import find_checkpoint
 from services.run.cluster import free_port
 from services.run.runio import RunDirInUse, run_dir_busy, run_dir_lock
+from tests.test_cluster import alive
 from tests.test_trainer import FAST
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return False
 
 
 def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(tmp_path: Path) -> None:
@@ -54,8 +47,8 @@ def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(
         t0 = time.monotonic()
         with pytest.raises(RunDirInUse), run_dir_lock(run_dir):  # the roles hold the lock: no second trainer ...
             pass
-        while any(_alive(p) for p in pids.values()):
-            assert time.monotonic() - t0 < 60, {k: p for k, p in pids.items() if _alive(p)}
+        while any(alive(p) for p in pids.values()):
+            assert time.monotonic() - t0 < 60, {k: p for k, p in pids.items() if alive(p)}
             time.sleep(0.2)
         while run_dir_busy(run_dir):  # a process whose main thread is a zombie may still be closing its files
             assert time.monotonic() - t0 < 60, "the lock outlived the roles"
@@ -65,7 +58,7 @@ def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(
         assert "final checkpoint at" in log
     finally:
         for p in [sup.pid, *pids.values()]:
-            if _alive(p):
+            if alive(p):
                 os.kill(p, signal.SIGKILL)
 
 
