@@ -115,7 +115,7 @@ def test_tls_init_with_mount_points_every_path_there(tmp_path: Path) -> None:
     assert json5.loads(paths["actor"].read_text())["transport"]["link"]["tls"]["root_ca_certificate"] == \
         "/secrets/ca.pem"
     assert oct(paths["actor.key"].stat().st_mode & 0o777) == "0o600"  # owner only, mounted or not (issue 35)
-    assert oct(paths["ca.pem"].stat().st_mode & 0o777) == "0o644"  # certificates are public
+    assert oct(paths["ca"].stat().st_mode & 0o777) == "0o644"  # certificates are public
     assert not uses_tls(write_auth_configs(tmp_path / "pw")["monitor"].parent)  # the password mode is not TLS
 
 
