@@ -1,7 +1,8 @@
 """The numbers a revision produces, as hashes: run at two revisions, equal hashes mean a refactor changed no number.
 
     .venv/bin/python -m bench.fingerprint                         # this tree
-    git worktree add /tmp/old REV && (cd /tmp/old && PYTHONPATH=$PWD /work/main/.venv/bin/python -m bench.fingerprint)
+    git worktree add ../old REV && cp bench/fingerprint.py ../old/bench/ \
+        && PYTHONPATH=../old .venv/bin/python -m bench.fingerprint   # the same at REV (its code first on the path)
 
 Three tiny serial runs (the tests' fast schedule, seed 3): Point Maze and Ant Maze U with ``lesc``, Point Maze with
 ``flat-sac``. For each: the sha256 of every tensor of the final checkpoint (weights, optimiser states, RNG states)

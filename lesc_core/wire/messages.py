@@ -274,7 +274,7 @@ class EpisodeSummary(_Model):
     schema_: Literal["EpisodeSummary/1"] = Field("EpisodeSummary/1", alias="schema")
     run: RunId
     actor: Name
-    episode: str
+    episode: Name
     kind: Literal["pretrain", "train"]
     length: int
     ret: float
@@ -319,7 +319,7 @@ class SelectRequest(_Model):
     schema_: Literal["SelectRequest/1"] = Field("SelectRequest/1", alias="schema")
     request_id: str
     actor: Name
-    episode: str
+    episode: Name
     t: int
     obs: list[float]
     xy: list[float] = Field(min_length=2, max_length=2)
@@ -453,7 +453,7 @@ class StepRecord(_Model):
 
     run: RunId
     actor: Name
-    episode: str
+    episode: Name
     t: int
     kind: str
     env_step: int
