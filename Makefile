@@ -24,9 +24,12 @@ run: $(STAMP)
 	$(BIN)/lesc train --env lesc/PointMaze-v0 --preset lesc --actors 2 --max-env-steps $(STEPS) \
 	  --seed $(SEED) --run-dir $(RUN_DIR) --config configs/quickstart.yaml
 
+# Tests in parallel, one worker per core (TEST_WORKERS=0: in this process), each file on one worker so a
+# file's shared cluster starts once and its tests keep their order.
+TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/pytest -q -p no:cacheprovider
+	$(BIN)/pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python bench/env_speed.py

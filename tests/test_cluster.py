@@ -317,7 +317,7 @@ def test_a_cluster_trains_without_gaps(cluster: Cluster) -> None:
 
     obs.wait("a training cluster: weights at both actors, planner replies", trained, 150)
     lrn = obs.learner()
-    assert lrn["env_steps"] >= 2000, lrn["env_steps"]
+    assert lrn["env_steps"] - lrn["env_steps_pretrain"] >= 1500, (lrn["env_steps"], lrn["env_steps_pretrain"])
     for name in GAP_COUNTERS:
         assert lrn["counters"].get(name, 0) == 0, (name, lrn["counters"])
     assert lrn["versions"]["actor"] > 0 and lrn["versions"]["phi"] > 0

@@ -99,10 +99,11 @@ def test_progress_watch_flags_only_a_run_without_progress() -> None:
     assert not ProgressWatch(None, clock=lambda: 1e9).stalled(st)
 
 
-@pytest.mark.parametrize("placement", ["--learner-split", "--no-learner-split"])
-def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path, placement: str) -> None:
+def test_issue13_distributed_ant_run_trains_to_its_budget(tmp_path: Path) -> None:
     """The issue's command with a 4,000-step budget: it stalled at 2,500 steps before the fix (one learner
-    process, the placement of the time; the Ant now splits its learner by default: both are run)."""
+    process, the placement of the time). The Ant now splits its learner by default; that placement runs the same
+    command in tests/test_split_learner.py (test_the_summary_counts_the_low_updates_paid_after_the_budget)."""
+    placement = "--no-learner-split"
     sets = ["utd.profile=paper", "pretrain.episodes=4", "phi.round0_steps=500", "phi.steps_per_round=500",
             "value.pretrain_steps=200", "value.catchup_steps=50", "plan.min_pool_episodes=2",
             "eval.every=100000", "utd.rate_slack=500"]

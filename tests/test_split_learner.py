@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from lesc_core.roles.actor import Actor
 from lesc_core.roles.learner import Learner
@@ -165,6 +166,8 @@ def test_the_summary_counts_the_low_updates_paid_after_the_budget(tmp_path: Path
     out = json.loads(proc.stdout[proc.stdout.index("{"):])
     lrn = out["learner"]
     assert out["reason"] == "budget" and lrn["phase"] == "done" and lrn["idle_reason"] == "done"
+    assert lrn["env_steps"] >= 4000 and lrn["episodes_train"] >= 2  # issue 13's command, split: to its budget
+    assert yaml.safe_load((run_dir / "config.yaml").read_text())["system"]["learner_split"] is True
     stopped = re.findall(r"low learner stopping at (\d+) updates", (run_dir / "logs" / "lowlearner-0.log").read_text())
     assert stopped, "the low learner logged no stop"
     final = int(stopped[-1])
@@ -175,5 +178,7 @@ def test_the_summary_counts_the_low_updates_paid_after_the_budget(tmp_path: Path
     assert len(done) == 1 and done[0]["updates_low"] == final
     assert done[0]["updates"] == sum(lrn["updates"].values())
     assert set(out["ratios"]) == {"low", "v", "rnd", "high"} and out["ratios"]["low"] == pytest.approx(1.0)
+    for key in ("v", "rnd"):  # issue 9: every component ends within 2 % of its configured ratio
+        assert out["ratios"][key] == pytest.approx(1.0, abs=0.02), (key, out["ratios"])
     assert out["train_wall_s"] > 0
     assert out["train_env_steps_per_s"] == pytest.approx((lrn["env_steps"] - lrn["train_start"]) / out["train_wall_s"])

@@ -31,3 +31,19 @@ def test_serial_run_and_resume_write_tensorboard_scalars(tmp_path: Path) -> None
     assert steps == sorted(steps) and steps[-1] == 500 and 300 in steps  # continues after the resume
     assert len(list(log_dir.glob("events.out.tfevents.*"))) == 2  # one event file per process start
     assert _scalars(log_dir, "learner/updates")
+
+
+def test_a_writer_restarted_within_a_second_sorts_after_the_one_before(tmp_path: Path) -> None:
+    """TensorBoard reads event files in name order; the name's per-process counter sorts 10 before 9, so a
+    second writer in the same second must take the next second."""
+    from services.recording.tensorboard_sink import TensorBoardSink
+
+    names = []
+    for step in (1, 2, 3):
+        sink = TensorBoardSink(tmp_path)
+        sink({"role": "learner", "env_steps": step, "x": float(step)})
+        sink.close()
+        names.append(max(tmp_path.glob("events.out.tfevents.*"), key=lambda f: f.stat().st_mtime_ns).name)
+    assert len(set(names)) == 3 and sorted(names) == names
+    assert len({n.split(".")[3] for n in names}) == 3
+    assert [s for s, _ in _scalars(tmp_path, "learner/x")] == [1, 2, 3]
