@@ -64,20 +64,21 @@ TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """Per-task values that belong to the task config, not the env (docs/algorithm.md §2.1, §3.14)."""
 
-ROBOTICS_TASK_DEFAULTS: dict[str, dict[str, Any]] = {
-    "PointMaze_UMaze-v3": {"task": {"c": 20, "n_cov": 20}, "max_env_steps": 1_000_000},
-    "PointMaze_Medium-v3": {"task": {"c": 20, "n_cov": 40}, "max_env_steps": 3_000_000},
-    "PointMaze_Large-v3": {"task": {"c": 20, "n_cov": 60}, "max_env_steps": 3_000_000},
-    "AntMaze_UMaze-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 1_000_000},
-    "AntMaze_Medium-v5": {"task": {"c": 20, "n_cov": 40}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
-    "AntMaze_Large-v5": {"task": {"c": 20, "n_cov": 60}, **ANT_REACH, **ANT_NOVELTY, "max_env_steps": 3_000_000},
-}
-"""The adapted gymnasium-robotics mazes (``lesc_core/envs/robotics.py``), apart from :data:`TASK_DEFAULTS`
-(whose keys are our six ids). U mazes as our Point / Ant U maze; Medium and Large take FourRooms' n_cov and
-budget. c stays 20: a gymnasium-robotics step moves the robot less than ours (Point ≤ 0.05 m in 1 m cells,
-Ant dt 0.05 s vs 0.2 s), so longer segments are not needed. Untuned beyond the U mazes' short runs: on
-PointMaze_UMaze-v3 φ spans ≈ 19.6 units/m (ours 2.5), so δ = 1 is 5 cm, no landmark path is found and the low
-level reaches 2–7 % of its subgoals (bench/results/learning/learn_PointMazeUMazeV3.json: 0.62 at 75k, 0.48 at 300k)."""
+ROBOTICS_IDS: tuple[str, ...] = ("PointMaze_UMaze-v3", "PointMaze_Medium-v3", "PointMaze_Large-v3",
+                                  "AntMaze_UMaze-v5", "AntMaze_Medium-v5", "AntMaze_Large-v5")
+"""The adapted gymnasium-robotics mazes (``lesc_core/envs/robotics.py``). Their per-task defaults are not a table:
+:func:`robotics_task_defaults` derives them from the maze (``lesc_core/task_scale.py``)."""
+
+
+def robotics_task_defaults(env: str) -> dict[str, Any] | None:
+    """The derived per-task defaults of an adapted gymnasium-robotics id, None for any other id."""
+    if env not in ROBOTICS_IDS:
+        return None
+    from lesc_core.task_scale import derive_task_scale
+
+    base = {"task": TaskConfig().model_dump(), "value": ValueConfig().model_dump(),
+            "high": HighConfig().model_dump(), "plan": PlanConfig().model_dump()}
+    return derive_task_scale(env, TASK_DEFAULTS, base, RunConfig.model_fields["gamma"].default)
 
 
 class _Section(BaseModel):
@@ -404,15 +405,15 @@ def resolve_config(
     preset = user.get("preset", "lesc")
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    task_defaults = TASK_DEFAULTS.get(env, ROBOTICS_TASK_DEFAULTS.get(env))
-    if task_defaults is None:
+    if env not in TASK_DEFAULTS and env not in ROBOTICS_IDS:
         raise ConfigError(f"unknown env {env!r}; choose one of {', '.join(TASK_DEFAULTS)}, or a gymnasium-robotics "
-                          f"maze: {', '.join(ROBOTICS_TASK_DEFAULTS)}")
-    if env in ROBOTICS_TASK_DEFAULTS:
+                          f"maze: {', '.join(ROBOTICS_IDS)}")
+    if env in ROBOTICS_IDS:
         from lesc_core.envs.robotics import missing_message, robotics_installed
 
         if not robotics_installed():
             raise ConfigError(missing_message(env))
+    task_defaults = TASK_DEFAULTS.get(env) or robotics_task_defaults(env) or {}
     merged = _merge(_merge(task_defaults, PRESETS[preset]), user)
     profile = merged.get("utd", {}).get("profile", "paper")
     if profile in UTD_PROFILES and "low" not in user.get("utd", {}):

@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("gymnasium_robotics")
 
-from lesc_core.config import ROBOTICS_TASK_DEFAULTS, ConfigError, resolve_config
+from lesc_core.config import ROBOTICS_IDS, ConfigError, resolve_config
 from lesc_core.envs import ROBOTICS_SPECS, RoboticsMazeEnv, env_spec, geometry_of, make_env
 from lesc_core.envs.robotics import import_gymnasium_robotics
 from services.run.runio import find_checkpoint, read_metrics, read_run_config
@@ -37,7 +37,7 @@ def test_specs_match_gymnasium_robotics() -> None:
 
     import_gymnasium_robotics("PointMaze_UMaze-v3")
     grid = {"UMaze": maps.U_MAZE, "Medium": maps.MEDIUM_MAZE, "Large": maps.LARGE_MAZE}
-    assert set(ROBOTICS_SPECS) == set(ROBOTICS_TASK_DEFAULTS)
+    assert set(ROBOTICS_SPECS) == set(ROBOTICS_IDS)
     for gid, spec in ROBOTICS_SPECS.items():
         name = gid.split("_", 1)[1].split("-")[0]
         assert [[int(c) for c in row] for row in spec.maze_rows] == grid[name]
@@ -171,7 +171,7 @@ def test_config_and_missing_library(monkeypatch: pytest.MonkeyPatch) -> None:
     cfg = resolve_config({}, [], env="PointMaze_UMaze-v3")
     assert (cfg.task.c, cfg.task.n_cov, cfg.max_env_steps, cfg.horizon()) == (20, 20, 1_000_000, 300)
     ant = resolve_config({}, ["env_kwargs.success_radius=1.5"], env="AntMaze_UMaze-v5")
-    assert (ant.task.n_cov, ant.value.delta, ant.plan.tau, ant.horizon()) == (40, 3.0, 63.0, 700)
+    assert (ant.task.n_cov, ant.value.delta, ant.plan.tau, ant.horizon()) == (100, 3.0, 98.1, 700)  # derived
     assert make_env(ant.env, **ant.env_kwargs).unwrapped.success_radius == 1.5
     with pytest.raises(ConfigError, match="AntMaze_UMaze-v5"):
         resolve_config({}, [], env="AntMaze_Nope-v5")
