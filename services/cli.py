@@ -62,8 +62,12 @@ def train(
                                                         "(they move to previous-N/).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Resume even if the configuration changed.")] = False,
     zenoh_config_dir: Annotated[Path | None, typer.Option(
-        "--zenoh-config-dir", help="Cluster: authenticate every role with the files of `lesc auth init DIR`.",
+        "--zenoh-config-dir", help="Cluster: authenticate every role with the files of `lesc auth init DIR` "
+                                   "(default: the run's own, written to RUN_DIR/auth/).",
         exists=True, file_okay=False)] = None,
+    insecure: Annotated[bool, typer.Option(
+        "--insecure", help="Cluster: no credentials and no ACL; any local process may read, feed or stop "
+                           "the run.")] = False,
     stall_timeout: Annotated[float, typer.Option(
         "--stall-timeout", min=0, help="Cluster: stop (exit 3) when the learner makes no progress for this "
                                        "many seconds; 0 disables.")] = 900.0,
@@ -99,11 +103,15 @@ def train(
                 out = run_serial(cfg, run_dir, resume=resume, save_buffer=save_buffer, progress=progress,
                                  fresh=fresh, force=force)
             else:
-                from services.run.cluster import run_cluster
+                from services.run.cluster import run_cluster, run_credentials
 
+                if insecure and zenoh_config_dir is not None:
+                    console.print("[red]error:[/red] --insecure and --zenoh-config-dir contradict each other")
+                    raise typer.Exit(2)
+                auth_dir = zenoh_config_dir or (None if insecure else run_credentials(run_dir))
                 out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
                                   stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
-                                  save_buffer=save_buffer, auth_dir=zenoh_config_dir)
+                                  save_buffer=save_buffer, auth_dir=auth_dir)
     except (CheckpointError, OSError) as exc:  # a bad checkpoint, an unwritable or missing path, a run dir in use
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
@@ -545,14 +553,29 @@ def recover(
 
 @app.command()
 def status(
-    connect: ConnectOpt = "tcp/127.0.0.1:7447",
-    run: Annotated[str, typer.Option("--run", help="Run id.")] = "run",
+    connect: Annotated[str | None, typer.Option(
+        "--connect", help="Router endpoint (default: the --run-dir's, else tcp/127.0.0.1:7447).")] = None,
+    run: Annotated[str | None, typer.Option("--run", help="Run id (default: the --run-dir's, else 'run').")] = None,
+    run_dir: Annotated[Path | None, typer.Option(
+        "--run-dir", help="A `lesc train` cluster's run directory: its router, run id and credentials "
+                          "(cluster.json).", exists=True, file_okay=False)] = None,
     seconds: Annotated[float, typer.Option("--seconds", help="How long to listen.")] = 2.0,
     zenoh_config: ZenohOpt = None,
     connect_timeout: Annotated[float, typer.Option("--connect-timeout", min=0.1,
                                                    help="Give up on the router after this many seconds.")] = 5.0,
 ) -> None:
     """Print the live processes (liveliness tokens) and their latest status messages."""
+    if run_dir is not None:
+        try:
+            info = json.loads((run_dir / "cluster.json").read_text())
+        except (OSError, ValueError) as exc:
+            console.print(f"[red]error:[/red] {run_dir} holds no readable cluster.json ({exc}): is it a cluster's "
+                          "run directory, started by `lesc train` without --serial?")
+            raise typer.Exit(2) from None
+        connect, run = connect or info.get("router"), run or info.get("run")
+        if zenoh_config is None and info.get("monitor_config") and Path(info["monitor_config"]).is_file():
+            zenoh_config = Path(info["monitor_config"])
+    connect, run = connect or "tcp/127.0.0.1:7447", run or "run"
     _use_zenoh(zenoh_config)
     import time
 

@@ -62,9 +62,10 @@ def _forge_loop(run: str, endpoint: str, actor_cfg: Path, stop: threading.Event,
     tx.close(timeout=3.0)
 
 
-def test_authenticated_cluster_trains_on_through_forgeries(tmp_path: Path) -> None:
-    auth = tmp_path / "auth"
-    paths = write_auth_configs(auth)
+def test_a_default_cluster_authenticates_and_trains_on_through_forgeries(tmp_path: Path) -> None:
+    """issue 35: `lesc train` writes the run's own credentials (RUN_DIR/auth, 0700 / 0600) and authenticates every
+    role with them: a client without them cannot open a session, one with the actor's cannot reach the actors'
+    weights, and `lesc status --run-dir` reads the live cluster with the monitor's."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_dir = tmp_path / "secure"
     sets = ["pretrain.episodes=2", "phi.round0_steps=200", "value.pretrain_steps=100", "phi.round_interval=4",
@@ -72,18 +73,27 @@ def test_authenticated_cluster_trains_on_through_forgeries(tmp_path: Path) -> No
             "plan.min_pool_episodes=2", "utd.rate_slack=300", "env_kwargs.max_episode_steps=100", "eval.every=100000"]
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
             "--max-env-steps", "2500", "--router", endpoint, "--run-dir", str(run_dir), "--no-progress",
-            "--zenoh-config-dir", str(auth), "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
+            "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     stop, sent = threading.Event(), []
+    auth = run_dir / "auth"
     try:
-        time.sleep(3.0)  # the router is up
+        deadline = time.monotonic() + 120
+        while not (run_dir / "cluster.json").exists() and time.monotonic() < deadline:  # the roles are started
+            time.sleep(0.2)
+        assert oct(auth.stat().st_mode & 0o777) == "0o700"
+        assert {oct(p.stat().st_mode & 0o777) for p in auth.iterdir()} == {"0o600"}
         conf = zenoh_config("client", [endpoint], config_file=None)  # no credentials
         conf.insert_json5("connect/timeout_ms", "3000")
         with pytest.raises(zenoh.ZError):
             zenoh.open(conf)
-        forger = threading.Thread(target=_forge_loop, args=(run_dir.name, endpoint, paths["actor"], stop, sent),
-                                  daemon=True)
+        forger = threading.Thread(target=_forge_loop, args=(run_dir.name, endpoint, auth / "actor.json5", stop,
+                                                            sent), daemon=True)
         forger.start()
+        env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"} | {"COLUMNS": "200"}
+        seen = subprocess.run([sys.executable, "-m", "services.cli", "status", "--run-dir", str(run_dir)], cwd=ROOT,
+                              env=env, capture_output=True, text=True, timeout=60)
+        assert seen.returncode == 0 and "learner" in seen.stdout, seen.stdout + seen.stderr
         out_s, err_s = proc.communicate(timeout=500)
     finally:
         stop.set()

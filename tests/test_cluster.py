@@ -270,6 +270,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         "--router",
         endpoint,
         "--no-progress",
+        "--insecure",  # the payload tests below publish as anyone; tests/test_auth.py runs the default, authenticated
         *SETS,
     ]
     out = open(run_dir / "launcher.out", "wb")  # noqa: SIM115 - closed below

@@ -114,6 +114,21 @@ def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: l
     return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"
 
 
+def run_credentials(run_dir: Path) -> Path:
+    """The run's own credentials: ``lesc auth init`` into ``<run_dir>/auth/`` (the folder 0700, every file 0600),
+    written at the first start and kept for every resume. A default cluster authenticates every role with them and
+    applies the ACL (services/transport/zenoh_auth.py), so a local user without the run's files can neither read,
+    stop, stall nor feed it; ``lesc status --run-dir`` finds them."""
+    from services.transport.zenoh_auth import write_auth_configs
+
+    auth = Path(run_dir) / "auth"
+    if not (auth / "router.json5").exists():
+        auth.mkdir(parents=True, exist_ok=True)
+        auth.chmod(0o700)
+        write_auth_configs(auth)
+    return auth
+
+
 def write_cluster_file(run_dir: Path, cluster: dict[str, Any]) -> None:
     """``cluster.json`` (router endpoint, run name, pid of each role) written whole: a reader polling it while a
     role restarts sees the old file or the new one, never a truncated one."""
@@ -229,9 +244,18 @@ def start_children(children: dict[str, Child], endpoint: str, run_dir: Path, run
     for name, child in children.items():
         if name != "router":
             child.start()
-    cluster = {"router": endpoint, "run": run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc}}
+    cluster = {"router": endpoint, "run": run, "pids": {n: c.proc.pid for n, c in children.items() if c.proc},
+               "monitor_config": _monitor_config(children)}
     write_cluster_file(run_dir, cluster)
     return cluster
+
+
+def _monitor_config(children: dict[str, Child]) -> str | None:
+    """The monitor's Zenoh config of an authenticated cluster (read off the router's command line), else None."""
+    argv = children["router"].argv
+    if "--zenoh-config" not in argv:
+        return None
+    return str((Path(argv[argv.index("--zenoh-config") + 1]).parent / "monitor.json5").resolve())
 
 
 @dataclass

@@ -253,6 +253,7 @@ def run_outputs(run_dir: Path) -> dict[str, Any]:
     curve = [[int(r["env_steps"]), float(r["eval_success_rate"])] for r in rows
              if r.get("role") == "evaluator" and r.get("eval") == "report"]
     where = {"metrics": run_dir / "metrics.jsonl", "checkpoints": run_dir / "checkpoints",
-             "recordings": run_dir / "recordings", "tensorboard": run_dir / "tensorboard", "logs": run_dir / "logs"}
+             "recordings": run_dir / "recordings", "tensorboard": run_dir / "tensorboard", "logs": run_dir / "logs",
+             "credentials": run_dir / "auth"}
     return {"eval_curve": curve, "files": {k: str(v) for k, v in where.items() if v.exists()}}
 
