@@ -108,7 +108,7 @@ def train(
                 if insecure and zenoh_config_dir is not None:
                     console.print("[red]error:[/red] --insecure and --zenoh-config-dir contradict each other")
                     raise typer.Exit(2)
-                auth_dir = zenoh_config_dir or (None if insecure else run_credentials(run_dir))
+                auth_dir = zenoh_config_dir or (None if insecure else run_credentials(run_dir, actors))
                 out = run_cluster(cfg, run_dir, n_actors=actors, router=router, resume=resume, progress=progress,
                                   stall_timeout_s=stall_timeout or None, fresh=fresh, force=force,
                                   save_buffer=save_buffer, auth_dir=auth_dir)

@@ -22,7 +22,7 @@ import zenoh
 from lesc_core.wire import messages as wire
 from services.recording.recorder import read_messages
 from services.run.cluster import free_port
-from services.transport.zenoh_auth import ROLES, access_control, write_auth_configs
+from services.transport.zenoh_auth import ROLES, access_control, users_of, write_auth_configs
 from services.transport.zenoh_transport import ZenohTransport, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,7 +87,7 @@ def test_a_default_cluster_authenticates_and_trains_on_through_forgeries(tmp_pat
         conf.insert_json5("connect/timeout_ms", "3000")
         with pytest.raises(zenoh.ZError):
             zenoh.open(conf)
-        forger = threading.Thread(target=_forge_loop, args=(run_dir.name, endpoint, auth / "actor.json5", stop,
+        forger = threading.Thread(target=_forge_loop, args=(run_dir.name, endpoint, auth / "actor-0.json5", stop,
                                                             sent), daemon=True)
         forger.start()
         env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"} | {"COLUMNS": "200"}
@@ -149,3 +149,40 @@ def test_auth_init_for_containers_gives_the_files_to_their_uid(tmp_path: Path) -
     assert files and {oct(p.stat().st_mode & 0o777) for p in files} == {"0o600"}
     assert {p.stat().st_uid for p in files} == {os.getuid()}
     assert "docker-compose up" in r.stdout and "--zenoh-config" not in r.stdout
+
+
+def test_one_user_per_actor_feeds_only_its_own_streams(tmp_path: Path) -> None:
+    """issue 35: with the shared actor credential, eight forged batches on another actor's stream silenced it. A
+    `lesc train` cluster gives each actor its own user, allowed only transitions/episode/status of its own id."""
+    acl = access_control(actors=2)
+    assert {s["id"] for s in acl["subjects"]} == set(users_of(2)) and "actor" not in users_of(2)
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert rules["actor-1-publish"]["key_exprs"] == ["lesc/*/transitions/actor-1", "lesc/*/episode/actor-1",
+                                                     "lesc/*/status/actor/1"]
+    paths = write_auth_configs(tmp_path / "auth", actors=2)
+    assert {"actor-0", "actor-1", "evaluator"} <= set(paths) and "actor" not in paths
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"}
+    router = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", endpoint, "--zenoh-config",
+                               str(paths["router"])], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        line = router.stdout.readline() if router.stdout else ""
+        assert line.startswith("router ready"), line
+        learner = ZenohTransport("r", endpoint, config_file=paths["learner"])
+        actor0 = ZenohTransport("r", endpoint, config_file=paths["actor-0"])
+        sub = learner.subscribe("transitions/*", maxsize=1024)
+        deadline, got = time.monotonic() + 20, set()
+        while time.monotonic() < deadline and "transitions/actor-0" not in got:
+            actor0.publish("transitions/actor-1", b"forged")  # another actor's stream: denied at the router
+            actor0.publish("transitions/actor-0", b"own")
+            time.sleep(0.2)
+            got |= {m.key for m in sub.poll()}
+        time.sleep(1.0)
+        got |= {m.key for m in sub.poll()}
+        assert got == {"transitions/actor-0"}, got
+        actor0.close(timeout=3.0)
+        learner.close(timeout=3.0)
+    finally:
+        router.terminate()
+        router.wait(timeout=10)

@@ -114,18 +114,20 @@ def default_learner_split(cfg: RunConfig, config_file: Path | None, overrides: l
     return cfg.algo != "flat" and env_spec(cfg.env).robot == "ant"
 
 
-def run_credentials(run_dir: Path) -> Path:
+def run_credentials(run_dir: Path, n_actors: int) -> Path:
     """The run's own credentials: ``lesc auth init`` into ``<run_dir>/auth/`` (the folder 0700, every file 0600),
-    written at the first start and kept for every resume. A default cluster authenticates every role with them and
-    applies the ACL (services/transport/zenoh_auth.py), so a local user without the run's files can neither read,
-    stop, stall nor feed it; ``lesc status --run-dir`` finds them."""
-    from services.transport.zenoh_auth import write_auth_configs
+    one user per role and per actor, written at the first start and kept for every resume (written again if the
+    run now has an actor without one). A default cluster authenticates every role with them and applies the ACL
+    (services/transport/zenoh_auth.py), so a local user without the run's files can neither read, stop, stall nor
+    feed it, and one actor cannot feed another's streams; ``lesc status --run-dir`` finds them."""
+    from services.transport.zenoh_auth import actor_users, write_auth_configs
 
     auth = Path(run_dir) / "auth"
-    if not (auth / "router.json5").exists():
+    wanted = ["router", *actor_users(n_actors)]
+    if not all((auth / f"{u}.json5").exists() for u in wanted):
         auth.mkdir(parents=True, exist_ok=True)
         auth.chmod(0o700)
-        write_auth_configs(auth)
+        write_auth_configs(auth, actors=n_actors)
     return auth
 
 
@@ -141,6 +143,9 @@ def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None =
     ``lesc auth init``) each role authenticates as its own user."""
     argv = [sys.executable, "-m", "services.cli", role]
     user = {"low-learner": "lowlearner", "actor": "evaluator" if "--eval" in (extra or []) else "actor"}.get(role, role)
+    if user == "actor" and auth_dir and "--actor-id" in (extra or []):  # its own user where the run has one
+        own = f"actor-{(extra or [])[(extra or []).index('--actor-id') + 1]}"
+        user = own if (Path(auth_dir) / f"{own}.json5").exists() else user
     auth = ["--zenoh-config", str(Path(auth_dir) / f"{user}.json5")] if auth_dir else []
     if role == "router":
         return argv + ["--listen", endpoint, *auth]
