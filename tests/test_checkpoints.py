@@ -19,6 +19,7 @@ import torch
 from bench.faults import WRITER  # the same writer the 50-kill benchmark runs
 from services.run.checkpoints import (
     CheckpointError,
+    CheckpointSchedule,
     clean_stale,
     config_diff,
     find_checkpoint,
@@ -191,3 +192,39 @@ def test_sigterm_on_a_serial_run_writes_a_final_checkpoint(tmp_path: Path) -> No
     # a refusal at start-up; generous timeout: once (1 in 4 CI runs) it took > 60 s on a loaded machine
     again = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert again.returncode == 2 and "--resume latest" in again.stdout
+
+
+def test_a_full_disk_leaves_no_partial_copy_and_the_schedule_retries_with_backoff(tmp_path: Path) -> None:
+    """issue 35: a checkpoint the disk refuses (ENOSPC, a read-only file system) must not stop a learner. The
+    write leaves no temporary copy behind, the role goes on, and the next try comes after 5, 10, 20 … s, capped
+    at the period; the first success returns to the period."""
+    import errno
+
+    def full(path: Path) -> None:
+        path.write_bytes(b"x" * 1000)
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    tensors, state = {"w": torch.zeros(3)}, {"env_steps": 100}
+    with pytest.raises(OSError):
+        save_checkpoint(tmp_path, tensors, state, extra={"buffer.npz": full})
+    assert list((tmp_path / "checkpoints").iterdir()) == []  # no .tmp directory left taking the space
+
+    now = [0.0]
+    schedule = CheckpointSchedule(60.0, first_retry_s=5.0, clock=lambda: now[0])
+    warnings: list[str] = []
+    outcome = iter([False, False, False, False, False, True])
+
+    def write() -> None:
+        if not next(outcome):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    waits = []
+    for _ in range(6):
+        now[0] = schedule.next_at
+        assert schedule.due()
+        start = now[0]
+        schedule.attempt(write, warnings.append)
+        waits.append(schedule.next_at - start)
+    assert waits == [5.0, 10.0, 20.0, 40.0, 60.0, 60.0]  # the last one after the success: the plain period
+    assert schedule.failures == 0 and schedule.last_error is None and len(warnings) == 5
+    assert "No space left on device" in warnings[0] and "training goes on" in warnings[0]

@@ -101,19 +101,11 @@ def save_checkpoint(run_dir: Path, tensors: dict[str, torch.Tensor], state: dict
     tmp = root / f".{name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp / "model.safetensors"))
-    (tmp / "state.json").write_text(json.dumps(state, default=int))
-    if config is not None:
-        (tmp / "config.json").write_text(json.dumps(config, sort_keys=True))
-    for fname, write in (extra or {}).items():
-        write(tmp / fname)
-    files = {}
-    for f in sorted(tmp.iterdir()):
-        _fsync(f)
-        files[f.name] = {"sha256": _sha256(f), "bytes": f.stat().st_size}
-    (tmp / MANIFEST).write_text(json.dumps({"files": files}, indent=1))
-    _fsync(tmp / MANIFEST)
-    _fsync(tmp)
+    try:
+        _write_files(tmp, tensors, state, extra, config)
+    except BaseException:  # a full or read-only disk: leave no half-written copy taking the space
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     final = root / name
     aside = root / f".{name}.old{os.getpid()}"
     if final.exists():
@@ -126,6 +118,64 @@ def save_checkpoint(run_dir: Path, tensors: dict[str, torch.Tensor], state: dict
     for old in sorted(p for p in root.glob("ckpt-*") if p.is_dir())[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _write_files(tmp: Path, tensors: dict[str, torch.Tensor], state: dict[str, Any], extra: dict[str, Writer] | None,
+                 config: dict[str, Any] | None) -> None:
+    """Every file of one checkpoint into ``tmp``, fsynced and hashed, the manifest last."""
+    try:
+        save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp / "model.safetensors"))
+    except SafetensorError as exc:  # safetensors reports a full disk as its own error, not an OSError
+        raise OSError(f"writing model.safetensors: {exc}") from exc
+    (tmp / "state.json").write_text(json.dumps(state, default=int))
+    if config is not None:
+        (tmp / "config.json").write_text(json.dumps(config, sort_keys=True))
+    for fname, write in (extra or {}).items():
+        write(tmp / fname)
+    files = {}
+    for f in sorted(tmp.iterdir()):
+        _fsync(f)
+        files[f.name] = {"sha256": _sha256(f), "bytes": f.stat().st_size}
+    (tmp / MANIFEST).write_text(json.dumps({"files": files}, indent=1))
+    _fsync(tmp / MANIFEST)
+    _fsync(tmp)
+
+
+class CheckpointSchedule:
+    """When a long-lived role writes its periodic checkpoint, and what it does when the disk refuses.
+
+    A checkpoint is due every ``every_s`` seconds. A write that fails with an ``OSError`` (disk full, read-only
+    file system, a vanished directory) does not stop the role: the error is logged and counted, and the next try
+    comes after a backoff that doubles from ``first_retry_s`` up to ``every_s``; the first write that succeeds
+    returns to the plain period. ``failures`` (in a row) and ``last_error`` are what the role reports."""
+
+    def __init__(self, every_s: float, first_retry_s: float = 5.0, clock: Callable[[], float] | None = None) -> None:
+        import time
+
+        self.every_s, self.first_retry_s = float(every_s), float(first_retry_s)
+        self.clock = clock or time.monotonic
+        self.next_at = self.clock() + self.every_s
+        self.failures = 0
+        self.last_error: str | None = None
+
+    def due(self) -> bool:
+        return self.clock() >= self.next_at
+
+    def attempt(self, write: Callable[[], Any], warn: Callable[[str], None]) -> bool:
+        """Run ``write``; True if it succeeded. An ``OSError`` is caught, reported through ``warn`` and retried."""
+        try:
+            write()
+        except OSError as exc:
+            self.failures += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            wait = min(self.every_s, self.first_retry_s * 2 ** (self.failures - 1))
+            self.next_at = self.clock() + wait
+            warn(f"checkpoint failed ({self.last_error}); training goes on, next try in {wait:.0f} s "
+                 f"({self.failures} in a row)")
+            return False
+        self.failures, self.last_error = 0, None
+        self.next_at = self.clock() + self.every_s
+        return True
 
 
 def verify_checkpoint(path: Path) -> str | None:

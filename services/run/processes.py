@@ -26,7 +26,13 @@ from lesc_core.roles.planner import Planner
 from lesc_core.wire import messages as wire
 from services.recording.foxglove_scene import MAZE_TOPIC, SceneBuilder, topic_schemas
 from services.recording.recorder import McapRecorder
-from services.run.checkpoints import CheckpointError, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.run.checkpoints import (
+    CheckpointError,
+    CheckpointSchedule,
+    load_checkpoint,
+    resume_checkpoint,
+    save_checkpoint,
+)
 from services.run.cluster import LOW_DRAIN_S
 from services.run.lifetime import die_with_supervisor
 from services.run.runio import MetricsWriter, write_config
@@ -162,7 +168,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
                      "updates": sum(learner.updates.values())})
     control.counters = learner.counters
 
-    def checkpoint() -> None:
+    def write() -> None:
         if not learner.core.weights_finite():  # never checkpoint poisoned weights: the last good one stays
             log.error("non-finite weights at %d env steps; checkpoint skipped", learner.env_steps)
             learner.counters["nonfinite_checkpoint"] += 1
@@ -170,7 +176,14 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
         extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if save_buffer else None
         save_checkpoint(run_dir, *learner.state_dict(), extra=extra, config=cfg.model_dump(mode="json"))
 
-    last_ckpt = time.monotonic()
+    schedule = CheckpointSchedule(cfg.system.checkpoint_every_s)
+
+    def checkpoint() -> bool:
+        ok = schedule.attempt(write, log.error)
+        if not ok:
+            learner.counters["checkpoint_failed"] += 1  # in every LearnerStatus (counters)
+        return ok
+
     phase = learner.phase
     log.info("learner up, phase %s", phase)
     while not stop.is_set() and not control.stop_requested():
@@ -188,16 +201,16 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
                 learner.core.emit_done()
                 learner.publish_status()
             break
-        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
+        if schedule.due():
             checkpoint()
-            last_ckpt = time.monotonic()
         if time.perf_counter() - t0 < 0.002:
             time.sleep(0.005)  # idle: nothing arrived and nothing owed
-    checkpoint()
-    log.info("final checkpoint at %d env steps; counters %s", learner.env_steps, dict(learner.counters))
+    final_ok = checkpoint()
+    log.info("final checkpoint at %d env steps%s; counters %s", learner.env_steps,
+             "" if final_ok else " FAILED (the newest one on disk stays)", dict(learner.counters))
     metrics.close()
     tx.close(timeout=3.0)
-    return 0
+    return 0 if final_ok else 2
 
 
 def await_low_learner(learner: Learner, low_alive: threading.Event, stop: threading.Event, log: logging.Logger,
@@ -234,26 +247,33 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
             low.load_state_dict(*load_checkpoint(ckpt, verify=False))
             log.info("resumed from %s at %d updates", ckpt, low.updates_low)
     control.counters = low.counters
-    last_ckpt = time.monotonic()
+    schedule = CheckpointSchedule(cfg.system.checkpoint_every_s)
+
+    def checkpoint() -> bool:
+        ok = schedule.attempt(lambda: save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json")),
+                              log.error)
+        if not ok:
+            low.counters["checkpoint_failed"] += 1
+        return ok
+
     while not stop.is_set() and not control.stop_requested():
         if low.main is not None and low.main.stop:
             break
         if low.pump() == 0:
             time.sleep(0.005)
-        if time.monotonic() - last_ckpt > cfg.system.checkpoint_every_s:
-            save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
-            last_ckpt = time.monotonic()
+        if schedule.due():
+            checkpoint()
     # a stop without a signal (the budget, `lesc stop`): pay the updates still owed (at most the rate slack),
     # so the low SAC ends on its configured ratio; `lesc train` waits for this before it stops the children
     deadline = time.monotonic() + LOW_DRAIN_S
     while not stop.is_set() and time.monotonic() < deadline and low.pump() > 0:
         pass
     low.publish_final()  # before its liveliness token goes: the main learner waits for that
-    save_checkpoint(ckpt_dir, *low.state_dict(), config=cfg.model_dump(mode="json"))
+    final_ok = checkpoint()
     log.info("low learner stopping at %d updates; counters %s", low.updates_low, dict(low.counters))
     metrics.close()
     tx.close(timeout=3.0)
-    return 0
+    return 0 if final_ok else 2
 
 
 # ---------------------------------------------------------------------------------------- planner
