@@ -228,3 +228,22 @@ def test_a_full_disk_leaves_no_partial_copy_and_the_schedule_retries_with_backof
     assert waits == [5.0, 10.0, 20.0, 40.0, 60.0, 60.0]  # the last one after the success: the plain period
     assert schedule.failures == 0 and schedule.last_error is None and len(warnings) == 5
     assert "No space left on device" in warnings[0] and "training goes on" in warnings[0]
+
+
+def test_a_checkpoint_without_its_manifest_and_with_non_finite_weights_is_passed_over(tmp_path: Path) -> None:
+    """issue 35: with manifest.json deleted, an overwritten checkpoint loaded silently and the learner then logged
+    "non-finite weights; checkpoint skipped" forever. Without a manifest a NaN weight makes it unusable, and
+    ``latest`` falls back to the newest one that is."""
+    from safetensors.torch import load_file, save_file
+
+    good = _save(tmp_path, 100)
+    bad = _save(tmp_path, 200)
+    (bad / "manifest.json").unlink()
+    tensors = load_file(str(bad / "model.safetensors"))
+    name = next(k for k, v in tensors.items() if v.is_floating_point())
+    tensors[name] = torch.full_like(tensors[name], float("nan"))
+    save_file(tensors, str(bad / "model.safetensors"))
+    assert "non-finite weights" in (verify_checkpoint(bad) or "")
+    notes: list[str] = []
+    assert find_checkpoint(tmp_path, "latest", note=notes.append) == good
+    assert any("non-finite" in n for n in notes)

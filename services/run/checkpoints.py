@@ -201,10 +201,14 @@ def verify_checkpoint(path: Path) -> str | None:
             if _sha256(f) != meta.get("sha256"):
                 return f"{path.name}: {fname} does not match its sha256 (the file was changed or damaged)"
         return None
-    # written before manifests: accept it if every file parses
+    # written before manifests (or with its manifest deleted): accept it if every file parses and every weight is
+    # finite, which is all a checkpoint the learner writes can hold (it never saves non-finite weights)
     try:
         json.loads((path / "state.json").read_text())
-        load_file(str(path / "model.safetensors"))
+        bad_tensors = [k for k, v in load_file(str(path / "model.safetensors")).items()
+                       if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+        if bad_tensors:
+            return f"{path.name} has no manifest and non-finite weights ({', '.join(sorted(bad_tensors)[:3])})"
         if (path / "buffer.npz").exists():
             with zipfile.ZipFile(path / "buffer.npz") as z:
                 bad = z.testzip()
