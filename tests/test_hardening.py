@@ -168,6 +168,9 @@ def test_forged_or_replayed_seqs_drop_only_themselves() -> None:
         learner.pump()
     assert learner.replay.n_episodes == 4 and learner.counters["seq_gaps"] == 0
     assert learner.counters["batches_out_of_line"] == 2 and learner.counters["batches_replayed"] == 2
+    # issue 35: a replayed copy adds nothing to what the actor is told arrived (a flood of copies inflated it)
+    # (the two out-of-line batches did arrive and count; the two copies do not)
+    assert learner.core.env_steps_received == learner.env_steps + 2 * h.n
 
 
 def test_a_held_batch_of_a_quiet_stream_is_taken_as_a_gap() -> None:

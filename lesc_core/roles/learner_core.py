@@ -194,12 +194,17 @@ class LearnerCore:
 
     # ------------------------------------------------------------------ ingestion
     def ingest_batch(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray]) -> None:
-        """One decoded TransitionBatch: counted, then assembled into episodes (complete ones are stored).
+        """One decoded TransitionBatch: assembled into episodes (complete ones are stored), then counted as
+        received unless it was a replay, so a flood of copies cannot make an actor think its steps arrived.
         The assembler raises on a batch that does not fit its episode; the node counts that as malformed."""
-        self.env_steps_received += h.n
-        self.received_by_actor[h.actor] += h.n
-        for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
-            self._insert(episode_id, episode)
+        replays = self.counters["batches_replayed"]
+        try:
+            for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
+                self._insert(episode_id, episode)
+        finally:  # a batch the assembler refuses still arrived: the actor's steps in flight must drain
+            if self.counters["batches_replayed"] == replays:  # a copy of a batch counted once counts nothing
+                self.env_steps_received += h.n
+                self.received_by_actor[h.actor] += h.n
 
     def drop_stale_episodes(self) -> None:
         """Store the episodes the assembler gives up waiting for (their last batch is overdue)."""
