@@ -3,7 +3,8 @@
     .venv/bin/python bench/vs_sac_her.py train --env PointMaze_UMaze-v3 --seed 0 --steps 200000 --run-dir DIR \\
         [--eval-every N] [--eval-episodes 50] [--checkpoint-every-s 600] [--no-progress]
     .venv/bin/python bench/vs_sac_her.py report --env PointMaze_UMaze-v3 --lesc DIR [DIR ...] \\
-        --sac-her DIR [DIR ...] --out bench/results/learning/vs_sac_her_PointMaze_UMaze-v3
+        [--lesc-group LABEL DIR [DIR ...]] --sac-her DIR [DIR ...] \\
+        --out bench/results/learning/vs_sac_her_PointMaze_UMaze-v3
 
 ``train``: SB3 ``SAC("MultiInputPolicy")`` + ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``; all else
 SB3's defaults but ``learning_starts`` = the id's T, since HER cannot sample before an episode has ended) on
@@ -400,8 +401,10 @@ def lesc_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
 def report(a: argparse.Namespace) -> dict[str, Any]:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    systems = {"lesc": [lesc_curve(Path(d), a.env) for d in a.lesc],
-               SYSTEM: [sac_her_curve(Path(d), a.env) for d in a.sac_her]}
+    systems = {"lesc": [lesc_curve(Path(d), a.env) for d in a.lesc]}
+    for label, *dirs in a.lesc_group or []:
+        systems[label] = [lesc_curve(Path(d), a.env) for d in dirs]
+    systems[SYSTEM] = [sac_her_curve(Path(d), a.env) for d in a.sac_her]
     curves = [c for runs in systems.values() for c, _ in runs]
     labels = [name for name, runs in systems.items() for _ in runs]
     plot_curves(curves, Path(f"{out}.png"), labels=labels)
@@ -443,6 +446,8 @@ def main(argv: list[str] | None = None) -> None:
     r = sub.add_parser("report", help="figure, CSV and JSON of lesc vs SAC + HER run directories")
     r.add_argument("--env", required=True, choices=list(ROBOTICS_SPECS))
     r.add_argument("--lesc", nargs="+", required=True)
+    r.add_argument("--lesc-group", nargs="+", action="append", metavar=("LABEL", "DIR"),
+                   help="more lesc runs under their own label (e.g. another setting); may be repeated")
     r.add_argument("--sac-her", nargs="+", required=True)
     r.add_argument("--out", required=True, help="path without suffix")
     a = p.parse_args(argv)
