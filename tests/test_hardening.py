@@ -187,3 +187,27 @@ def test_a_held_batch_of_a_quiet_stream_is_taken_as_a_gap() -> None:
     assert asm.drop_stale(0.5) == []  # still held
     done = asm.drop_stale(1.2)
     assert [eid for eid, _ep in done] == ["e2"] and counters["seq_gaps"] == 1 and counters["batches_lost"] == 1
+
+
+def test_a_weights_version_no_learner_announced_is_refused_and_counted() -> None:
+    """issue 35: a bundle with the learner's real boot and hash at version 10⁹ pinned the actors to it (genuine
+    bundles were then old by comparison). An actor now refuses a version far past the one its learner's status
+    names, counts it, and goes on taking the genuine ones."""
+    from lesc_core.roles.actor import MAX_UNANNOUNCED_VERSIONS, Actor
+
+    cfg = make_cfg()
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False)
+    actor = Actor(cfg, tx, "actor-0", 0)
+    genuine = learner.pack_bundle("actor")
+    assert genuine is not None
+    actor.status = learner.status()  # announces the bundle just packed
+    header, tensors = wire.decode_weights(genuine)
+    forged = wire.encode_weights(header.model_copy(update={"version": 10**9}), tensors)
+    assert not actor.load_weights(forged) and actor.counters["unannounced_weights"] == 1
+    assert actor.load_weights(genuine) and actor.weights_version == header.version
+    near = wire.encode_weights(header.model_copy(update={"version": header.version + MAX_UNANNOUNCED_VERSIONS}),
+                               tensors)  # within what a status at 10 Hz can lag behind
+    assert actor.load_weights(near) and actor.counters["unannounced_weights"] == 1
+    other_boot = wire.encode_weights(header.model_copy(update={"version": 10**9, "boot": "new"}), tensors)
+    assert actor.load_weights(other_boot)  # a learner no status has named yet (a restart) is not refused

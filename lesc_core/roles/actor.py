@@ -45,6 +45,10 @@ class ActorObserver(Protocol):
     def on_episode(self, summary: wire.EpisodeSummary) -> None: ...
 
 
+MAX_UNANNOUNCED_VERSIONS = 1000
+"""A bundle more than this many versions past the newest its learner's status announced is refused (issue 35):
+statuses go out at 10 Hz, bundles at most once per update, so a real learner stays far below it."""
+
 ExploreRecord = tuple[float, bool, float | None]
 """One exploratory decision: (α, path found, outward step in m or None)."""
 
@@ -157,6 +161,9 @@ class Actor:
             # its checkpoint's versions, so its bundles are taken although their numbers are lower
             if header.version <= self.weights_version and header.boot == self._weights_boot:
                 return False
+            if self._unannounced(header):
+                self.counters["unannounced_weights"] += 1  # a version jump no learner status named: refused
+                return False
             if self.flat:
                 load_into(self.flat_pi.net, tensors, B.FLAT_ACTOR)
                 self.flat_pi.sync()
@@ -174,8 +181,25 @@ class Actor:
         self._weights_boot = header.boot
         return True
 
+    def _unannounced(self, header: wire.WeightsHeader) -> bool:
+        """Whether a bundle claims a version far past what its learner last announced: the status of the same
+        learner process (boot) names its newest bundle, and a real learner publishes at most a few between two
+        statuses; a forged version 10⁹ would pin every actor to it. Without a status of that boot yet (the
+        first bundle, a restarted learner), nothing is refused."""
+        st = self.status
+        if st is None or st.boot != header.boot:
+            return False
+        return header.version > st.versions.get(B.ACTOR, 0) + MAX_UNANNOUNCED_VERSIONS
+
     def refresh(self) -> None:
-        """Take the newest weights and learner status that arrived (non-blocking)."""
+        """Take the newest learner status and weights that arrived (non-blocking), the status first so that
+        the bundle is checked against it."""
+        st = self._status_sub.latest()
+        if st is not None:
+            try:
+                self.status = wire.decode_json(st.payload, wire.LearnerStatus)
+            except Exception:  # noqa: BLE001
+                self.counters["malformed_status"] += 1
         msg = self._weights_sub.latest()
         if msg is not None:
             self.load_weights(msg.payload)
@@ -183,12 +207,6 @@ class Actor:
             reply = self.tx.query("weights/actor/latest", b"", timeout=1.0)
             if reply:
                 self.load_weights(reply)
-        st = self._status_sub.latest()
-        if st is not None:
-            try:
-                self.status = wire.decode_json(st.payload, wire.LearnerStatus)
-            except Exception:  # noqa: BLE001
-                self.counters["malformed_status"] += 1
 
     @property
     def phase(self) -> str:
