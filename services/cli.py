@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Annotated, Any
@@ -286,7 +287,10 @@ def router(
     from services.transport.router import main as router_main
 
     die_with_supervisor()
-    raise typer.Exit(router_main(listen, str(zenoh_config) if zenoh_config else None))
+    code = router_main(listen, str(zenoh_config) if zenoh_config else None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # at once: a Zenoh runtime thread left by an abandoned close must not keep the router alive
 
 
 @app.command()

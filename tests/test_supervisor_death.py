@@ -24,6 +24,15 @@ from tests.test_trainer import FAST
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _start_time(pid: int) -> int | None:
+    """Field 22 of /proc/PID/stat (clock ticks after boot): which process holds ``pid`` now."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
@@ -42,13 +51,17 @@ def test_kill_9_of_lesc_train_ends_its_roles_and_keeps_the_lock_until_they_have(
             assert sup.poll() is None, "lesc train ended early"
             time.sleep(0.5)
         assert pids, "the cluster never reached its train phase"
+        starts = {k: _start_time(p) for k, p in pids.items()}  # a pid reused by a newer process is not the role
         os.kill(sup.pid, signal.SIGKILL)
         sup.wait(timeout=10)
         t0 = time.monotonic()
         with pytest.raises(RunDirInUse), run_dir_lock(run_dir):  # the roles hold the lock: no second trainer ...
             pass
-        while any(alive(p) for p in pids.values()):
-            assert time.monotonic() - t0 < 60, {k: p for k, p in pids.items() if alive(p)}
+        def running() -> dict[str, int]:
+            return {k: p for k, p in pids.items() if alive(p) and _start_time(p) == starts[k]}
+
+        while running():
+            assert time.monotonic() - t0 < 60, running()
             time.sleep(0.2)
         while run_dir_busy(run_dir):  # a process whose main thread is a zombie may still be closing its files
             assert time.monotonic() - t0 < 60, "the lock outlived the roles"
