@@ -7,12 +7,14 @@ LearnerStatus saying stop at 10⁹ steps — and none of it reaches a role."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,24 @@ from services.transport.zenoh_auth import ROLES, access_control, users_of, write
 from services.transport.zenoh_transport import ZenohTransport, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def authenticated_router(router_config: Path) -> Iterator[tuple[str, dict[str, str]]]:
+    """A real `lesc router` with ``router_config`` on a free port; yields its endpoint and an environment without
+    LESC_ZENOH_CONFIG (a client of it then has exactly the credentials it is given)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"}
+    router = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", endpoint, "--zenoh-config",
+                               str(router_config)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        line = router.stdout.readline() if router.stdout else ""
+        assert line.startswith("router ready"), line
+        yield endpoint, env
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
 
 
 def test_generated_acl_denies_by_default_and_names_every_role(tmp_path: Path) -> None:
@@ -113,14 +133,7 @@ def test_status_without_credentials_fails_fast_against_an_authenticated_router(t
     """issue 35: `lesc status` without credentials used to hang silently; it exits 2 within seconds, with the
     endpoint and the likely cause, while the same command with the monitor's credentials gets an answer."""
     paths = write_auth_configs(tmp_path / "auth")
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"}
-    router = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", endpoint, "--zenoh-config",
-                               str(paths["router"])], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    try:
-        line = router.stdout.readline() if router.stdout else ""
-        assert line.startswith("router ready"), line
+    with authenticated_router(paths["router"]) as (endpoint, env):
         t0 = time.monotonic()
         bare = subprocess.run([sys.executable, "-m", "services.cli", "status", "--connect", endpoint, "--run", "r"],
                               cwd=ROOT, env={**env, "COLUMNS": "200"}, capture_output=True, text=True, timeout=60)
@@ -132,9 +145,6 @@ def test_status_without_credentials_fails_fast_against_an_authenticated_router(t
                              "--zenoh-config", str(paths["monitor"])], cwd=ROOT, env=env, capture_output=True,
                             text=True, timeout=60)
         assert ok.returncode == 0, ok.stdout + ok.stderr
-    finally:
-        router.terminate()
-        router.wait(timeout=10)
 
 
 def test_auth_init_for_containers_gives_the_files_to_their_uid(tmp_path: Path) -> None:
@@ -161,14 +171,7 @@ def test_one_user_per_actor_feeds_only_its_own_streams(tmp_path: Path) -> None:
                                                      "lesc/*/status/actor/1"]
     paths = write_auth_configs(tmp_path / "auth", actors=2)
     assert {"actor-0", "actor-1", "evaluator"} <= set(paths) and "actor" not in paths
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    env = {k: v for k, v in os.environ.items() if k != "LESC_ZENOH_CONFIG"}
-    router = subprocess.Popen([sys.executable, "-m", "services.cli", "router", "--listen", endpoint, "--zenoh-config",
-                               str(paths["router"])], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    try:
-        line = router.stdout.readline() if router.stdout else ""
-        assert line.startswith("router ready"), line
+    with authenticated_router(paths["router"]) as (endpoint, _env):
         learner = ZenohTransport("r", endpoint, config_file=paths["learner"])
         actor0 = ZenohTransport("r", endpoint, config_file=paths["actor-0"])
         sub = learner.subscribe("transitions/*", maxsize=1024)
@@ -183,6 +186,3 @@ def test_one_user_per_actor_feeds_only_its_own_streams(tmp_path: Path) -> None:
         assert got == {"transitions/actor-0"}, got
         actor0.close(timeout=3.0)
         learner.close(timeout=3.0)
-    finally:
-        router.terminate()
-        router.wait(timeout=10)
