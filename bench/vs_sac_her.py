@@ -9,7 +9,8 @@
 ``train``: SB3 ``SAC("MultiInputPolicy")`` + ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``; all else
 SB3's defaults but ``learning_starts`` = the id's T, since HER cannot sample before an episode has ended) on
 gymnasium-robotics' env itself, ``gymnasium.make(<id>, continuing_task=False)``: its observation, its sparse 0/1
-reward, episodes terminated on success and truncated at the registered T. ``report``: both systems on one figure.
+reward, episodes terminated on success and truncated at the registered T (``--continuing-task``: gymnasium-robotics'
+default, running on at the goal; the evaluation is unchanged). ``report``: both systems on one figure.
 
 Fairness rules: the same task, the same evaluation, comparison by env steps.
 
@@ -90,12 +91,13 @@ class FixedTask(gym.Wrapper):
         return obs, info
 
 
-def make_task_env(env_id: str, contact_forces: bool = False) -> FixedTask:
-    """``gymnasium.make(env_id, continuing_task=False)`` wrapped in :class:`FixedTask` (T: the registered one)."""
+def make_task_env(env_id: str, contact_forces: bool = False, continuing: bool = False) -> FixedTask:
+    """``gymnasium.make(env_id, continuing_task=continuing)`` wrapped in :class:`FixedTask` (T: the registered
+    one). ``continuing`` (gymnasium-robotics' own default) runs on at the goal, reward 1 while there."""
     if env_id not in ROBOTICS_SPECS:
         raise SystemExit(f"unknown env {env_id!r}; choose one of {', '.join(ROBOTICS_SPECS)}")
     import_gymnasium_robotics(env_id)
-    kw: dict[str, Any] = {"continuing_task": False}
+    kw: dict[str, Any] = {"continuing_task": continuing}
     if ROBOTICS_SPECS[env_id].robot == "ant" and not contact_forces:
         kw["include_cfrc_ext_in_observation"] = False
     return FixedTask(gym.make(env_id, **kw), env_id)
@@ -125,7 +127,8 @@ def evaluate(model: SAC, env: FixedTask, seed: int, episodes: int, stop: Any = N
 def build_model(a: argparse.Namespace) -> SAC:
     """SB3 SAC + HER with SB3's defaults but for ``learning_starts`` (and ``buffer_size`` if given)."""
     T = ROBOTICS_SPECS[a.env].max_episode_steps
-    return SAC("MultiInputPolicy", make_task_env(a.env, a.contact_forces), replay_buffer_class=HerReplayBuffer,
+    train_env = make_task_env(a.env, a.contact_forces, continuing=getattr(a, "continuing_task", False))
+    return SAC("MultiInputPolicy", train_env, replay_buffer_class=HerReplayBuffer,
                replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
                learning_starts=T if a.learning_starts is None else a.learning_starts, buffer_size=a.buffer_size,
                seed=a.seed, device=a.device, verbose=0)
@@ -442,6 +445,11 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--threads", type=int, default=1, help="torch threads")
     t.add_argument("--device", default="cpu")
     t.add_argument("--contact-forces", action="store_true", help="Ant: keep contact forces in the observation")
+    t.add_argument("--continuing-task", action="store_true",
+                   help="train on gymnasium-robotics' default task, which runs on at the goal (reward 1 while "
+                        "there); the evaluation still ends at success. SB3's HER keeps a transition's own done "
+                        "flag for its relabelled goals, so with episodes that end at success a real success is "
+                        "terminal and a hindsight one is not")
     t.add_argument("--no-progress", action="store_true")
     r = sub.add_parser("report", help="figure, CSV and JSON of lesc vs SAC + HER run directories")
     r.add_argument("--env", required=True, choices=list(ROBOTICS_SPECS))
