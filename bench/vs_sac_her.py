@@ -380,6 +380,11 @@ def _clock_of(rows: list[dict[str, Any]]) -> dict[str, float | None]:
             "cpu_s_per_step": cpu / steps if steps and cpu is not None else None}
 
 
+def _run_name(run_dir: Path) -> str:
+    """A run directory as its parent and own name (``sac_her/PointMaze_UMaze-v3-s0``), no machine's path."""
+    return "/".join(Path(run_dir).resolve().parts[-2:])
+
+
 def sac_her_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
     """One SAC+HER run directory's curve and record."""
     cfg = json.loads((run_dir / "config.json").read_text())
@@ -388,7 +393,7 @@ def sac_her_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
     rows = read_metrics(run_dir / "metrics.jsonl")
     evals = [(int(r["env_steps"]), float(r["eval_success_rate"])) for r in rows if r.get("eval") == "report"]
     curve = EvalCurve.from_evals(env, SYSTEM, int(cfg["args"]["eval_episodes"]), evals, T=cfg["T"])
-    return curve, {"dir": str(run_dir), "seed": cfg["args"]["seed"], "machine": cfg["machine"], **_clock_of(rows)}
+    return curve, {"dir": _run_name(run_dir), "seed": cfg["args"]["seed"], "machine": cfg["machine"], **_clock_of(rows)}
 
 
 def lesc_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
@@ -398,7 +403,8 @@ def lesc_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
         raise SystemExit(f"{run_dir} is a run on {curve.env}, not {env}")
     starts, rows = read_starts(run_dir), read_metrics(run_dir / "metrics.jsonl")
     machine = starts[-1]["machine"] if starts else None
-    return curve, {"dir": str(run_dir), "seed": cfg.seed, "preset": cfg.preset, "machine": machine, **_clock_of(rows)}
+    return curve, {"dir": _run_name(run_dir), "seed": cfg.seed, "preset": cfg.preset, "machine": machine,
+                   "setting_hash": cfg.setting_hash(), **_clock_of(rows)}
 
 
 def report(a: argparse.Namespace) -> dict[str, Any]:
