@@ -3,7 +3,7 @@
     .venv/bin/python bench/vs_sac_her.py train --env PointMaze_UMaze-v3 --seed 0 --steps 200000 --run-dir DIR \\
         [--eval-every N] [--eval-episodes 50] [--checkpoint-every-s 600] [--no-progress]
     .venv/bin/python bench/vs_sac_her.py report --env PointMaze_UMaze-v3 --lesc DIR [DIR ...] \\
-        [--lesc-group LABEL DIR [DIR ...]] --sac-her DIR [DIR ...] \\
+        [--lesc-group LABEL DIR [DIR ...]] --sac-her DIR [DIR ...] [--sac-her-group LABEL DIR [DIR ...]] \\
         --out bench/results/learning/vs_sac_her_PointMaze_UMaze-v3
 
 ``train``: SB3 ``SAC("MultiInputPolicy")`` + ``HerReplayBuffer`` (``n_sampled_goal=4``, ``"future"``; all else
@@ -414,6 +414,8 @@ def report(a: argparse.Namespace) -> dict[str, Any]:
     for label, *dirs in a.lesc_group or []:
         systems[label] = [lesc_curve(Path(d), a.env) for d in dirs]
     systems[SYSTEM] = [sac_her_curve(Path(d), a.env) for d in a.sac_her]
+    for label, *dirs in a.sac_her_group or []:
+        systems[label] = [sac_her_curve(Path(d), a.env) for d in dirs]
     curves = [c for runs in systems.values() for c, _ in runs]
     labels = [name for name, runs in systems.items() for _ in runs]
     plot_curves(curves, Path(f"{out}.png"), labels=labels)
@@ -463,6 +465,8 @@ def main(argv: list[str] | None = None) -> None:
     r.add_argument("--lesc-group", nargs="+", action="append", metavar=("LABEL", "DIR"),
                    help="more lesc runs under their own label (e.g. another setting); may be repeated")
     r.add_argument("--sac-her", nargs="+", required=True)
+    r.add_argument("--sac-her-group", nargs="+", action="append", metavar=("LABEL", "DIR"),
+                   help="more SAC+HER runs under their own label (e.g. --continuing-task); may be repeated")
     r.add_argument("--out", required=True, help="path without suffix")
     a = p.parse_args(argv)
     train(a) if a.cmd == "train" else report(a)
