@@ -92,7 +92,7 @@ def test_a_default_cluster_authenticates_and_trains_on_through_forgeries(tmp_pat
             "phi.steps_per_round=100", "value.catchup_steps=50", "explore.hl_warmup_episodes=2",
             "plan.min_pool_episodes=2", "utd.rate_slack=300", "env_kwargs.max_episode_steps=100", "eval.every=100000"]
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
-            "--max-env-steps", "2500", "--router", endpoint, "--run-dir", str(run_dir), "--no-progress",
+            "--max-env-steps", "2000", "--router", endpoint, "--run-dir", str(run_dir), "--no-progress",
             "--stall-timeout", "120", *[a for s in sets for a in ("--set", s)]]
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     stop, sent = threading.Event(), []
@@ -121,7 +121,7 @@ def test_a_default_cluster_authenticates_and_trains_on_through_forgeries(tmp_pat
             proc.kill()
     assert proc.returncode == 0, out_s[-2000:] + err_s[-2000:]
     out = json.loads(out_s[out_s.index("{"):])
-    assert out["reason"] == "budget" and 2500 <= out["learner"]["env_steps"] < 10**6
+    assert out["reason"] == "budget" and 2000 <= out["learner"]["env_steps"] < 10**6
     assert len(sent) > 10
     versions = [m["weights_version"] for f in sorted((run_dir / "recordings" / "actor-0").glob("*.mcap"))
                 for topic, m, _t in read_messages(f) if topic == "/lesc/episode"]

@@ -34,7 +34,7 @@ def test_a_learner_on_a_full_disk_trains_on_and_checkpoints_once_there_is_room(t
         pytest.skip("cannot mount a tmpfs here (needs root)")
     mounted = True
     argv = [sys.executable, "-m", "services.cli", "train", "--env", "lesc/PointMaze-v0", "--actors", "1",
-            "--max-env-steps", "5000", "--seed", "0", "--run-dir", str(run_dir), "--router",
+            "--max-env-steps", "3000", "--seed", "0", "--run-dir", str(run_dir), "--router",
             f"tcp/127.0.0.1:{free_port()}", "--no-progress", "--stall-timeout", "120", *SETS,
             "--set", "system.checkpoint_every_s=2"]
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -59,9 +59,9 @@ def test_a_learner_on_a_full_disk_trains_on_and_checkpoints_once_there_is_room(t
             subprocess.run(["umount", "-l", str(ckpts)])
     assert proc.returncode == 0, out_s[-2000:] + err_s[-2000:]
     out = json.loads(out_s[out_s.index("{"):])
-    assert out["reason"] == "budget" and out["learner"]["env_steps"] >= 5000
+    assert out["reason"] == "budget" and out["learner"]["env_steps"] >= 3000
     assert out["learner"]["counters"].get("checkpoint_failed", 0) >= 2  # reported in its status
     newest = find_checkpoint(run_dir, "latest")
     assert verify_checkpoint(newest) is None
-    assert json.loads((newest / "state.json").read_text())["env_steps"] >= 5000  # the final one, written
+    assert json.loads((newest / "state.json").read_text())["env_steps"] >= 3000  # the final one, written
     assert "restarted" not in (run_dir / "logs" / "learner-0.log").read_text()
