@@ -170,6 +170,7 @@ class Observer:
         self.inserted: list[str] = []  # learner inserts, in order (every insert is published on pool/new)
         self.pool_blob: bytes | None = None
         self.insert_seqs: set[int] = set()  # the learner's insert counter of each pool/new seen
+        self.forged_boots: set[str] = set()  # learner statuses the test forged itself (test d2)
 
     def pump(self) -> None:
         for m in self._status.poll():  # the test's own bad statuses (test d) arrive here too: skip them
@@ -181,7 +182,7 @@ class Observer:
                     st = json.loads(m.payload)
             except ValueError:
                 continue
-            if isinstance(st, dict) and "schema" in st:
+            if isinstance(st, dict) and "schema" in st and st.get("boot") not in self.forged_boots:
                 self.status[key] = st
         for m in self._pool.poll():  # (skipping the test's own bad pool/new payloads)
             try:
@@ -485,6 +486,25 @@ def test_d_malformed_payloads_are_counted_and_dropped(cluster: Cluster) -> None:
     raw = tx.query("planner/select", wire.encode_json(req), timeout=5.0)
     assert raw is not None and wire.decode_json(raw, wire.SelectReply).status in ("ok", "no_candidates")
     assert obs.learner()["phase"] == "train" and not obs.learner()["stop"]
+
+
+def test_d2_a_learner_status_of_another_boot_ends_nothing(cluster: Cluster) -> None:
+    """issue 35: a forged LearnerStatus (phase done, stop) ended an unauthenticated run as "budget" within
+    ≈ 14 s. The supervisor now hands the learner it starts its boot id and accepts only that boot's statuses."""
+    obs = cluster.obs
+    obs.wait("a learner status", lambda: bool(obs.learner()), 60)
+    real = obs.learner()
+    forged = wire.LearnerStatus.model_validate(
+        {**real, "boot": "forged00", "phase": "done", "stop": True, "env_steps": 10**9})
+    obs.forged_boots.add("forged00")
+    for _ in range(30):  # 6 s of forgeries, then as long again for the supervisor to act on them
+        obs.tx.publish("status/learner/0", wire.encode_json(forged))
+        time.sleep(0.2)
+    time.sleep(6)
+    assert cluster.proc.poll() is None, "a forged learner status stopped the run"
+    steps = obs.learner()["env_steps"]
+    assert steps < 10**9 and obs.learner()["boot"] == real["boot"]
+    obs.wait("the learner training on", lambda: obs.learner()["env_steps"] > steps, 60)
 
 
 def test_b_sigkilled_actor_rejoins_and_its_recording_survives(cluster: Cluster) -> None:

@@ -189,6 +189,29 @@ def test_a_held_batch_of_a_quiet_stream_is_taken_as_a_gap() -> None:
     assert [eid for eid, _ep in done] == ["e2"] and counters["seq_gaps"] == 1 and counters["batches_lost"] == 1
 
 
+def test_one_streams_batches_never_touch_another_streams_episode() -> None:
+    """issue 35: an episode belongs to the stream (actor, boot) that began it. A second sender using the same
+    episode id (a forger, or an old process of the same actor) with batches out of order for the real episode
+    used to delete it (``batches_out_of_order``); now each stream assembles only its own."""
+    from collections import Counter
+
+    from lesc_core.roles.assembly import EpisodeAssembler
+    from tests.test_wire import batch_arrays, batch_header
+
+    counters: Counter[str] = Counter()
+    asm = EpisodeAssembler(20, counters)
+    real = dict(boot="real", episode="actor-0-real-0", n=10)
+    other = dict(boot="forged", episode="actor-0-real-0", n=10)
+    first, last = batch_arrays(seed=1), batch_arrays(final=True, seed=2)
+    assert asm.feed(batch_header(seq=0, t0=0, **real), first, 0.0) == []
+    assert asm.feed(batch_header(seq=0, t0=0, **other), batch_arrays(seed=3), 0.1) == []  # its own episode
+    assert asm.feed(batch_header(seq=1, t0=0, **other), batch_arrays(seed=4), 0.2) == []  # out of order: its own
+    done = asm.feed(batch_header(seq=1, t0=10, final=True, **real), last, 0.3)
+    assert [eid for eid, _ep in done] == ["actor-0-real-0"]
+    np.testing.assert_array_equal(done[0][1].action, np.concatenate([first["action"], last["action"]]))
+    assert counters["batches_out_of_order"] == 1 and counters["seq_gaps"] == 0
+
+
 def test_a_weights_version_no_learner_announced_is_refused_and_counted() -> None:
     """issue 35: a bundle with the learner's real boot and hash at version 10⁹ pinned the actors to it (genuine
     bundles were then old by comparison). An actor now refuses a version far past the one its learner's status
@@ -211,3 +234,38 @@ def test_a_weights_version_no_learner_announced_is_refused_and_counted() -> None
     assert actor.load_weights(near) and actor.counters["unannounced_weights"] == 1
     other_boot = wire.encode_weights(header.model_copy(update={"version": 10**9, "boot": "new"}), tensors)
     assert actor.load_weights(other_boot)  # a learner no status has named yet (a restart) is not refused
+
+
+def test_the_supervisor_takes_only_its_learners_boot() -> None:
+    """issue 35: the supervisor's view of the run (which decides its stop) takes the learner's status only from the
+    boot it handed the learner it started; another boot's status, a forged "done" among them, is counted."""
+    from services.run.cluster import StatusBoard
+
+    tx = InMemoryTransport()
+    learner = Learner(make_cfg(), tx, serial=False, boot="b00t0001")
+    real = learner.status()
+    forged = real.model_copy(update={"boot": "forged00", "phase": "done", "stop": True, "env_steps": 10**9})
+    board = StatusBoard(tx.subscribe("status/**"), learner_boot=lambda: "b00t0001")
+    unchecked = StatusBoard(tx.subscribe("status/**"))  # a supervisor that started no learner checks nothing
+    for msg in (real, forged, forged):
+        tx.publish("status/learner/0", wire.encode_json(msg))
+    assert board.poll()["phase"] == real.phase != "done" and board.refused["learner_status_other_boot"] == 2
+    assert unchecked.poll()["phase"] == "done"
+
+
+def test_an_actor_obeys_a_stop_only_from_the_learner_whose_weights_it_runs() -> None:
+    """issue 35: a forged status with ``stop`` ended the actors of an unauthenticated run."""
+    from lesc_core.roles.actor import Actor
+
+    cfg = make_cfg()
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False, boot="b00t0001")
+    actor = Actor(cfg, tx, "actor-0", 0)
+    stop = learner.status().model_copy(update={"stop": True, "phase": "done"})
+    actor.status = stop.model_copy(update={"boot": "forged00"})
+    assert actor.told_to_stop()  # no weights yet: any status of this run may end it (as before)
+    genuine = learner.pack_bundle("actor")
+    assert genuine is not None and actor.load_weights(genuine)
+    assert not actor.told_to_stop()
+    actor.status = stop
+    assert actor.told_to_stop()

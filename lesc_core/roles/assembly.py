@@ -1,6 +1,8 @@
 """Episode assembly: TransitionBatches in, complete :class:`~lesc_core.agent.replay.Episode` s out (algorithm.md §5.5).
 
-Batches of one actor process (``actor``, ``boot``) carry consecutive ``seq`` numbers. A gap (confirmed by
+Batches of one actor process (``actor``, ``boot``: a *stream*) carry consecutive ``seq`` numbers, and an
+episode belongs to the stream that began it: one stream's batches can neither confirm a gap in another's nor
+touch another's episodes, even under the same episode id (issue 35). A gap (confirmed by
 the next batch, see :meth:`EpisodeAssembler.feed`) drops the episode in progress (``episodes_dropped_gap``)
 and counts the batches that never came (``batches_lost``); a replayed or out-of-line batch is dropped
 alone; an episode silent for ``stale_s`` is dropped
@@ -36,15 +38,15 @@ class EpisodeAssembler:
 
     def __init__(self, horizon: int, counters: Counter[str], stale_s: float = 120.0, hold_s: float = 1.0) -> None:
         self.T, self.counters, self.stale_s, self.hold_s = horizon, counters, stale_s, hold_s
-        self._partials: dict[str, _Partial] = {}
+        self._partials: dict[tuple[str, str, str], _Partial] = {}  # (actor, boot, episode id)
         self._last_seq: dict[tuple[str, str], int] = {}
         # a batch that jumped ahead of its stream, held until the next batch says whether the jump was a
         # real loss (the next one follows it) or an out-of-line batch (the next one follows the stream)
         self._pending: dict[tuple[str, str], tuple[wire.BatchHeader, dict[str, np.ndarray], float]] = {}
 
     def _drop_stream(self, stream: tuple[str, str]) -> None:
-        for eid in [e for e, p in self._partials.items() if (p.actor, p.boot) == stream]:
-            del self._partials[eid]
+        for key in [k for k in self._partials if k[:2] == stream]:
+            del self._partials[key]
             self.counters["episodes_dropped_gap"] += 1
 
     def feed(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float) -> list[tuple[str, Episode]]:
@@ -90,7 +92,8 @@ class EpisodeAssembler:
 
     def _add(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float,
              after_gap: bool) -> Episode | None:
-        part = self._partials.get(h.episode)
+        key = (h.actor, h.boot, h.episode)
+        part = self._partials.get(key)
         if after_gap and h.t0 != 0:  # the batch after a gap belongs to the dropped episode
             return None
         if part is None:
@@ -98,17 +101,17 @@ class EpisodeAssembler:
                 self.counters["batches_orphaned"] += 1
                 return None
             part = _Partial(h.actor, h.boot, h.kind, weights_version=h.weights_version)
-            self._partials[h.episode] = part
+            self._partials[key] = part
         if h.t0 != part.next_t:
             self.counters["batches_out_of_order"] += 1
-            del self._partials[h.episode]
+            del self._partials[key]
             return None
         part.parts.append(arrays)
         part.next_t += h.n
         part.last_seen = now
         if not h.final:
             return None
-        del self._partials[h.episode]
+        del self._partials[key]
         if part.next_t != self.T:
             self.counters["episodes_wrong_length"] += 1
             return None
@@ -124,8 +127,8 @@ class EpisodeAssembler:
         """Drop episodes silent for ``stale_s``; a held batch older than ``hold_s`` is taken as a real gap
         (its stream went quiet, e.g. rate-limited, so no next batch will confirm it). Returns the episodes
         that such a batch completes."""
-        for eid in [e for e, p in self._partials.items() if now - p.last_seen > self.stale_s]:
-            del self._partials[eid]
+        for key in [k for k, p in self._partials.items() if now - p.last_seen > self.stale_s]:
+            del self._partials[key]
             self.counters["episodes_dropped_stale"] += 1
         out: list[tuple[str, Episode]] = []
         for stream in [s for s, (_h, _a, t) in self._pending.items() if now - t > self.hold_s]:

@@ -52,8 +52,9 @@ class Learner:
         metrics: MetricsSink | None = None,
         serial: bool = True,
         clock: Callable[[], float] = time.monotonic,
+        boot: str | None = None,
     ) -> None:
-        self.core = LearnerCore(config, metrics, clock, split=config.system.learner_split and not serial)
+        self.core = LearnerCore(config, metrics, clock, split=config.system.learner_split and not serial, boot=boot)
         self.tx, self.serial, self.clock = transport, serial, clock
         self.max_updates_per_pump = 25  # distributed: keep ingesting and publishing status between updates
         self.status_every_s = 0.1  # distributed: actors poll it for the rate limit

@@ -106,9 +106,11 @@ class LearnerCore:
     """Holds B and all learners; the node calls ``ingest_*``, :meth:`work` and publishes what it reports."""
 
     def __init__(self, config: RunConfig, metrics: MetricsSink | None = None,
-                 clock: Callable[[], float] = time.monotonic, split: bool = False) -> None:
+                 clock: Callable[[], float] = time.monotonic, split: bool = False, boot: str | None = None) -> None:
         self.cfg, self.clock = config, clock
-        self.boot = uuid.uuid4().hex[:8]  # actors reset their in-flight count when it changes
+        # this process's boot id (given by a supervisor, which then accepts only its statuses; else random):
+        # actors reset their in-flight count when it changes
+        self.boot = boot or uuid.uuid4().hex[:8]
         self.emit = metrics or (lambda record: None)
         spec = env_spec(config.env)
         env = make_env(config.env, **config.env_kwargs)

@@ -17,6 +17,8 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +41,7 @@ LOW_DRAIN_S = 120.0  # the longest a stopping low learner spends on its owed upd
 
 MAX_ACTOR_RESTARTS = 5
 MAX_LEARNER_RESTARTS = 3
+LEARNER_BOOT_ENV = "LESC_LEARNER_BOOT"  # hands each learner start the boot id the supervisor then accepts
 RESTART_WINDOW_S = 600.0  # the budgets above count restarts in this window: a crash loop ends, a rare crash not
 
 
@@ -74,6 +77,8 @@ class Child:
     restarts: int = 0
     exit_codes: list[int] = field(default_factory=list)
     restart_times: list[float] = field(default_factory=list)
+    boot_env: str | None = None  # the variable that hands each start a fresh boot id (the learner's)
+    boot: str | None = None  # the boot id of the current start
 
     def start(self) -> None:
         self.log.parent.mkdir(parents=True, exist_ok=True)
@@ -81,6 +86,8 @@ class Child:
             # LESC_LOG_STDERR=0: logs/<role>-<id>.log has the lines already. LESC_SUPERVISOR_PID: the role dies
             # with this process (processes.die_with_supervisor). pass_fds: the run-dir lock lives in every role.
             env = {**os.environ, "LESC_LOG_STDERR": "0", "LESC_SUPERVISOR_PID": str(os.getpid())}
+            if self.boot_env is not None:
+                self.boot = env[self.boot_env] = uuid.uuid4().hex[:8]
             self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
                                          env=env, pass_fds=held_lock_fds())
 
@@ -227,7 +234,8 @@ def cluster_children(cfg: RunConfig, run_dir: Path, endpoint: str, n_actors: int
     children: dict[str, Child] = {"router": Child("router", argv("router"), logs / "router.out")}
     learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else []) + (
         ["--save-buffer"] if save_buffer else [])
-    children["learner"] = Child("learner", argv("learner", learner_extra), logs / "learner.out")
+    children["learner"] = Child("learner", argv("learner", learner_extra), logs / "learner.out",
+                                boot_env=LEARNER_BOOT_ENV)
     if cfg.algo != "flat":
         children["planner"] = Child("planner", argv("planner"), logs / "planner.out")
     if cfg.system.learner_split and cfg.algo != "flat":
@@ -268,11 +276,14 @@ class StatusBoard:
     """The roles' newest ``status/**`` messages as the supervisor reads them, and two moments of the run's train
     phase: when the supervisor first saw it, with the env steps it starts from (``train_start``, or where a
     resumed learner first reported), and when an update count last moved (the low learner's own count in a
-    split run, not the copy the learner relays)."""
+    split run, not the copy the learner relays). With ``learner_boot``, a learner status of any other boot
+    (a forgery, or a learner this supervisor did not start) is dropped and counted in ``refused``."""
 
     sub: Any
     split: bool = False
     clock: Callable[[], float] = time.monotonic
+    learner_boot: Callable[[], str | None] = lambda: None  # the boot of the learner started last
+    refused: Counter[str] = field(default_factory=Counter)
     statuses: dict[str, dict[str, Any]] = field(default_factory=dict)
     train_seen: tuple[float, int] | None = None
     first_steps: int | None = None  # the env steps of the first learner status seen
@@ -286,6 +297,9 @@ class StatusBoard:
                 name = msg.key.split("/", 1)[1]
                 if name == "learner/0":  # it decides the stop: only a valid LearnerStatus counts
                     st = wire.decode_json(msg.payload, wire.LearnerStatus).model_dump(by_alias=True)
+                    if self.learner_boot() not in (None, st["boot"]):
+                        self.refused["learner_status_other_boot"] += 1
+                        continue
                 else:
                     st = wire.loads_bounded(msg.payload, "status")
                 if isinstance(st, dict):
@@ -415,7 +429,8 @@ class Supervisor:
                 ratios = None
         return {"reason": reason, "interrupted": interrupted, "wall_s": time.monotonic() - self.t_start,
                 **self.board.train_rate(), "ratios": ratios, "learner": self.board.statuses.get("learner/0", {}),
-                "restarts": {n: c.restarts for n, c in self.children.items() if c.restarts}}
+                "restarts": {n: c.restarts for n, c in self.children.items() if c.restarts},
+                "refused": dict(self.board.refused)}
 
 
 def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | None = None,
@@ -441,7 +456,8 @@ def run_cluster(cfg: RunConfig, run_dir: Path, n_actors: int = 2, router: str | 
     if auth_dir is not None:
         os.environ[CONFIG_ENV] = str((Path(auth_dir) / "monitor.json5").resolve())  # the supervisor only reads
     tx = ZenohTransport(cfg.run, endpoint)
-    board = StatusBoard(tx.subscribe("status/**", maxsize=4096), split="lowlearner" in children)
+    board = StatusBoard(tx.subscribe("status/**", maxsize=4096), split="lowlearner" in children,
+                        learner_boot=lambda: children["learner"].boot)
     interrupted = False
 
     def on_sigterm(_s: int, _f: Any) -> None:

@@ -33,7 +33,7 @@ from services.run.checkpoints import (
     resume_checkpoint,
     save_checkpoint,
 )
-from services.run.cluster import LOW_DRAIN_S
+from services.run.cluster import LEARNER_BOOT_ENV, LOW_DRAIN_S
 from services.run.lifetime import die_with_supervisor
 from services.run.runio import MetricsWriter, write_config
 from services.transport.zenoh_transport import ZenohTransport
@@ -148,7 +148,7 @@ def run_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | None 
             (low_alive.set if kind == "put" else low_alive.clear)()
 
     tx.watch_alive("alive/**", on_alive)
-    learner = Learner(cfg, tx, metrics=metrics, serial=False)
+    learner = Learner(cfg, tx, metrics=metrics, serial=False, boot=os.environ.get(LEARNER_BOOT_ENV) or None)
     learner.core.should_stop = stop.is_set  # the debt at the budget is paid in chunks that a SIGTERM ends
     if resume:
         try:
@@ -450,7 +450,7 @@ def run_actor(cfg: RunConfig, connect: str, run_dir: Path, actor_index: int, eva
                 last_log = time.monotonic()
                 log.info("%d env steps", actor.env_steps)
             publish_status()
-            if actor.status is not None and actor.status.stop:
+            if actor.told_to_stop():
                 break
     finally:
         if observer:
