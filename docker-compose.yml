@@ -46,8 +46,9 @@ services:
       - ${LESC_SECRETS:-./deploy/secrets}:/secrets:ro
     ports:
       # the host's loopback only by default; to take roles from other hosts (lesc actor --connect
-      # tcp/THIS_HOST:7447), publish it on every interface: LESC_ROUTER_BIND=0.0.0.0 docker-compose up -d
-      - "${LESC_ROUTER_BIND:-127.0.0.1}:7447:7447"
+      # tcp/THIS_HOST:7447), publish it on every interface: LESC_ROUTER_BIND=0.0.0.0 docker-compose up -d;
+      # LESC_PORT: another host port (the containers reach the router at router:7447 whatever it is)
+      - "${LESC_ROUTER_BIND:-127.0.0.1}:${LESC_PORT:-7447}:7447"
     restart: unless-stopped
 
   learner:

@@ -5,18 +5,22 @@
     python bench/compose_smoke.py                 # figures to $TMPDIR/lesc-compose-smoke.json
     python bench/compose_smoke.py --out bench/results/faults/compose_smoke.json   # the committed record
 
-Runs the shipped ``docker-compose.host.yml`` unedited (issue 35), the file for an engine started as ``dockerd
---bridge=none --iptables=false``: every service on the host's network, the router on ``tcp/127.0.0.1:PORT``, so
-no private-range address is ever used. Only its documented variables change: ``LESC_PORT`` (a free port),
-``LESC_SECRETS`` (a fresh ``lesc auth init --mount /secrets``), ``LESC_CONFIGS`` (deploy/configs/pointmaze.yaml
-with a short schedule) and, for ``--tls``, ``LESC_SCHEME``. The run directory is the project's named volume,
-read back here through its mount point with the real ``mcap`` reader, and removed with the project at the end.
+Runs a shipped compose file unedited (issue 35): ``--network host`` (the default), ``docker-compose.host.yml``,
+every service on the host's network and the router on ``tcp/127.0.0.1:PORT``, which runs on any engine and is the
+one for an engine started as ``dockerd --bridge=none --iptables=false``; ``--network bridge``,
+``docker-compose.yml``, for an engine with its bridge network (the router published on the host's loopback).
+Only its documented variables change: ``LESC_PORT`` (a free port), ``LESC_SECRETS`` (a fresh ``lesc auth init
+--mount /secrets``), ``LESC_CONFIGS`` (deploy/configs/pointmaze.yaml with a short schedule) and, for ``--tls``,
+``LESC_SCHEME``. The run directory is the project's named volume, read back here through its mount point with the
+real ``mcap`` reader, and removed with the project at the end (also on SIGTERM); the volumes left are counted.
 The JSON is rewritten after every stage, so a failure still reports what it measured.
 
-Steps, each timed: ``up -d`` (2 actors + evaluator) → learner in phase ``train`` → ``--scale actor=3``, until
+Steps, each timed: ``up -d`` (2 actors + evaluator) → learner in phase ``train`` → ``docker-compose logs
+learner`` shows its progress lines → ``--scale actor=3``, until
 the learner logs episodes from a third actor → a checkpoint → learner crash (SIGKILL of its process from
 the host: the restart policy brings it back, ``--resume latest``) → ``docker kill`` of the learner (a
-manual stop, which Docker never restarts: ``up -d learner`` brings it back) → the step budget → ``down``
+manual stop, which Docker never restarts: ``up -d learner`` brings it back) → the step budget and a final
+checkpoint there → ``down``
 → every MCAP file finished. Prints a table, writes JSON. Exit 1 on the first step that fails.
 """
 
@@ -27,6 +31,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -67,18 +72,31 @@ def engine_answers() -> bool:
         ["docker", "info"], capture_output=True, timeout=20).returncode == 0
 
 
+def engine_record() -> dict[str, Any]:
+    """The engine the smoke ran on: its version and whether it has a bridge network (dockerd --bridge=none has not)."""
+    version = subprocess.run(["docker", "version", "-f", "{{.Server.Version}}"], capture_output=True, text=True)
+    networks = subprocess.run(["docker", "network", "ls", "-f", "driver=bridge", "-q"], capture_output=True, text=True)
+    return {"version": version.stdout.strip(), "bridge_network": bool(networks.stdout.split())}
+
+
+def docker_volumes() -> list[str]:
+    return subprocess.run(["docker", "volume", "ls", "-q"], capture_output=True, text=True).stdout.split()
+
+
 def image_exists(image: str) -> bool:
     return subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode == 0
 
 
+FILES = {"host": ROOT / "docker-compose.host.yml", "bridge": ROOT / "docker-compose.yml"}
+
+
 class Cluster:
-    """One compose project of the shipped host-network file on loopback; ``run_dir`` is the learner's run
-    directory, inside the project's ``runs`` volume (known once the project is up)."""
+    """One compose project of a shipped file (``FILES``: the host-network one or the bridge one) on loopback;
+    ``run_dir`` is the learner's run directory, inside the project's ``runs`` volume (known once it is up)."""
 
-    FILE = ROOT / "docker-compose.host.yml"
-
-    def __init__(self, work: Path, port: int, image: str, steps: int, tls: bool = False) -> None:
-        self.work, self.port, self.project = work, port, f"lescsmoke{port}"
+    def __init__(self, work: Path, port: int, image: str, steps: int, tls: bool = False,
+                 network: str = "host") -> None:
+        self.work, self.port, self.project, self.file = work, port, f"lescsmoke{port}", FILES[network]
         for d in ("secrets", "configs"):
             (work / d).mkdir(parents=True, exist_ok=True)
         subprocess.run([sys.executable, "-m", "services.cli", "auth", "init", str(work / "secrets"), "--mount",
@@ -91,7 +109,7 @@ class Cluster:
         (work / "configs" / "pointmaze.yaml").write_text(yaml.safe_dump(cfg))
         self.env = {**os.environ, "LESC_IMAGE": image, "LESC_PORT": str(port), "LESC_SECRETS": str(work / "secrets"),
                     "LESC_CONFIGS": str(work / "configs"), "LESC_SCHEME": "tls" if tls else "tcp"}
-        self.cmd = [*compose_command(), "-p", self.project, "-f", str(self.FILE)]
+        self.cmd = [*compose_command(), "-p", self.project, "-f", str(self.file)]
         self._run_dir: Path | None = None
 
     @property
@@ -135,6 +153,10 @@ class Cluster:
 
     def learner_episodes(self, since: float = 0.0) -> list[dict[str, Any]]:
         return [r for r in self.metrics() if r.get("role") == "actor" and "kind" in r and r["time"] > since]
+
+    def service_logs(self, service: str) -> list[str]:
+        """What ``docker-compose logs SERVICE`` shows a user (the roles' stderr), without compose's prefix."""
+        return [ln.split("| ", 1)[-1] for ln in self.compose("logs", "--no-color", service).splitlines()]
 
     def learner_log(self) -> str:
         return "\n".join(p.read_text(errors="replace") for p in sorted((self.run_dir / "logs").glob("learner-*.log")))
@@ -201,20 +223,38 @@ def finished_mcap(run_dir: Path) -> dict[str, int]:
     return counts
 
 
+def progress_lines(lines: list[str]) -> dict[str, Any]:
+    """The learner's progress as ``docker-compose logs learner`` shows it: lines with a level naming env steps."""
+    levels = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+    steps = [ln for ln in lines if "env steps" in ln and any(f" {lv} " in f" {ln} " for lv in levels)]
+    return {"lines": len(lines), "progress_lines": len(steps), "last_progress_line": steps[-1] if steps else None}
+
+
+def final_checkpoint(run_dir: Path) -> dict[str, Any]:
+    """The checkpoint ``latest`` names after ``down``, and the env steps in its name (``ckpt-<env_steps>``)."""
+    pointer = run_dir / "checkpoints" / "latest"
+    name = pointer.read_text().strip() if pointer.exists() else ""
+    match = re.fullmatch(r"ckpt-(\d+)", name)
+    return {"name": name or None, "env_steps": int(match.group(1)) if match else None}
+
+
 def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, window: float = 40,
-          tls: bool = False, out: Path | None = None) -> dict[str, Any]:
+          tls: bool = False, out: Path | None = None, network: str = "host") -> dict[str, Any]:
     """Every stage of the smoke; ``out`` gets the figures so far after each stage (``stage`` names the last one
     begun, ``ok`` is written at the end), so a failure keeps what was measured."""
     if not engine_answers():
         raise SmokeError("no Docker engine answers (docs/deployment.md: start dockerd)")
     if not image_exists(image):
         raise SmokeError(f"no image {image}: build it with deploy/build-image.sh")
+    volumes_before = set(docker_volumes())
     work = Path(tempfile.mkdtemp(prefix="lesc-compose-"))
-    c = Cluster(work, free_port(), image, steps, tls)
+    c = Cluster(work, free_port(), image, steps, tls, network)
+    if keep:
+        console.print(f"work directory (kept): {work}; project {c.project}")
     res: dict[str, Any] = {"image": image, "image_mb": round(int(subprocess.run(
         ["docker", "image", "inspect", "-f", "{{.Size}}", image], capture_output=True, text=True).stdout) / 1e6),
         "steps": steps, "window_s": window, "wire": "mTLS" if tls else "tcp + passwords", "port": c.port,
-        "work": str(work), "file": c.FILE.name, "ok": False}
+        "file": c.file.name, "engine": engine_record(), "ok": False}
 
     def stage(name: str) -> None:
         res["stage"] = name
@@ -235,6 +275,11 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
         train = lambda since: [r for r in c.learner_episodes(since) if r.get("kind") == "train"]  # noqa: E731
         time.sleep(window)
         res["rate_2_actors"] = round(steps_per_s(train(time.time() - window)), 1)
+        stage("logs")
+        res["logs_learner"] = progress_lines(c.service_logs("learner"))
+        if not res["logs_learner"]["progress_lines"]:
+            raise SmokeError("`docker-compose logs learner` shows no progress line")
+        console.print(f"logs learner: {res['logs_learner']['last_progress_line']}")
         stage("scale")
         c.compose("up", "-d", "--no-recreate", "--scale", "actor=3")
         ids = lambda: {r["id"] for r in c.learner_episodes() if r.get("kind") != "eval"}  # noqa: E731
@@ -264,8 +309,10 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
         c.compose("down", timeout=120)
         res["down_s"] = round(time.time() - t_down, 1)
         res["mcap"] = finished_mcap(c.run_dir)
+        res["final_checkpoint"] = final_checkpoint(c.run_dir)
         res["ok"] = (res["learner_exit_code"] == 0 and res["env_steps_final"] >= steps and res["mcap"]["files"] > 0
-                     and res["mcap"]["finished"] == res["mcap"]["files"])
+                     and res["mcap"]["finished"] == res["mcap"]["files"]
+                     and (res["final_checkpoint"]["env_steps"] or 0) >= steps)
         stage("done")
     except (SmokeError, subprocess.TimeoutExpired) as exc:
         res["error"] = str(exc)
@@ -276,6 +323,9 @@ def smoke(steps: int, image: str, timeout: float, keep: bool, console: Console, 
             subprocess.run([*c.cmd, "down", "-v", "-t", "5"], capture_output=True, cwd=ROOT, env=c.env)
             subprocess.run(["docker", "image", "prune", "-f"], capture_output=True)
             shutil.rmtree(work, ignore_errors=True)
+            res["volumes_left"] = sorted(set(docker_volumes()) - volumes_before)
+            res["ok"] = res["ok"] and not res["volumes_left"]
+            stage(res["stage"])
     return res
 
 
@@ -285,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=40, help="seconds over which each env steps/s is measured")
     ap.add_argument("--image", default="lesc:latest")
     ap.add_argument("--timeout", type=float, default=600, help="seconds per stage (a loaded 2-core machine: 600)")
+    ap.add_argument("--network", choices=sorted(FILES), default="host",
+                    help="host: docker-compose.host.yml (any engine, the one for dockerd --bridge=none); "
+                         "bridge: docker-compose.yml (an engine with its default bridge network)")
     ap.add_argument("--tls", action="store_true", help="mTLS certificates (lesc auth init --tls) and tls/ endpoints")
     ap.add_argument("--keep", action="store_true", help="keep the project, its volume and the work directory")
     ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "lesc-compose-smoke.json",
@@ -292,8 +345,14 @@ def main(argv: list[str] | None = None) -> int:
                          "record is bench/results/faults/compose_smoke.json, written only when named)")
     args = ap.parse_args(argv)
     console = Console()
+
+    def on_sigterm(_s: int, _f: Any) -> None:  # a stopped smoke still removes its project and volume
+        raise SmokeError("stopped by SIGTERM")
+
+    signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window, args.tls, args.out)
+        res = smoke(args.steps, args.image, args.timeout, args.keep, console, args.window, args.tls, args.out,
+                    args.network)
     except (SmokeError, subprocess.TimeoutExpired) as exc:
         console.print(f"[red]compose smoke failed:[/red] {exc} (figures so far: {args.out})")
         return 1

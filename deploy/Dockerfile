@@ -55,10 +55,13 @@ WORKDIR /app
 COPY project/ /app/
 RUN pip install --no-deps --no-build-isolation --no-compile . \
     && rm -rf build *.egg-info \
-    && python -c "import torch, zenoh, mujoco, lesc_core, services.cli; print('torch', torch.__version__)"
+    && python -c "import torch, zenoh, mujoco, lesc_core, services.cli; print('torch', torch.__version__)" \
+    && python -c "from services.recording.foxglove_scene import topic_schemas; topic_schemas()"
 
 USER lesc
-VOLUME ["/runs"]
+# /runs (owned by lesc) is where a volume goes: compose mounts the named volume `runs` there, `docker run` takes
+# `-v NAME:/runs`. No VOLUME line: it gave every container without that mount (the router) an anonymous volume
+# that `docker-compose down -v` left behind.
 
 # The router listens here (clients connect out to it; they need no open port).
 EXPOSE 7447

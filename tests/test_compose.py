@@ -211,6 +211,9 @@ def test_router_listens_where_clients_connect(tmp_path: Path) -> None:
     assert bridge["router"]["ports"] == ["127.0.0.1:7447:7447"]
     exposed = load_compose(COMPOSE, {"LESC_ROUTER_BIND": "0.0.0.0"})["services"]["router"]
     assert exposed["ports"] == ["0.0.0.0:7447:7447"]
+    moved = load_compose(COMPOSE, {"LESC_PORT": "7500"})["services"]  # another host port; inside, still 7447
+    assert moved["router"]["ports"] == ["127.0.0.1:7500:7447"]
+    assert _value(container_argv(moved["learner"], tmp_path), "--connect") == ROUTER
     assert all("network_mode" not in svc for svc in bridge.values())
     for env, endpoint in (({}, "tcp/127.0.0.1:7447"), ({"LESC_PORT": "7500"}, "tcp/127.0.0.1:7500")):
         host = load_compose(HOST_COMPOSE, env)["services"]
@@ -398,3 +401,20 @@ def test_every_role_authenticates_as_its_own_user(services: dict[str, dict[str, 
         assert svc["environment"]["LESC_ZENOH_CONFIG"] == f"/secrets/{user}.json5", name
         assert "./deploy/secrets:/secrets:ro" in svc["volumes"], name
         assert user == "router" or user in ROLES
+
+
+def test_every_data_file_the_code_loads_is_in_the_package() -> None:
+    """The image installs the project with ``pip install .``: a data file outside ``package-data`` is missing there
+    (the Foxglove schemas were, under a package name that is no directory, and every actor container crashed)."""
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    for package, patterns in data.items():
+        where = ROOT.joinpath(*package.split("."))
+        assert (where / "__init__.py").exists(), f"package-data names {package!r}, which is no package"
+        for pattern in patterns:
+            assert list(where.glob(pattern)), f"{package}: {pattern!r} matches nothing"
+    from services.recording.foxglove_scene import SCHEMA_DIR, TOPIC_SCHEMAS
+
+    recording = ROOT / "services" / "recording"
+    packaged = {f.resolve() for pattern in data["services.recording"] for f in recording.glob(pattern)}
+    for name in TOPIC_SCHEMAS.values():
+        assert (SCHEMA_DIR / f"{name}.json").resolve() in packaged, name
