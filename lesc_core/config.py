@@ -76,9 +76,13 @@ def robotics_task_defaults(env: str) -> dict[str, Any] | None:
         return None
     from lesc_core.task_scale import derive_task_scale
 
-    base = {"task": TaskConfig().model_dump(), "value": ValueConfig().model_dump(),
+    return derive_task_scale(env, TASK_DEFAULTS, task_scale_base(), RunConfig.model_fields["gamma"].default)
+
+
+def task_scale_base() -> dict[str, dict[str, Any]]:
+    """The config fields' own defaults of the sections a task's scale sets (task, value, high, plan)."""
+    return {"task": TaskConfig().model_dump(), "value": ValueConfig().model_dump(),
             "high": HighConfig().model_dump(), "plan": PlanConfig().model_dump()}
-    return derive_task_scale(env, TASK_DEFAULTS, base, RunConfig.model_fields["gamma"].default)
 
 
 class _Section(BaseModel):

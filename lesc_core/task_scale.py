@@ -18,7 +18,7 @@ physical units; lengths are metres, time is env steps.
   so FPS landmarks sit as many per corridor cell, rounded, and at most :data:`MAX_N_COV`.
 - **τ follows the time to cross a cell.** −V counts the low level's steps (Eq. 3: V(k) = −(1 − γ^k)/(1 − γ)), and
   landmarks are as many per cell as on the reference, so an edge spans the same share of a cell: the reference's
-  k(τ) (``steps_for_tau``) times the ratio of steps per cell, s / u, with u the robot model's pace
+  k(τ) (``planning.reach.steps_for_tau_real``) times the ratio of steps per cell, s / u, with u the robot model's pace
   (:data:`PACE_M_PER_STEP`). τ = (1 − γ^k)/(1 − γ), below the clamp 1/(1 − γ).
 - **The pool holds as many transitions**: ``plan.pool_episodes`` × T_ref / T.
 - **Places for the experienced edges** (``plan.reach_cell``, R22): R22's 1 m, at most half a cell, so a place
@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from lesc_core.envs import ENV_SPECS, ROBOTICS_SPECS, MazeEnvSpec, RoboticsMazeSpec, parse_layout
+from lesc_core.planning.reach import steps_for_tau_real
 
 PACE_M_PER_STEP: dict[tuple[str, str], float] = {
     ("lesc", "point"): 0.3453,
@@ -104,13 +105,6 @@ def tau_for_steps(k: float, gamma: float) -> float:
     return (1.0 - gamma**k) / (1.0 - gamma)
 
 
-def steps_for_tau(tau: float, gamma: float) -> float:
-    """The inverse of :func:`tau_for_steps` (real-valued, unlike ``planning.reach.steps_for_tau``)."""
-    if not 0.0 < tau * (1.0 - gamma) < 1.0:
-        raise ValueError(f"tau={tau} must lie in (0, 1/(1 - gamma)) = (0, {1.0 / (1.0 - gamma):g})")
-    return math.log(1.0 - tau * (1.0 - gamma)) / math.log(gamma)
-
-
 def reference_scale(env_id: str, defaults: dict[str, Any], base: dict[str, Any]) -> TaskScale:
     """A reference maze's setting: its task defaults over the config fields' defaults ``base``."""
     def pick(section: str, key: str) -> Any:
@@ -124,7 +118,10 @@ def reference_scale(env_id: str, defaults: dict[str, Any], base: dict[str, Any])
 
 def map_scale(ref: TaskScale, ref_spec: MazeEnvSpec, spec: MazeEnvSpec, gamma: float) -> TaskScale:
     """The module docstring's rules: the reference's setting carried to ``spec``."""
-    k = steps_for_tau(ref.tau, gamma) * steps_per_cell(spec) / steps_per_cell(ref_spec)
+    k_ref = steps_for_tau_real(ref.tau, gamma)
+    if math.isinf(k_ref):
+        raise ValueError(f"the reference's tau={ref.tau} is at or past the clamp 1/(1 - gamma) = {1 / (1 - gamma):g}")
+    k = k_ref * steps_per_cell(spec) / steps_per_cell(ref_spec)
     tau = tau_for_steps(k, gamma)
     return TaskScale(
         c=ref.c, n_cov=min(MAX_N_COV, max(1, round(ref.n_cov * free_cells(spec) / free_cells(ref_spec)))), r_g=ref.r_g,

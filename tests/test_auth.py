@@ -186,3 +186,24 @@ def test_one_user_per_actor_feeds_only_its_own_streams(tmp_path: Path) -> None:
         assert got == {"transitions/actor-0"}, got
         actor0.close(timeout=3.0)
         learner.close(timeout=3.0)
+
+
+def test_each_role_of_a_cluster_logs_in_as_its_own_user(tmp_path: Path) -> None:
+    """``lesc train``'s roles: actor k as ``actor-k`` where the run's credentials have that user (else the shared
+    ``actor``), the evaluator as ``evaluator``, every other role as itself."""
+    from lesc_core.config import resolve_config
+    from services.run.cluster import cluster_children
+
+    cfg = resolve_config({}, [], env="lesc/PointMaze-v0", seed=0)
+    auth = tmp_path / "auth"
+    write_auth_configs(auth, actors=1)  # actor-0 only
+
+    def user(argv: list[str]) -> str:
+        return Path(argv[argv.index("--zenoh-config") + 1]).stem
+
+    children = cluster_children(cfg, tmp_path / "run", "tcp/127.0.0.1:7447", n_actors=2, auth_dir=auth)
+    users = {name: user(child.argv) for name, child in children.items()}
+    assert users == {"router": "router", "learner": "learner", "planner": "planner", "actor-0": "actor-0",
+                     "actor-1": "actor", "evaluator": "evaluator"}
+    plain = cluster_children(cfg, tmp_path / "run", "tcp/127.0.0.1:7447", n_actors=1)
+    assert all("--zenoh-config" not in child.argv for child in plain.values())

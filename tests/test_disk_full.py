@@ -65,3 +65,32 @@ def test_a_learner_on_a_full_disk_trains_on_and_checkpoints_once_there_is_room(t
     assert verify_checkpoint(newest) is None
     assert json.loads((newest / "state.json").read_text())["env_steps"] >= 3000  # the final one, written
     assert "restarted" not in (run_dir / "logs" / "learner-0.log").read_text()
+
+
+def test_a_serial_run_trains_on_when_a_checkpoint_write_fails(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The serial runner's periodic checkpoints take the same schedule as the learner's: a write the disk refuses
+    (here the first three, ENOSPC) is an alarm in the metrics, training goes on, and the next write that succeeds
+    is a normal checkpoint; the run reaches its budget with its final one."""
+    import errno
+
+    from services.run import serial
+    from services.run.runio import read_metrics
+    from tests.test_trainer import make_cfg, train
+
+    real, calls = serial.save_checkpoint, {"n": 0}
+
+    def full_disk_at_first(*args: object, **kw: object) -> Path:
+        calls["n"] += 1
+        if calls["n"] <= 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(serial, "save_checkpoint", full_disk_at_first)
+    run_dir = tmp_path / "run"
+    train(run_dir, make_cfg(steps=600), checkpoint_every_s=0)  # one due after every episode, retries at once
+    alarms = [r for r in read_metrics(run_dir / "metrics.jsonl")
+              if r.get("event") == "alarm" and r["counter"] == "checkpoint_failed"]
+    assert len(alarms) == 3 and "No space left" in alarms[0]["message"]
+    assert calls["n"] > 4  # the writes after the failures, and the final one
+    final = find_checkpoint(run_dir, "latest")
+    assert verify_checkpoint(final) is None and int(final.name.split("-")[1]) >= 600

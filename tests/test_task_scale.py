@@ -9,29 +9,25 @@ import pytest
 from lesc_core.config import (
     ROBOTICS_IDS,
     TASK_DEFAULTS,
-    HighConfig,
-    PlanConfig,
-    TaskConfig,
-    ValueConfig,
     resolve_config,
     robotics_task_defaults,
+    task_scale_base,
 )
 from lesc_core.envs import ENV_SPECS, ROBOTICS_SPECS
 from lesc_core.envs.robotics import robotics_installed
+from lesc_core.planning.reach import steps_for_tau_real
 from lesc_core.task_scale import (
     MAX_N_COV,
     PACE_M_PER_STEP,
     free_cells,
     map_scale,
     reference_scale,
-    steps_for_tau,
     tau_for_steps,
 )
 from services.run.runio import load_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
-BASE = {"task": TaskConfig().model_dump(), "value": ValueConfig().model_dump(), "high": HighConfig().model_dump(),
-        "plan": PlanConfig().model_dump()}
+BASE = task_scale_base()
 
 
 def scale_of(cfg) -> dict:  # noqa: ANN001 - a RunConfig
@@ -70,7 +66,7 @@ def test_a_maze_that_is_not_ours_follows_its_cells_and_its_robots_pace() -> None
     got = robotics_task_defaults("PointMaze_UMaze-v3")
     assert got is not None
     # τ: the reference's 47.6 steps times the ratio of steps per cell, (1 m / 0.0144 m) / (4 m / 0.345 m) = 5.99
-    k = steps_for_tau(38.0, gamma) * (1.0 / PACE_M_PER_STEP[("gymnasium-robotics", "point")]) / (
+    k = steps_for_tau_real(38.0, gamma) * (1.0 / PACE_M_PER_STEP[("gymnasium-robotics", "point")]) / (
         4.0 / PACE_M_PER_STEP[("lesc", "point")])
     assert 280 < k < 290 and got["plan"]["tau"] == pytest.approx(tau_for_steps(k, gamma), abs=0.05)
     assert got["plan"]["tau"] < 1.0 / (1.0 - gamma)

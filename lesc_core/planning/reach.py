@@ -27,23 +27,28 @@ import threading
 
 import numpy as np
 
-__all__ = ["ReachIndex", "cell_codes", "episode_pairs", "steps_for_tau"]
+__all__ = ["ReachIndex", "cell_codes", "episode_pairs", "steps_for_tau", "steps_for_tau_real"]
 
 _AXIS_BITS = 15  # each cell coordinate in [0, 2^15): ±16,384 cells about the origin
 _OFFSET = 1 << (_AXIS_BITS - 1)
 _CELL_BITS = 2 * _AXIS_BITS  # a cell code; a pair code is (a << 30) | b, below 2^60
 
 
+def steps_for_tau_real(tau: float, gamma: float) -> float:
+    """The real-valued k with (1 − γ^k)/(1 − γ) = τ: log(1 − τ(1 − γ)) / log γ; ``inf`` at or past the clamp
+    1/(1 − γ), where a cut −V ≤ τ allows any length."""
+    if not 0.0 < gamma < 1.0 or tau <= 0:
+        raise ValueError(f"need 0 < gamma < 1 and tau > 0, got gamma={gamma}, tau={tau}")
+    inside = 1.0 - tau * (1.0 - gamma)
+    return math.inf if inside <= 0.0 else math.log(inside) / math.log(gamma)
+
+
 def steps_for_tau(tau: float, gamma: float) -> int:
     """k(τ): the largest step count k with (1 − γ^k)/(1 − γ) ≤ τ, i.e. the steps a cut −V ≤ τ lets an edge span.
 
     ``tau`` at or past the clamp 1/(1 − γ) allows any length; returned as a large number (10⁹)."""
-    if not 0.0 < gamma < 1.0 or tau <= 0:
-        raise ValueError(f"need 0 < gamma < 1 and tau > 0, got gamma={gamma}, tau={tau}")
-    inside = 1.0 - tau * (1.0 - gamma)
-    if inside <= 0.0:
-        return 10**9
-    return max(1, int(math.floor(math.log(inside) / math.log(gamma) + 1e-9)))
+    k = steps_for_tau_real(tau, gamma)
+    return 10**9 if math.isinf(k) else max(1, int(math.floor(k + 1e-9)))
 
 
 def cell_codes(xy: np.ndarray, cell: float) -> np.ndarray:

@@ -49,6 +49,11 @@ class EpisodeAssembler:
             del self._partials[key]
             self.counters["episodes_dropped_gap"] += 1
 
+    def is_replay(self, h: wire.BatchHeader) -> bool:
+        """Whether :meth:`feed` would drop this batch as a replay: its ``seq`` is at or behind its stream's last."""
+        last = self._last_seq.get((h.actor, h.boot))
+        return last is not None and h.seq <= last
+
     def feed(self, h: wire.BatchHeader, arrays: dict[str, np.ndarray], now: float) -> list[tuple[str, Episode]]:
         """Add one decoded batch; returns the (episode id, episode) pairs it completes (usually none or one).
 
@@ -66,7 +71,7 @@ class EpisodeAssembler:
             self._last_seq[stream] = h.seq
             ep = self._add(h, arrays, now, after_gap=False)
             return [(h.episode, ep)] if ep is not None else []
-        if h.seq <= last:
+        if self.is_replay(h):
             self.counters["batches_replayed"] += 1
             if held is not None:
                 self._pending[stream] = held

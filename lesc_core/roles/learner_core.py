@@ -199,12 +199,12 @@ class LearnerCore:
         """One decoded TransitionBatch: assembled into episodes (complete ones are stored), then counted as
         received unless it was a replay, so a flood of copies cannot make an actor think its steps arrived.
         The assembler raises on a batch that does not fit its episode; the node counts that as malformed."""
-        replays = self.counters["batches_replayed"]
+        replay = self.assembler.is_replay(h)
         try:
             for episode_id, episode in self.assembler.feed(h, arrays, self.clock()):
                 self._insert(episode_id, episode)
         finally:  # a batch the assembler refuses still arrived: the actor's steps in flight must drain
-            if self.counters["batches_replayed"] == replays:  # a copy of a batch counted once counts nothing
+            if not replay:  # a copy of a batch counted once counts nothing
                 self.env_steps_received += h.n
                 self.received_by_actor[h.actor] += h.n
 

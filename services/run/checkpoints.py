@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -150,8 +151,6 @@ class CheckpointSchedule:
     returns to the plain period. ``failures`` (in a row) and ``last_error`` are what the role reports."""
 
     def __init__(self, every_s: float, first_retry_s: float = 5.0, clock: Callable[[], float] | None = None) -> None:
-        import time
-
         self.every_s, self.first_retry_s = float(every_s), float(first_retry_s)
         self.clock = clock or time.monotonic
         self.next_at = self.clock() + self.every_s

@@ -145,14 +145,14 @@ def write_cluster_file(run_dir: Path, cluster: dict[str, Any]) -> None:
 
 
 def role_argv(role: str, endpoint: str, run_dir: Path, extra: list[str] | None = None,
-              auth_dir: Path | None = None) -> list[str]:
+              auth_dir: Path | None = None, user: str | None = None) -> list[str]:
     """The command line of one role (the same one docker-compose runs); with ``auth_dir`` (from
-    ``lesc auth init``) each role authenticates as its own user."""
+    ``lesc auth init``) the role authenticates as ``user`` (default: the role's own user, ``evaluator`` for an
+    actor with ``--eval``)."""
     argv = [sys.executable, "-m", "services.cli", role]
-    user = {"low-learner": "lowlearner", "actor": "evaluator" if "--eval" in (extra or []) else "actor"}.get(role, role)
-    if user == "actor" and auth_dir and "--actor-id" in (extra or []):  # its own user where the run has one
-        own = f"actor-{(extra or [])[(extra or []).index('--actor-id') + 1]}"
-        user = own if (Path(auth_dir) / f"{own}.json5").exists() else user
+    if user is None:
+        user = "evaluator" if role == "actor" and "--eval" in (extra or []) else {"low-learner": "lowlearner"}.get(
+            role, role)
     auth = ["--zenoh-config", str(Path(auth_dir) / f"{user}.json5")] if auth_dir else []
     if role == "router":
         return argv + ["--listen", endpoint, *auth]
@@ -228,8 +228,12 @@ def cluster_children(cfg: RunConfig, run_dir: Path, endpoint: str, n_actors: int
     """The roles of one cluster, router first: each with its command line and log file, none started yet."""
     logs = run_dir / "logs"
 
-    def argv(role: str, extra: list[str] | None = None) -> list[str]:
-        return role_argv(role, endpoint, run_dir, extra, auth_dir)
+    def argv(role: str, extra: list[str] | None = None, user: str | None = None) -> list[str]:
+        return role_argv(role, endpoint, run_dir, extra, auth_dir, user)
+
+    def actor_user(k: int) -> str | None:  # an actor's own user where the run's credentials have one
+        own = f"actor-{k}"
+        return own if auth_dir is not None and (Path(auth_dir) / f"{own}.json5").exists() else None
 
     children: dict[str, Child] = {"router": Child("router", argv("router"), logs / "router.out")}
     learner_extra = (["--resume", resume] if resume else []) + (["--force"] if force else []) + (
@@ -242,7 +246,8 @@ def cluster_children(cfg: RunConfig, run_dir: Path, endpoint: str, n_actors: int
         low_extra = ["--resume", resume] if resume else []
         children["lowlearner"] = Child("lowlearner", argv("low-learner", low_extra), logs / "lowlearner.out")
     for k in range(n_actors):
-        children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)]), logs / f"actor-{k}.out")
+        children[f"actor-{k}"] = Child(f"actor-{k}", argv("actor", ["--actor-id", str(k)], actor_user(k)),
+                                       logs / f"actor-{k}.out")
     children["evaluator"] = Child("evaluator", argv("actor", ["--actor-id", "0", "--eval"]), logs / "evaluator.out")
     return children
 

@@ -23,7 +23,13 @@ from lesc_core.roles.actor import Actor
 from lesc_core.roles.learner import Learner
 from lesc_core.roles.planner import Planner
 from lesc_core.wire.transport import InMemoryTransport
-from services.run.checkpoints import guard_fresh_start, load_checkpoint, resume_checkpoint, save_checkpoint
+from services.run.checkpoints import (
+    CheckpointSchedule,
+    guard_fresh_start,
+    load_checkpoint,
+    resume_checkpoint,
+    save_checkpoint,
+)
 from services.run.provenance import record_start
 from services.run.runio import MetricsWriter, write_config
 
@@ -123,9 +129,10 @@ class SerialRun:
 
     def train(self, stop: StopRequest, progress: bool, every_s: float) -> None:
         """Episodes and pumps until the budget, with the evaluations and a checkpoint every ``every_s`` seconds
-        (never when negative). Raises :class:`Terminated` at an episode boundary once ``stop`` was requested."""
+        (never when negative; a write the disk refuses is reported and retried, :class:`CheckpointSchedule`, and
+        training goes on). Raises :class:`Terminated` at an episode boundary once ``stop`` was requested."""
         learner = self.learner
-        last_ckpt = time.monotonic()
+        schedule = CheckpointSchedule(every_s) if every_s >= 0 else None
         self.t_start, steps_start = time.monotonic(), learner.env_steps
         bar = Progress(
             TextColumn("[bold]{task.fields[phase]}"), BarColumn(),
@@ -147,13 +154,17 @@ class SerialRun:
                     continue
                 if learner.env_steps >= self.next_eval or learner.done:
                     self.evaluate()
-                if every_s >= 0 and time.monotonic() - last_ckpt >= every_s:
-                    self.checkpoint()
-                    last_ckpt = time.monotonic()
+                if schedule is not None and schedule.due():
+                    schedule.attempt(self.checkpoint, self.checkpoint_failed)
                 dt = max(time.monotonic() - self.t_start, 1e-9)
                 bar.update(task, completed=learner.env_steps, phase=learner.phase,
                            sps=(learner.env_steps - steps_start) / dt, ups=sum(learner.updates.values()) / dt,
                            eval="-" if np.isnan(self.last_eval) else f"{self.last_eval:.2f}")
+
+    def checkpoint_failed(self, message: str) -> None:
+        self.console.print(f"[red]{message}[/red]")
+        self.metrics({"event": "alarm", "counter": "checkpoint_failed", "env_steps": self.learner.env_steps,
+                      "message": message})
 
     def finish(self, handlers: dict[int, Any]) -> None:
         """The final checkpoint with SIGTERM and SIGINT ignored (a second signal must not cut it), then
