@@ -48,7 +48,9 @@ PACE_M_PER_STEP: dict[tuple[str, str], float] = {
 phi_scale_PointMaze-v0.json), our Ant 0.055 m (Ant Maze U s0 at 153.5k, phi_scale_AntMaze-v0.json),
 gymnasium-robotics' Point 0.0144 m (PointMaze_UMaze-v3 s0 at 200k, phi_scale_PointMaze_UMaze-v3.json).
 gymnasium-robotics' Ant is not measured yet: our Ant's pace in metres per second, 0.277 m/s, at its env step of
-0.05 s (5 × 0.01 s; ours 10 × 0.02 s), 0.0138 m."""
+0.05 s (5 × 0.01 s; ours 10 × 0.02 s), 0.0138 m. Checked against the physics (``lesc_lab/robot_pace.py``,
+bench/results/probes/robot_pace.json): our Point's top speed is 1 m a step and gymnasium-robotics' Point's 0.052 m,
+19× apart, against the 24× here, so the Point's τ rule does not rest on how far the measured run got."""
 
 MAX_N_COV = 100
 """The most landmarks a derived setting plans with: the most any of ours uses (Ant U, R9). A decision evaluates V on
