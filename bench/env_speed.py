@@ -36,6 +36,7 @@ from rich.table import Table
 
 from lesc_core.envs import ENV_SPECS, MazeEnv
 from services.run.provenance import cpu_model
+from services.run.runio import home_relative
 
 RESULTS = Path(__file__).resolve().parent / "results" / "speed" / "env_speed.json"
 
@@ -186,7 +187,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "benchmark": "env_speed",
-        "command": "python bench/env_speed.py " + " ".join(sys.argv[1:]),
+        "command": home_relative("python bench/env_speed.py " + " ".join(sys.argv[1:])),
         "steps": args.steps,
         "repeats": args.repeats,
         "machine": machine,

@@ -22,6 +22,7 @@ from lesc_lab.plan_probe import decide_under, parse_variant
 from services.run.checkpoints import find_checkpoint
 from services.run.provenance import machine_info
 from services.run.restore import load_planner
+from services.run.runio import home_relative
 
 SETTINGS = ("value:plan.edges=value", "experienced:plan.edges=experienced")
 
@@ -50,7 +51,8 @@ def main() -> None:
         rng_state = planner.rng.bit_generator.state  # both settings on the same draws
         for name, vcfg in settings:
             times[name].append(decide_under(planner, vcfg, rng_state, obs, goal).timings_ms)
-    out = {"command": "python bench/plan_speed.py " + " ".join(sys.argv[1:]), "checkpoint": str(ckpt),
+    out = {"command": home_relative("python bench/plan_speed.py " + " ".join(sys.argv[1:])),
+           "checkpoint": home_relative(ckpt),
            "env_steps": learner.env_steps, "decisions": len(starts), "n_cov": cfg.task.n_cov,
            "median_ms": {name: {k: float(np.median([t[k] for t in ts])) for k in ts[0]} for name, ts in times.items()},
            "machine": machine_info()}

@@ -20,7 +20,7 @@ import numpy as np
 
 from services.analysis.diagnostics import FIELDS
 from services.run.provenance import machine_info
-from services.run.runio import read_metrics
+from services.run.runio import home_relative, read_metrics
 
 
 def summarise_window(run_dir: Path, lo: int, hi: int) -> dict[str, object]:
@@ -58,7 +58,8 @@ def main() -> None:
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     print("\n".join(lines))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"command": " ".join(["python", "lesc_lab/branch_ab.py", *sys.argv[1:]]),
+    command = home_relative(" ".join(["python", "lesc_lab/branch_ab.py", *sys.argv[1:]]))
+    args.out.write_text(json.dumps({"command": command,
                                     "window": [lo, hi], "runs": res, "machine": machine_info()}, indent=2))
     print(f"wrote {args.out}")
 

@@ -28,6 +28,7 @@ import torch
 from services.run import restore
 from services.run.checkpoints import load_checkpoint
 from services.run.restore import PREFIX, learner_from_checkpoint  # noqa: F401 - the probes' entry point
+from services.run.runio import home_relative
 
 SWAP_PREFIXES = {"phi": PREFIX["phi_committed"], "high": PREFIX["high_actor"], "low": PREFIX["low_actor"]}
 """What each ``--swap`` part takes from the other checkpoint: the tensors the actor bundle packs."""
@@ -54,7 +55,7 @@ def evaluate_checkpoint(ckpt: Path, episodes: int, phi_from: Path | None = None,
             swapped.update(taken)
     cfg, learner, result, decisions = restore.evaluate_checkpoint(ckpt, episodes, trace, sample, swapped)
     return {
-        "checkpoint": str(ckpt), "phi_from": None if phi_from is None else str(phi_from),
+        "checkpoint": home_relative(ckpt), "phi_from": None if phi_from is None else home_relative(phi_from),
         "swapped": [] if phi_from is None else list(swap), "sampled": list(sample),
         "phi_version": other_state["versions"].get("phi") if phi_from is not None and "phi" in swap
         else learner.core.versions.get("phi"),

@@ -27,7 +27,7 @@ from lesc_core.agent.replay import KINDS, Episode, EpisodeReplay
 from lesc_core.config import RunConfig
 from lesc_lab.phi_scale import fold_measures, stored_states
 from services.run.restore import phi_from_checkpoint
-from services.run.runio import find_checkpoint, load_config_file
+from services.run.runio import find_checkpoint, home_relative, load_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +74,7 @@ def main() -> None:
     xy_floor = cfg.phi.xy_floor if args.xy_floor is None else args.xy_floor
 
     own = phi_from_checkpoint(load_file(str(ckpt / "model.safetensors")), buf["obs"].shape[-1], cfg)
-    out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
+    out: dict[str, object] = {"run_dir": home_relative(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
                               "round0_steps": steps, "spread": spread, "xy_floor": xy_floor,
                               "checkpoint_phi": measure(own), "round0": {}}
     print(f"{ckpt.name} φ: {out['checkpoint_phi']}")

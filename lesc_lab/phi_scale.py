@@ -35,7 +35,7 @@ from safetensors.torch import load_file
 from lesc_core.config import RunConfig
 from lesc_core.envs import geometry_of
 from services.run.restore import phi_from_checkpoint
-from services.run.runio import find_checkpoint, load_config_file
+from services.run.runio import find_checkpoint, home_relative, load_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -122,7 +122,7 @@ def main() -> None:
     net = phi_from_checkpoint(tensors, obs.shape[-1], cfg)
     rng = np.random.default_rng(0)
     c = cfg.task.c
-    out: dict[str, object] = {"run_dir": str(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
+    out: dict[str, object] = {"run_dir": home_relative(args.run_dir), "checkpoint": ckpt.name, "env": cfg.env,
                               "delta": cfg.value.delta, "tau": cfg.plan.tau, "r_g": cfg.task.r_g,
                               "box": cfg.high.action_scale, "c": c, "per_k": {}}
     with torch.no_grad():

@@ -37,6 +37,7 @@ from lesc_core.roles.learner import Learner
 from lesc_core.roles.planner import Planner
 from services.run.checkpoints import find_checkpoint
 from services.run.restore import load_planner
+from services.run.runio import home_relative
 
 
 class Geodesic(GeodesicField):
@@ -373,8 +374,8 @@ def main() -> None:
     goal = learner.replay.episode(int(learner.replay.all_slots()[-1])).goal
     geo = Geodesic(cfg.env, goal)
     segments = segment_progress(learner, geo, args.episodes)
-    summary = {"command": "python lesc_lab/plan_probe.py " + " ".join(sys.argv[1:]),
-               "checkpoint": str(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
+    summary = {"command": home_relative("python lesc_lab/plan_probe.py " + " ".join(sys.argv[1:])),
+               "checkpoint": home_relative(ckpt), "env": cfg.env, "env_steps": learner.env_steps,
                "tau": cfg.plan.tau, "n_cov": cfg.task.n_cov, "delta": cfg.value.delta, **summarise(rows),
                "paired_by_alpha": paired_by_alpha(rows),
                "segments_by_source": segments, "reach_by_source": subgoal_reach(learner, args.episodes),

@@ -50,7 +50,7 @@ from lesc_core.planning.measures import discounted_novelty
 from services.run.checkpoints import find_checkpoint
 from services.run.provenance import machine_info
 from services.run.restore import learner_from_checkpoint
-from services.run.runio import read_run_config
+from services.run.runio import home_relative, read_run_config
 
 BANDS_M = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 100.0))
 PROGRESS_BANDS_M = ((-100.0, 0.0), (0.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, 10.0), (10.0, 100.0))
@@ -170,9 +170,11 @@ def main() -> None:
         out[name] = score(rnd.errors(x_pool).astype(np.float64), t0)
         console.print(f"[bold]{name}[/bold] {json.dumps(out[name])}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"checkpoint": str(ckpt), "env": cfg.env, "steps": args.steps, "seed": args.seed,
+    command = home_relative(" ".join(["python", "lesc_lab/rnd_input.py", *sys.argv[1:]]))
+    args.out.write_text(json.dumps({"checkpoint": home_relative(ckpt), "env": cfg.env, "steps": args.steps,
+                                    "seed": args.seed,
                                     "pool_episodes": int(len(slots)), "r_g": cfg.task.r_g,
-                                    "command": " ".join(["python", "lesc_lab/rnd_input.py", *sys.argv[1:]]),
+                                    "command": command,
                                     "frontier_progress_m": float(np.quantile(along, 0.999)),
                                     "density_cell_m": DENSITY_CELL_M,
                                     "machine": machine_info(), "inputs": out}, indent=2))

@@ -37,6 +37,7 @@ from lesc_core.roles.actor import Actor
 from lesc_core.roles.learner import Learner
 from lesc_core.wire.transport import InMemoryTransport
 from services.run.restore import learner_from_checkpoint
+from services.run.runio import home_relative
 
 
 class PhiAtPoint:
@@ -209,8 +210,8 @@ def main() -> None:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({
-            "command": " ".join(["python", "lesc_lab/route_walk.py", *sys.argv[1:]]),
-            "checkpoint": str(args.checkpoint), "env_steps": learner.env_steps, "action_scale": scale,
+            "command": home_relative(" ".join(["python", "lesc_lab/route_walk.py", *sys.argv[1:]])),
+            "checkpoint": home_relative(args.checkpoint), "env_steps": learner.env_steps, "action_scale": scale,
             "c": cfg.task.c, "clearance_m": args.clearance, "frontier_left_m": frontier,
             "finetune_low": args.finetune_low, "relabel": args.relabel, "pretrain_share": args.pretrain_share,
             "results": results}, indent=1) + "\n")

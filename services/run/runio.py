@@ -139,6 +139,12 @@ def read_run_config(run_dir: Path) -> RunConfig:
     return RunConfig.model_validate(data)
 
 
+def home_relative(text: str | Path) -> str:
+    """``text`` with this user's home directory written ``~``: how a result file names a run directory, so that it
+    holds no machine's path and the command in it reruns anywhere."""
+    return str(text).replace(str(Path.home()), "~")
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(text)
