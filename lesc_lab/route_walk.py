@@ -56,7 +56,9 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
          lead: float, episodes: int, seed: int, scale: float, stochastic: bool = False,
          start: tuple[float, float] | None = None) -> dict[str, Any]:
     """``episodes`` oracle-led evaluation episodes; success rate, steps, route progress (and the median step
-    at which the episode came closest to the goal: early means it stalled), and segment reach.
+    at which the episode came closest to the goal: early means it stalled), and segment reach. At each of the
+    oracle's decisions π_h's own deterministic offset is computed too (not used): its mean cosine with the
+    oracle's offset (1: π_h points along the route) and its mean norm.
     ``stochastic`` samples π_l as the training actors do instead of taking its mean; ``start`` (x, y) puts the
     robot there instead of the evaluation start (can it walk on from a place the route passes?)."""
     cfg = actor.cfg
@@ -71,6 +73,7 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
         start_geo, best_geo, best_t = float(field(xy)), float(field(xy)), 0
         t, done, success = 0, False, False
         subgoal, clipped, offsets, seg_miss, seg_step = np.zeros(2, np.float32), 0, [], [], []
+        agree, hi_norms = [], []  # π_h's own offset at the oracle's decisions: its cosine with the oracle's, its norm
         seg_xy = xy.copy()
         while not done:
             phi_s = actor.phi_of(obs)
@@ -84,6 +87,9 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
                 a_clip = np.clip(a, -scale, scale)
                 clipped += int(np.any(a_clip != a))
                 offsets.append(float(np.linalg.norm(a_clip)))
+                a_h = actor.hi_pi.act(np.concatenate([obs, goal]).astype(np.float32), True)
+                hi_norms.append(float(np.linalg.norm(a_h)))
+                agree.append(float(a_h @ a_clip / max(np.linalg.norm(a_h) * np.linalg.norm(a_clip), 1e-9)))
                 subgoal = (phi_s + a_clip).astype(np.float32)
             x = low_level_input(obs, phi_s, subgoal, cfg.low.relative_goal, cfg.low.egocentric)
             action = actor.lo_pi.act(x, not stochastic, rng)
@@ -100,7 +106,8 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
                      "left_m": best_geo, "best_step": best_t, "final_dist_m": float(np.linalg.norm(xy - goal)),
                      "clipped": clipped / max(1, len(offsets)), "offset_mean": float(np.mean(offsets)),
                      "segment_miss_phi": float(np.mean(seg_miss)) if seg_miss else float("nan"),
-                     "segment_step_m": float(np.mean(seg_step)) if seg_step else float("nan")})
+                     "segment_step_m": float(np.mean(seg_step)) if seg_step else float("nan"),
+                     "high_cos": float(np.mean(agree)), "high_offset": float(np.mean(hi_norms))})
     env.close()
 
     def mean(k: str) -> float:
@@ -113,7 +120,8 @@ def walk(actor: Actor, field: GeodesicField, route: GeodesicField, phi_at: PhiAt
             "best_step_median": float(np.median([r["best_step"] for r in rows])),
             "final_dist_m": mean("final_dist_m"), "clipped_share": mean("clipped"),
             "offset_phi_mean": mean("offset_mean"), "segment_miss_phi": mean("segment_miss_phi"),
-            "segment_step_m": mean("segment_step_m")}
+            "segment_step_m": mean("segment_step_m"),
+            "high_cos_with_oracle": mean("high_cos"), "high_offset_phi_mean": mean("high_offset")}
 
 
 def finetune(learner: Learner, updates: int, relabel: float, seed: int = 0, pretrain_share: float = 0.0) -> None:
