@@ -269,3 +269,22 @@ def test_an_actor_obeys_a_stop_only_from_the_learner_whose_weights_it_runs() -> 
     assert not actor.told_to_stop()
     actor.status = stop
     assert actor.told_to_stop()
+
+
+def test_a_low_learner_obeys_a_stop_only_from_the_learner_whose_phi_it_follows() -> None:
+    """issue 35: the split learner's low learner ended on any status with ``stop``, a forged one too."""
+    from lesc_core.roles.low_learner import LowLearner
+
+    cfg = make_cfg("system.learner_split=true")
+    tx = InMemoryTransport()
+    learner = Learner(cfg, tx, serial=False, boot="b00t0001")
+    low = LowLearner(cfg, tx)
+    stop = learner.status().model_copy(update={"stop": True, "phase": "done"})
+    low.main = stop.model_copy(update={"boot": "forged00"})
+    assert low.told_to_stop()  # following no learner yet: any status of this run may end it (as before)
+    bundle = learner.pack_bundle("planner")
+    assert bundle is not None
+    low._follow_phi(bundle)  # noqa: SLF001 - the bundle a planner subscription would hand it
+    assert not low.told_to_stop()
+    low.main = stop
+    assert low.told_to_stop()

@@ -111,6 +111,12 @@ class LowLearner:
         if msg is not None:
             self._follow_phi(msg.payload)
 
+    def told_to_stop(self) -> bool:
+        """Whether the main learner's status says the run is over: once this process follows a learner's φ, only
+        that learner process (its boot) can say so, as for the actors (issue 35)."""
+        m = self.main
+        return m is not None and m.stop and self._main_boot in (None, m.boot)
+
     def _follow_phi(self, payload: bytes) -> None:
         """A planner bundle: if its φ version is new, load φ and rebuild the whole φ cache now."""
         try:

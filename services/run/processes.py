@@ -257,7 +257,7 @@ def run_low_learner(cfg: RunConfig, connect: str, run_dir: Path, resume: str | N
         return ok
 
     while not stop.is_set() and not control.stop_requested():
-        if low.main is not None and low.main.stop:
+        if low.told_to_stop():
             break
         if low.pump() == 0:
             time.sleep(0.005)
