@@ -49,7 +49,7 @@ from services.analysis.diagnostics import (
 )
 from services.analysis.plots import EvalCurve, plot_curves
 from services.run.provenance import machine_info, read_starts
-from services.run.runio import read_metrics
+from services.run.runio import home_relative, read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 LEARNING = ROOT / "bench" / "results" / "learning"
@@ -193,8 +193,8 @@ def run_record(entry: dict[str, Any], run_dir: Path, curve: EvalCurve) -> dict[s
     commits = [{k: e.get(k) for k in ("env_steps", "phi_rms_move", "phi_rms_move_rel", "phi_scale_ratio")}
                for e in read_metrics(run_dir / "metrics.jsonl") if e.get("event") == "phi_commit"]
     record = {"config_hash": starts[-1]["config_hash"], "setting_hash": starts[-1]["setting_hash"],
-              "starts": [{k: st.get(k) for k in ("time", "resume", "config_hash", "git", "machine", "argv")}
-                         for st in starts]} if starts else {}
+              "starts": [{**{k: st.get(k) for k in ("time", "resume", "config_hash", "git", "machine")},
+                          "argv": [home_relative(a) for a in st.get("argv") or []]} for st in starts]} if starts else {}
     return {"entry": entry, "run": {"dir": entry["dir"], **s, "eval_episodes": curve.episodes, "T": curve.T,
                                     **{k: host[k] for k in ("cpu", "cpu_capability")}, **record},
             "phi_commits": commits, "diagnostics": summarize_diagnostics(run_dir),
