@@ -427,9 +427,12 @@ def report(a: argparse.Namespace) -> dict[str, Any]:
     summary: dict[str, Any] = {"env": a.env, "T": ROBOTICS_SPECS[a.env].max_episode_steps,
                                "success_radius": GR_SUCCESS_RADIUS, "machine": machine_info(), "systems": {}}
     for name, runs in systems.items():
-        hit = [r["env_steps"] for r in rows if r["preset"] == name and r["mean"] >= 0.8]
-        summary["systems"][name] = {
+        mine = [r for r in rows if r["preset"] == name]
+        hit = [r["env_steps"] for r in mine if r["mean"] >= 0.8]
+        after = [r["mean"] for r in mine if hit and r["env_steps"] >= hit[0]]
+        summary["systems"][name] = {  # the target's two figures: when the mean first reaches 0.8, and whether it stays
             "n_runs": len(runs), "first_step_mean_ge_0.8": hit[0] if hit else None,
+            "min_mean_after_first_0.8": min(after) if after else None,
             "runs": [{**rec, "evals": [[int(s), float(v)] for s, v in zip(c.steps, c.success, strict=True)]}
                      for c, rec in runs]}
     Path(f"{out}.json").write_text(json.dumps(summary, indent=1))
