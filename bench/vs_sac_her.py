@@ -360,24 +360,29 @@ def train(a: argparse.Namespace) -> None:
 
 # ------------------------------------------------------------------------------------------------ report
 def _clock_of(rows: list[dict[str, Any]]) -> dict[str, float | None]:
-    """A run's env steps, wall-clock seconds and CPU seconds (per env step too): SAC+HER logs them; for a lesc run
-    the wall clock is the sum of its metrics' time spans between resumes and CPU time is not recorded."""
+    """A run's env steps, wall-clock seconds and CPU seconds (per env step too): SAC+HER logs them, and so does a
+    serial lesc run at each evaluation (``role: runner``, counted from ``clock_from_env_steps``, where a run
+    resumed from a checkpoint older than that record began counting); for a lesc run without them, the wall
+    clock is the sum of its metrics' time spans between resumes and CPU time is unknown."""
     steps = max((int(r["env_steps"]) for r in rows if "env_steps" in r), default=0)
     clocked = [r for r in rows if "wall_s" in r and "cpu_s" in r and "env_steps" in r]
     if clocked:
         last = max(clocked, key=lambda r: (r["env_steps"], r.get("time", 0.0)))
         wall, cpu = float(last["wall_s"]), float(last["cpu_s"])
         steps = int(last["env_steps"])
-    else:
-        wall, cpu, span = 0.0, None, []
-        for r in rows:
-            if r.get("event") == "resume" and span:
-                wall, span = wall + span[-1] - span[0], []
-            if "time" in r:
-                span.append(float(r["time"]))
-        wall += span[-1] - span[0] if span else 0.0
-    return {"env_steps": steps, "wall_s": wall, "cpu_s": cpu, "wall_s_per_step": wall / steps if steps else None,
-            "cpu_s_per_step": cpu / steps if steps and cpu is not None else None}
+        counted = steps - int(last.get("clock_from_env_steps", 0))
+        return {"env_steps": steps, "wall_s": wall, "cpu_s": cpu,
+                "wall_s_per_step": wall / counted if counted > 0 else None,
+                "cpu_s_per_step": cpu / counted if counted > 0 else None}
+    wall, span = 0.0, []
+    for r in rows:
+        if r.get("event") == "resume" and span:
+            wall, span = wall + span[-1] - span[0], []
+        if "time" in r:
+            span.append(float(r["time"]))
+    wall += span[-1] - span[0] if span else 0.0
+    return {"env_steps": steps, "wall_s": wall, "cpu_s": None, "wall_s_per_step": wall / steps if steps else None,
+            "cpu_s_per_step": None}
 
 
 def _run_name(run_dir: Path) -> str:

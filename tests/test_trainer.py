@@ -315,3 +315,14 @@ def test_phi_options_train_and_log_at_every_commit(tmp_path: Path, key: str | No
             assert all(r[name] >= 0.0 and r[name] == r[name] for r in commits)
         else:
             assert not any(name in r for r in commits)
+
+
+def test_a_serial_run_records_its_wall_and_cpu_time_across_a_resume(tmp_path: Path) -> None:
+    """At each evaluation a ``runner`` record carries the run's wall and CPU seconds so far, summed over its starts
+    (the checkpoint keeps them), so a benchmark can put CPU-s per env step beside the learning curve."""
+    train(tmp_path, make_cfg(steps=400))
+    train(tmp_path, make_cfg(steps=800), resume="latest")
+    clock = [r for r in read_metrics(tmp_path / "metrics.jsonl") if r["role"] == "runner"]
+    assert [r["env_steps"] for r in clock] == [200, 400, 600, 800]
+    assert all(r["clock_from_env_steps"] == 0 and r["cpu_s"] > 0 for r in clock)
+    assert all(b["wall_s"] > a["wall_s"] and b["cpu_s"] > a["cpu_s"] for a, b in zip(clock, clock[1:], strict=False))

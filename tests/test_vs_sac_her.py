@@ -135,7 +135,7 @@ def test_report(sac_run: Path, tmp_path: Path) -> None:
     assert sac["runs"][0]["env_steps"] == 350 and sac["runs"][0]["cpu_s_per_step"] > 0
     lesc = summary["systems"]["lesc"]
     assert lesc["n_runs"] == 1 and [s for s, _ in lesc["runs"][0]["evals"]] == [200, 300]
-    assert lesc["runs"][0]["wall_s_per_step"] > 0 and lesc["runs"][0]["cpu_s_per_step"] is None
+    assert lesc["runs"][0]["wall_s_per_step"] > 0 and lesc["runs"][0]["cpu_s_per_step"] > 0  # its runner records
     assert {"first_step_mean_ge_0.8"} <= set(sac) and {"first_step_mean_ge_0.8"} <= set(lesc)
     with pytest.raises(SystemExit, match="not AntMaze"):
         main(["report", "--env", "AntMaze_UMaze-v5", "--lesc", str(lesc_dir), "--sac-her", str(sac_run),

@@ -59,6 +59,20 @@ class StopRequest:
         raise Terminated
 
 
+class RunClock:
+    """Wall-clock and CPU seconds (all of this process's threads) a run has spent since env step
+    ``from_env_steps``, summed over its starts: the checkpoint keeps it (``state["run_clock"]``), so a resumed run
+    goes on counting; a run resumed from a checkpoint without one counts from there."""
+
+    def __init__(self, wall_s: float = 0.0, cpu_s: float = 0.0, from_env_steps: int = 0) -> None:
+        self.wall_s, self.cpu_s, self.from_env_steps = float(wall_s), float(cpu_s), int(from_env_steps)
+        self._t0, self._c0 = time.monotonic(), time.process_time()
+
+    def now(self) -> dict[str, float | int]:
+        return {"wall_s": self.wall_s + time.monotonic() - self._t0,
+                "cpu_s": self.cpu_s + time.process_time() - self._c0, "clock_from_env_steps": self.from_env_steps}
+
+
 class SerialRun:
     """The roles of a serial run, wired through one in-memory transport, and the steps of its run: resume, the
     train loop (one actor episode, then one learner pump; the evaluations at their milestones) and checkpoints.
@@ -79,6 +93,7 @@ class SerialRun:
         self.next_eval = self.eval_after(self.learner.env_steps)
         self.last_eval = float("nan")
         self.t_start = time.monotonic()  # the train loop's start (``train`` sets it)
+        self.clock = RunClock()
 
     def eval_after(self, env_steps: int) -> int:
         """The first evaluation milestone past ``env_steps`` (every ``eval.every`` steps)."""
@@ -99,6 +114,9 @@ class SerialRun:
         if buffer_file.exists():
             learner.replay.load_npz(str(buffer_file))
         learner.load_state_dict(tensors, state, with_buffer=buffer_file.exists())
+        saved = state.get("run_clock")
+        self.clock = (RunClock(saved["wall_s"], saved["cpu_s"], saved["clock_from_env_steps"]) if saved
+                      else RunClock(from_env_steps=learner.env_steps))
         self.metrics({"event": "resume", "checkpoint": str(ckpt), "env_steps": learner.env_steps,
                       "updates": sum(learner.updates.values())})
         self.next_eval = _load_roles(tensors, state, learner, self.planner, self.actor,
@@ -113,6 +131,7 @@ class SerialRun:
             return None
         tensors, state = learner.state_dict()
         _save_roles(tensors, state, learner, self.planner, self.actor, self.next_eval)
+        state["run_clock"] = self.clock.now()
         extra = {"buffer.npz": lambda p: learner.replay.save_npz(str(p))} if self.save_buffer else None
         return save_checkpoint(self.run_dir, tensors, state, extra=extra, config=self.cfg.model_dump(mode="json"))
 
@@ -124,6 +143,8 @@ class SerialRun:
             self.evaluator.evaluate(cfg.freeze.episodes, learner.env_steps, purpose="validation")
         result = self.evaluator.evaluate(cfg.eval.episodes, learner.env_steps)
         self.last_eval = result.success_rate
+        self.metrics({"role": "runner", "env_steps": learner.env_steps, "updates": sum(learner.updates.values()),
+                      **self.clock.now()})  # the time it took
         self.next_eval = self.eval_after(learner.env_steps)
         learner.pump()
 
