@@ -49,7 +49,7 @@ def xy_steps(env_id: str, action: np.ndarray | None, steps: int, seed: int = 0) 
 
 def robot_pace(env_id: str, steps: int = 200) -> dict[str, float]:
     """``top_m_per_step``: the largest step under a full action along ±x, ±y; ``random_median_m_per_step``."""
-    dim = make_env(env_id).action_space.shape[0]
+    dim = env_spec(env_id).act_dim
     tops = []
     for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)):
         a = np.zeros(dim)
