@@ -192,11 +192,9 @@ class Actor:
         return header.version > st.versions.get(B.ACTOR, 0) + MAX_UNANNOUNCED_VERSIONS
 
     def told_to_stop(self) -> bool:
-        """Whether the learner's status says the run is over. Once this actor runs a learner's weights, only that
-        learner process (its boot) can say so: a status of another boot (issue 35: a forged "stop" ended every
-        actor of an unauthenticated run) is not obeyed; the supervisor stops the roles of a finished run anyway."""
-        st = self.status
-        return st is not None and st.stop and self._weights_boot in (None, st.boot)
+        """Whether the learner's status says the run is over: only the learner whose weights this actor runs can
+        say so (:func:`~lesc_core.wire.messages.stops_the_run`); the supervisor stops a finished run's roles anyway."""
+        return wire.stops_the_run(self.status, self._weights_boot)
 
     def refresh(self) -> None:
         """Take the newest learner status and weights that arrived (non-blocking), the status first so that

@@ -112,10 +112,9 @@ class LowLearner:
             self._follow_phi(msg.payload)
 
     def told_to_stop(self) -> bool:
-        """Whether the main learner's status says the run is over: once this process follows a learner's φ, only
-        that learner process (its boot) can say so, as for the actors (issue 35)."""
-        m = self.main
-        return m is not None and m.stop and self._main_boot in (None, m.boot)
+        """Whether the main learner's status says the run is over: only the learner whose φ this process follows
+        can say so (:func:`~lesc_core.wire.messages.stops_the_run`)."""
+        return wire.stops_the_run(self.main, self._main_boot)
 
     def _follow_phi(self, payload: bytes) -> None:
         """A planner bundle: if its φ version is new, load φ and rebuild the whole φ cache now."""

@@ -253,6 +253,13 @@ def of_this_run(header: WeightsHeader, bundle: str, obs_dim: int, run: str, conf
     return (header.run, header.config_hash) == (run, config_hash)
 
 
+def stops_the_run(status: LearnerStatus | None, followed_boot: str | None) -> bool:
+    """Whether a learner status ends the run for a role that follows the learner process ``followed_boot`` (the
+    boot of the bundle it holds; None before its first): only that process's ``stop`` counts (issue 35: a forged
+    status of another boot ended every role of an unauthenticated run)."""
+    return status is not None and status.stop and followed_boot in (None, status.boot)
+
+
 class PoolHeader(_Header):
     schema_: Literal["PoolEpisode/1"] = Field("PoolEpisode/1", alias="schema")
     run: RunId
