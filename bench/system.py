@@ -161,7 +161,7 @@ def bench_actor_overhead(cfg: RunConfig, episodes: int, tmp: Path) -> dict[str, 
     """Share of an actor's loop time spent in Zenoh publishing and MCAP recording (p = 0, learner
     in its own process). Both costs are timed inside the same run, so CPU contention from the
     learner affects numerator and denominator alike."""
-    from services.run.processes import McapObserver
+    from services.recording.observer import McapObserver
     from services.transport.zenoh_transport import ZenohTransport
 
     c = cfg.model_copy(update={"explore": cfg.explore.model_copy(update={"p_mode": "off"}),

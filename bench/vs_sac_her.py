@@ -1,4 +1,5 @@
 """lesc against Stable-Baselines3 SAC + HER on the gymnasium-robotics mazes lesc adapts.
+(Past 400 lines: the run, its pickle-free checkpoint and the report share one record format, kept in one script.)
 
     .venv/bin/python bench/vs_sac_her.py train --env PointMaze_UMaze-v3 --seed 0 --steps 200000 --run-dir DIR \\
         [--eval-every N] [--eval-episodes 50] [--checkpoint-every-s 600] [--no-progress]

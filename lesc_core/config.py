@@ -2,7 +2,8 @@
 
 Precedence, lowest first: field defaults → per-task defaults (c, n_cov, T, budget) → preset →
 config file (JSON / YAML / TOML) → ``--set a.b=value`` overrides. Validation errors are turned
-into one readable :class:`ConfigError` at start-up.
+into one readable :class:`ConfigError` at start-up. (Past 400 lines: every section with its documented defaults and
+the resolution that orders them are read together; apart, the precedence would be spread over files.)
 """
 
 from __future__ import annotations

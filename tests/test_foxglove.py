@@ -33,9 +33,9 @@ from services.recording.foxglove_scene import (
     SceneBuilder,
     load_schema,
 )
+from services.recording.observer import McapObserver
 from services.recording.recorder import summarise
 from services.recording.replaytools import episode_batches, load_episodes
-from services.run.processes import McapObserver
 from tests.test_roles import make_cfg
 
 EPISODES, ROTATE = 4, 2  # 2 pretrain + 2 train episodes, 2 per file

@@ -239,7 +239,7 @@ def test_a_weights_version_no_learner_announced_is_refused_and_counted() -> None
 def test_the_supervisor_takes_only_its_learners_boot() -> None:
     """issue 35: the supervisor's view of the run (which decides its stop) takes the learner's status only from the
     boot it handed the learner it started; another boot's status, a forged "done" among them, is counted."""
-    from services.run.cluster import StatusBoard
+    from services.run.board import StatusBoard
 
     tx = InMemoryTransport()
     learner = Learner(make_cfg(), tx, serial=False, boot="b00t0001")

@@ -17,8 +17,8 @@ from lesc_core.envs import env_spec, make_env
 from lesc_core.roles.actor import Actor
 from lesc_core.wire.transport import InMemoryTransport
 from services.recording.minari_export import export_minari
+from services.recording.observer import McapObserver
 from services.recording.replaytools import RecordedEpisode, load_episodes
-from services.run.processes import McapObserver
 from tests.test_roles import make_cfg
 
 

@@ -22,7 +22,8 @@ from lesc_core.config import RunConfig
 from lesc_core.roles.learner import Learner
 from lesc_core.wire import messages as wire
 from lesc_core.wire.transport import InMemoryTransport
-from services.run.cluster import ProgressWatch, free_port
+from services.run.board import ProgressWatch
+from services.run.cluster import free_port
 from services.run.runio import achieved_ratios, load_config_file
 from tests.test_roles import Forwarder, T, make_cfg
 

@@ -1,4 +1,5 @@
 """Episode replay buffer B with the φ cache (docs/algorithm.md §3.2) and every sampler the learners need.
+(Past 400 lines: the samplers index the same slot arrays and φ cache as the buffer that owns them.)
 
 Whole episodes live in preallocated float32 arrays keyed by an episode *slot*; slots are reused FIFO by
 episode (with ``keep_pretrain``, FIFO among the training episodes only: the random-start pretraining
