@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
+from lesc_core.planning.decision import PlanPool, PlanQuery, PlanSettings, SubgoalDecision
+from lesc_core.planning.planner_core import plan_subgoal
 
 TAU = 38.0
 

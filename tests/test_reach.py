@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from lesc_core.envs import geometry_of
-from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
+from lesc_core.planning.decision import PlanPool, PlanQuery, PlanSettings, SubgoalDecision
+from lesc_core.planning.planner_core import plan_subgoal
 from lesc_core.planning.reach import ReachIndex, cell_codes, episode_pairs, steps_for_tau
 from lesc_lab.plan_probe import inside_walls_m
 

@@ -37,17 +37,7 @@ from lesc_core.planning.decision import (
 from lesc_core.planning.landmarks import farthest_point_sampling, select_landmark
 from lesc_core.planning.measures import balance_coefficient, normalize_unit, prospect, select_subgoal
 
-__all__ = [
-    "CandidateSet",
-    "ChosenCandidate",
-    "PathNode",
-    "PlanPool",
-    "PlanQuery",
-    "PlanSettings",
-    "SubgoalDecision",
-    "ValueFn",
-    "plan_subgoal",
-]
+__all__ = ["alpha_for", "draw_candidates", "draw_landmarks", "plan_subgoal", "value_graph"]
 
 
 @dataclass

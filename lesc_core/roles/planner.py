@@ -23,8 +23,9 @@ from lesc_core.agent.factory import planner_nets
 from lesc_core.agent.nets import PhiNet, RNDNets, ValueNet
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec
+from lesc_core.planning.decision import PlanPool, PlanQuery, PlanSettings, SubgoalDecision
 from lesc_core.planning.measures import discounted_novelty
-from lesc_core.planning.planner_core import PlanPool, PlanQuery, PlanSettings, SubgoalDecision, plan_subgoal
+from lesc_core.planning.planner_core import plan_subgoal
 from lesc_core.planning.reach import ReachIndex, steps_for_tau
 from lesc_core.wire import bundles as B
 from lesc_core.wire import messages as wire

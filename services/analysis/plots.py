@@ -21,7 +21,7 @@ from scipy import stats
 
 from lesc_core.config import RunConfig
 from lesc_core.envs import env_spec, make_env
-from lesc_core.planning.planner_core import SubgoalDecision
+from lesc_core.planning.decision import SubgoalDecision
 from lesc_core.roles.planner import Planner
 from services.envtools import draw_maze
 from services.run.restore import planner_from_run
