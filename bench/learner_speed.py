@@ -96,10 +96,10 @@ def vs_sb3(rounds: int, updates: int, batch: int) -> dict[str, float]:
     class Dummy(gym.Env):
         observation_space, action_space = space_o, space_a
 
-        def reset(self, *, seed: int | None = None, options: dict | None = None):  # noqa: ANN201
+        def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
             return np.zeros(obs_dim, np.float32), {}
 
-        def step(self, action):  # noqa: ANN001, ANN201
+        def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
             return np.zeros(obs_dim, np.float32), 0.0, False, False, {}
 
     sb3 = SB3SAC("MlpPolicy", Dummy(), buffer_size=n, batch_size=batch, learning_starts=0, device="cpu",

@@ -14,7 +14,7 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from lesc_core.config import ConfigError
+from lesc_core.config import ConfigError, RunConfig
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="LESC: landmark-guided active exploration for HRL.")
 console = Console()
@@ -29,7 +29,7 @@ SeedOpt = Annotated[int | None, typer.Option("--seed", help="Random seed.")]
 RunDirOpt = Annotated[Path | None, typer.Option("--run-dir", help="Run directory (default runs/<run>).")]
 
 
-def _config(config: Path | None, overrides: list[str] | None, **top: object):
+def _config(config: Path | None, overrides: list[str] | None, **top: object) -> RunConfig:
     from services.run.runio import build_config
 
     try:
@@ -267,7 +267,7 @@ def _use_zenoh(path: Path | None) -> None:
 
 
 def _role_config(config: Path | None, set_: list[str] | None, env: str | None, preset: str | None,
-                 max_env_steps: int | None, seed: int | None, run_dir: Path | None):
+                 max_env_steps: int | None, seed: int | None, run_dir: Path | None) -> RunConfig:
     """A role's config: the run dir's config.yaml when --config is not given, plus overrides."""
     if config is None and run_dir is not None and (run_dir / "config.yaml").exists():
         config = run_dir / "config.yaml"
