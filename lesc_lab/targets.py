@@ -13,7 +13,9 @@ or unfinished) or ``not met`` (finished and failing), with the figures either wa
 - **ant_u**: the mean over the seeds reaches 0.8 at some evaluation step by the budget (1M), each seed run to
   that budget;
 - **ablations**: `lesc` above each ablation, comparing mean eval success over the evaluation steps that both
-  runs have, once each ablation has reached its budget.
+  runs have, once each ablation has reached its budget;
+- **vs SAC+HER** (issue 34): lesc against SB3 SAC+HER on gymnasium-robotics' mazes, by the rules of
+  :mod:`lesc_lab.vs_table`, from ``vs_sac_her_<env>.json``.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from rich.table import Table
 from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
 from lesc_lab.maze_table import maze_rows
 from lesc_lab.maze_table import update_readme as update_maze_table
+from lesc_lab.vs_table import target_row as vs_target_row
+from lesc_lab.vs_table import update_readme as update_vs_table
+from lesc_lab.vs_table import vs_results
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -192,6 +197,7 @@ def check(plan: list[dict[str, Any]], results: Path) -> dict[str, Any]:
             res = ablation_target(entries, evals, report_earlier(results, spec["group"]))
         out[name] = {"group": spec["group"], **res}
     out["maze_table"] = maze_rows(plan, results)  # one row per maze and setting (the README's second table)
+    out["vs_sac_her"] = vs_results(results)  # gymnasium-robotics' mazes against SB3 SAC+HER (the third)
     return out
 
 
@@ -236,6 +242,7 @@ def target_rows(found: dict[str, Any]) -> list[tuple[str, str, str]]:
     rows.append(("Push, W, FourRooms, Images (R33, seed 0): > 0 by the budget; ≥ 0.5 on Push and W", m["state"],
                  "; ".join(f"{r['group'].removeprefix('heldout_')}: best {_fmt(r['best'])}, last {_last(r['last'])}"
                            for r in m["mazes"])))
+    rows += [vs_target_row(r) for r in found.get("vs_sac_her", [])]
     return rows
 
 
@@ -284,6 +291,7 @@ def main() -> None:
     if args.readme:
         update_readme(ROOT / "README.md", found)
         update_maze_table(ROOT / "README.md", found["maze_table"])
+        update_vs_table(ROOT / "README.md", found["vs_sac_her"])
 
 
 if __name__ == "__main__":

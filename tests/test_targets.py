@@ -107,6 +107,10 @@ def test_the_readme_results_table_is_the_generated_one(tmp_path: Path) -> None:
 
     block = text.split(maze_table.BEGIN, 1)[1].split(maze_table.END, 1)[0].strip()
     assert block == maze_table.markdown(found["maze_table"])
+    from lesc_lab import vs_table
+
+    block = text.split(vs_table.BEGIN, 1)[1].split(vs_table.END, 1)[0].strip()
+    assert block == vs_table.markdown(found["vs_sac_her"])
 
 
 def test_maze_rows_mean_and_interval_over_the_seeds_that_reached_each_step() -> None:
