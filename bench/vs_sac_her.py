@@ -11,7 +11,9 @@
 SB3's defaults but ``learning_starts`` = the id's T, since HER cannot sample before an episode has ended) on
 gymnasium-robotics' env itself, ``gymnasium.make(<id>, continuing_task=False)``: its observation, its sparse 0/1
 reward, episodes terminated on success and truncated at the registered T (``--continuing-task``: gymnasium-robotics'
-default, running on at the goal; the evaluation is unchanged). ``report``: both systems on one figure.
+default, running on at the goal; the evaluation is unchanged). ``report``: both systems on one figure, and
+lesc's training diagnostics (travel, path found, α, subgoal reach; ``<out>_diag.png``, summaries and the
+pretraining steps in the JSON).
 
 Fairness rules: the same task, the same evaluation, comparison by env steps.
 
@@ -60,6 +62,7 @@ from stable_baselines3 import SAC, HerReplayBuffer
 
 from lesc_core.config import EvalConfig
 from lesc_core.envs.robotics import GR_SUCCESS_RADIUS, ROBOTICS_SPECS, import_gymnasium_robotics
+from services.analysis.diagnostics import plot_training_diagnostics, summarize_diagnostics
 from services.analysis.plots import EvalCurve, curve_rows, plot_curves
 from services.run.provenance import machine_info, read_starts
 from services.run.runio import atomic_write_text, read_metrics, read_run_config
@@ -409,8 +412,12 @@ def lesc_curve(run_dir: Path, env: str) -> tuple[EvalCurve, dict[str, Any]]:
         raise SystemExit(f"{run_dir} is a run on {curve.env}, not {env}")
     starts, rows = read_starts(run_dir), read_metrics(run_dir / "metrics.jsonl")
     machine = starts[-1]["machine"] if starts else None
+    pretrain = [int(r["env_steps"]) for r in rows if r.get("role") == "actor" and r.get("kind") == "pretrain"]
     return curve, {"dir": _run_name(run_dir), "seed": cfg.seed, "preset": cfg.preset, "machine": machine,
-                   "setting_hash": cfg.setting_hash(), **_clock_of(rows)}
+                   "setting_hash": cfg.setting_hash(), **_clock_of(rows),
+                   # the random-start episodes before any policy learns, counted in its env steps
+                   "pretrain_env_steps": max(pretrain, default=0),
+                   "diagnostics": summarize_diagnostics(run_dir)}  # travel, path found, α, subgoal reach
 
 
 def report(a: argparse.Namespace) -> dict[str, Any]:
@@ -442,7 +449,11 @@ def report(a: argparse.Namespace) -> dict[str, Any]:
             "runs": [{**rec, "evals": [[int(s), float(v)] for s, v in zip(c.steps, c.success, strict=True)]}
                      for c, rec in runs]}
     Path(f"{out}.json").write_text(json.dumps(summary, indent=1))
-    console.print(f"wrote {out}.png, .csv, .json")
+    lesc_dirs = [("lesc", Path(d)) for d in a.lesc] + [(label, Path(d)) for label, *dirs in a.lesc_group or []
+                                                       for d in dirs]
+    plot_training_diagnostics([d for _, d in lesc_dirs], Path(f"{out}_diag.png"),
+                              labels=[f"{name} {_run_name(d)}" for name, d in lesc_dirs])
+    console.print(f"wrote {out}.png, .csv, .json and _diag.png (lesc's training diagnostics)")
     return summary
 
 

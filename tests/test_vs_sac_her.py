@@ -137,6 +137,9 @@ def test_report(sac_run: Path, tmp_path: Path) -> None:
     assert lesc["n_runs"] == 1 and [s for s, _ in lesc["runs"][0]["evals"]] == [200, 300]
     assert lesc["runs"][0]["wall_s_per_step"] > 0 and lesc["runs"][0]["cpu_s_per_step"] > 0  # its runner records
     assert {"first_step_mean_ge_0.8"} <= set(sac) and {"first_step_mean_ge_0.8"} <= set(lesc)
+    run = lesc["runs"][0]  # where lesc's steps went before training, and its diagnostics beside the curve
+    assert 0 < run["pretrain_env_steps"] < 300 and run["diagnostics"]["episodes_in_window"] > 0
+    assert Path(f"{out}_diag.png").stat().st_size > 10_000
     with pytest.raises(SystemExit, match="not AntMaze"):
         main(["report", "--env", "AntMaze_UMaze-v5", "--lesc", str(lesc_dir), "--sac-her", str(sac_run),
               "--out", str(out)])
