@@ -441,6 +441,18 @@ def resolve_config(
     return fit_budget(cfg, warn)
 
 
+def settings_advice(cfg: RunConfig) -> str | None:
+    """A warning for a run on a gymnasium-robotics maze whose high level has no hindsight goals (``high.relabel``
+    0, the default preset's): on PointMaze_UMaze-v3 that learned nothing in 200k steps, the settings file's 0.5
+    reached 1.0 on three seeds (docs/experiments.md R34). None when there is nothing to say."""
+    if cfg.env not in ROBOTICS_IDS or cfg.algo == "flat" or cfg.high.relabel > 0:
+        return None
+    robot = "ant" if cfg.env.startswith("Ant") else "point"
+    return (f"{cfg.env} with high.relabel=0: the high level gets no hindsight goals, and without them lesc did not "
+            f"learn PointMaze_UMaze-v3 (docs/experiments.md R34); give the settings file, "
+            f"--config configs/{robot}-maze.yaml")
+
+
 def fit_budget(cfg: RunConfig, warn: Callable[[str], None] | None = None) -> RunConfig:
     """R7: ``max_env_steps`` is a hard budget. Pretraining may take at most half of it: more pretrain
     episodes are cut to fit, with a warning; a budget of less than two episodes is refused."""

@@ -14,7 +14,7 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from lesc_core.config import ConfigError, RunConfig
+from lesc_core.config import ConfigError, RunConfig, settings_advice
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="LESC: landmark-guided active exploration for HRL.")
 console = Console()
@@ -90,6 +90,8 @@ def train(
         split = learner_split if learner_split is not None else default_learner_split(cfg, config, overrides)
         if split != cfg.system.learner_split:
             cfg = _config(config, [*overrides, f"system.learner_split={str(split).lower()}"], **top)
+    if (advice := settings_advice(cfg)) is not None:
+        console.print(f"[yellow]warning:[/yellow] {advice}")
     run_dir = run_dir or Path("runs") / cfg.run
     if save_buffer is None:  # a cluster's learner may be restarted at any time: it keeps its buffer by default
         save_buffer = not serial

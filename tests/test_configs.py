@@ -31,3 +31,16 @@ def test_the_settings_files_resolve_and_decide_the_freeze_on_validation_episodes
         assert reported.isdisjoint(range(cfg.freeze.seed_offset, cfg.freeze.seed_offset + cfg.freeze.episodes))
         assert cfg.setting_hash() == build_config(ROOT / "configs" / name, [], env=env, seed=4).setting_hash()
         assert cfg.config_hash() != resolve_config({}, [], env=env, seed=3).config_hash()
+
+
+def test_a_gymnasium_robotics_run_without_the_settings_file_is_warned() -> None:
+    """R34: the default preset's high level has no hindsight goals, which did not learn PointMaze_UMaze-v3; `lesc
+    train` says so and names the file that did. Our own mazes and the settings files get no warning."""
+    from lesc_core.config import settings_advice
+
+    advice = settings_advice(resolve_config(env="PointMaze_UMaze-v3"))
+    assert advice is not None and "--config configs/point-maze.yaml" in advice
+    assert "configs/ant-maze.yaml" in (settings_advice(resolve_config(env="AntMaze_UMaze-v5")) or "")
+    assert settings_advice(build_config(ROOT / "configs" / "point-maze.yaml", None, env="PointMaze_UMaze-v3")) is None
+    assert settings_advice(resolve_config(env="lesc/PointMaze-v0")) is None
+    assert settings_advice(resolve_config(env="PointMaze_UMaze-v3", preset="flat-sac")) is None
