@@ -132,12 +132,17 @@ def _k(step: float | None) -> str:
     return f"{step // 10**6}M" if step % 10**6 == 0 else f"{step / 1000:g}k"
 
 
+def _firsts(s: dict[str, Any], budget: int) -> str:
+    """Each seed's first step at ≥ 0.8: "never" once it has run to the budget without one, "not by <step>" before."""
+    return ", ".join(_k(f) if f is not None or last >= budget else f"not by {_k(last)}"
+                     for f, last in zip(s["firsts"], s["last_steps"], strict=True))
+
+
 def target_row(r: dict[str, Any]) -> tuple[str, str, str]:
     """(target, state, figures) for the README's results table."""
     figs = "; ".join(
-        f"{name}: median first ≥ 0.8 {_k(s['median_first'])} (seeds {', '.join(_k(f) for f in s['firsts'])})"
-        + ("" if s["complete"] else f", to {_k(min(s['last_steps'], default=0))}")
-        for name, s in r["systems"].items() if name in (LESC, SAC_HER))
+        f"{name}: median first ≥ 0.8 {_k(s['median_first']) if s['complete'] or s['median_first'] else 'not yet'} "
+        f"(seeds {_firsts(s, r['budget'])})" for name, s in r["systems"].items() if name in (LESC, SAC_HER))
     return f"{r['env']} vs SB3 SAC+HER: {RULE_TEXT[r['rule']]}", r["state"], figs or "not started"
 
 
@@ -153,7 +158,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             reached = ", ".join(f"s{seed} {_k(last)}" for seed, last in zip(s["seeds"], s["last_steps"], strict=True))
             low = "" if s["mean_lowest_after_first"] is None else f" ({s['mean_lowest_after_first']:.2f})"
             lines.append(f"| {r['env']} | {name} | {reached} of {_k(r['budget'])} | "
-                         f"{', '.join(_k(f) for f in s['firsts'])} | {_k(s['mean_first'])}{low} | "
+                         f"{_firsts(s, r['budget'])} | {_k(s['mean_first']) if s['mean_first'] else '-'}{low} | "
                          f"{_sec(s['wall_s_per_step'])} / {_sec(s['cpu_s_per_step'])} |")
     return "\n".join(lines)
 

@@ -76,3 +76,15 @@ def test_only_the_envs_with_a_committed_report_are_listed(tmp_path: Path) -> Non
     (tmp_path / "vs_sac_her_PointMaze_UMaze-v3.json").write_text(json.dumps(_report({"lesc": runs, "sac-her": runs})))
     found = vs_results(tmp_path)
     assert [r["env"] for r in found] == ["PointMaze_UMaze-v3"] and found[0]["state"] == "met"
+
+
+def test_a_running_seed_is_not_called_never() -> None:
+    from lesc_lab.vs_table import markdown, target_row
+
+    b = 200_000
+    lesc = [_run(s, _curve({120_000: 1.0}, b)) for s in range(3)]
+    sac = [_run(0, _curve({30_000: 1.0}, b)), _run(1, _curve({}, b)), _run(2, _curve({}, 50_000))]
+    found = env_result("PointMaze_UMaze-v3", _report({"lesc": lesc, "sac-her": sac}))
+    assert found["state"] == "open"
+    assert "seeds 30k, never, not by 50k" in target_row(found)[2]
+    assert "| 30k, never, not by 50k |" in markdown([found])
