@@ -104,12 +104,3 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 
 
 BEGIN, END = "<!-- mazes:begin (lesc_lab/targets.py --readme) -->", "<!-- mazes:end -->"
-
-
-def update_readme(readme: Path, rows: list[dict[str, Any]]) -> None:
-    text = readme.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{readme} has no maze-table markers ({BEGIN} … {END})")
-    head, rest = text.split(BEGIN, 1)
-    _old, tail = rest.split(END, 1)
-    readme.write_text(f"{head}{BEGIN}\n{markdown(rows)}\n{END}{tail}")

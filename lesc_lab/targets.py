@@ -28,11 +28,11 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from lesc_lab import maze_table, vs_table
 from lesc_lab.campaign import ARCHIVE, DEFAULT_PLAN, load_plan
 from lesc_lab.maze_table import maze_rows
-from lesc_lab.maze_table import update_readme as update_maze_table
+from lesc_lab.readme import replace_block
 from lesc_lab.vs_table import target_row as vs_target_row
-from lesc_lab.vs_table import update_readme as update_vs_table
 from lesc_lab.vs_table import vs_results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -268,14 +268,7 @@ def markdown(found: dict[str, Any]) -> str:
 
 def update_readme(readme: Path, found: dict[str, Any]) -> bool:
     """Replace the table between the README's markers; True if it changed."""
-    text = readme.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{readme} has no results markers ({BEGIN} … {END})")
-    head, rest = text.split(BEGIN, 1)
-    _old, tail = rest.split(END, 1)
-    new = f"{head}{BEGIN}\n{markdown(found)}\n{END}{tail}"
-    readme.write_text(new)
-    return new != text
+    return replace_block(readme, BEGIN, END, markdown(found))
 
 
 def main() -> None:
@@ -289,9 +282,10 @@ def main() -> None:
     Console(width=160).print(table(found))
     (args.out or args.results / "targets.json").write_text(json.dumps(found, indent=2) + "\n")
     if args.readme:
-        update_readme(ROOT / "README.md", found)
-        update_maze_table(ROOT / "README.md", found["maze_table"])
-        update_vs_table(ROOT / "README.md", found["vs_sac_her"])
+        readme = ROOT / "README.md"
+        update_readme(readme, found)
+        replace_block(readme, maze_table.BEGIN, maze_table.END, maze_table.markdown(found["maze_table"]))
+        replace_block(readme, vs_table.BEGIN, vs_table.END, vs_table.markdown(found["vs_sac_her"]))
 
 
 if __name__ == "__main__":
